@@ -1,0 +1,1 @@
+"""The ``wipservo`` command-line interface."""

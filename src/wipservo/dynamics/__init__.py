@@ -1,0 +1,16 @@
+"""WIP dynamics: quasi-velocity form (1.4), paper coordinates (1.5), torque-free row (1.6),
+linearization (1.8), and the planar/unicycle kinematics."""
+
+from .kinematics import planar_rates, unicycle_step, wrap_angle
+from .linear import LINEAR_INPUT_NAMES, LINEAR_STATE_NAMES, linearize
+from .wip import (
+    applied_power, body_rates, dissipated_power, energy, eom_q, generalized_forces,
+    torque_free_row, wheel_rates, xi_accel, xi_bias, xi_jacobian, xi_mass_matrix, yaw_inertia,
+)
+
+__all__ = [
+    "applied_power", "body_rates", "dissipated_power", "energy", "eom_q", "generalized_forces",
+    "torque_free_row", "wheel_rates", "xi_accel", "xi_bias", "xi_jacobian", "xi_mass_matrix",
+    "yaw_inertia", "linearize", "LINEAR_STATE_NAMES", "LINEAR_INPUT_NAMES", "planar_rates",
+    "unicycle_step", "wrap_angle",
+]

@@ -1,0 +1,193 @@
+"""Nonlinear WIP dynamics (equations.md 1.4-1.7).
+
+The hot functions take the flat parameter array ``pa`` of
+:meth:`wipservo.params.WIPParams.as_array` and plain floats, use only ``math`` and
+return tuples, so that the performance layer can compile exactly these functions with
+numba. Signs follow equations.md 0: rho > 0 leans forward, omega is CCW, wheel angles
+are measured from the non-pitching frame b.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..params.robot import (
+    P_BETA, P_BG, P_BM, P_G, P_IA, P_IP, P_IPSI0, P_L, P_MB, P_MX, P_R, P_W, WIPParams,
+)
+
+__all__ = [
+    "wheel_rates", "body_rates", "generalized_forces", "xi_accel", "xi_mass_matrix",
+    "xi_bias", "yaw_inertia", "energy", "applied_power", "dissipated_power", "torque_free_row",
+    "eom_q", "xi_jacobian",
+]
+
+
+def wheel_rates(pa: np.ndarray, v: float, omega: float) -> tuple[float, float]:
+    """Wheel rates (dtheta_lw, dtheta_rw) [rad/s] from (v, omega) (no slip, equations.md 0)."""
+    R, W = pa[P_R], pa[P_W]
+    return (v - 0.5 * W * omega) / R, (v + 0.5 * W * omega) / R
+
+
+def body_rates(pa: np.ndarray, dth_l: float, dth_r: float) -> tuple[float, float]:
+    """(v, omega) from the wheel rates: v = R(l+r)/2, omega = R(r-l)/W (paper (5), CCW (6))."""
+    R, W = pa[P_R], pa[P_W]
+    return 0.5 * R * (dth_l + dth_r), R * (dth_r - dth_l) / W
+
+
+def generalized_forces(
+    pa: np.ndarray, v: float, omega: float, rhodot: float, tau_l: float, tau_r: float
+) -> tuple[float, float, float]:
+    """Input and friction forces Q_xi u plus damping on the xi equations (1.4, 1.7).
+
+    Returns the generalized forces on (v, omega, rho). The motor torque and motor damping
+    act between wheel and body (reaction on the pitch row); ground damping acts between
+    wheel and ground (no reaction on the body).
+    """
+    R, W, beta, bg, bm = pa[P_R], pa[P_W], pa[P_BETA], pa[P_BG], pa[P_BM]
+    dl = (v - 0.5 * W * omega) / R
+    dr = (v + 0.5 * W * omega) / R
+    # motor: beta tau minus viscous friction on the motor angle phi = theta - rho
+    ml = beta * tau_l - bm * (dl - rhodot)
+    mr = beta * tau_r - bm * (dr - rhodot)
+    gl = -bg * dl
+    gr = -bg * dr
+    f_v = (ml + mr + gl + gr) / R
+    f_w = 0.5 * W * (mr + gr - ml - gl) / R
+    f_rho = -(ml + mr)
+    return f_v, f_w, f_rho
+
+
+def xi_bias(
+    pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float
+) -> tuple[float, float, float]:
+    """C_xi + G_xi of equations.md 1.4 (Coriolis, centrifugal and gravity), no damping."""
+    mbl = pa[P_MB] * pa[P_L]
+    ia = pa[P_IA]
+    s, c = math.sin(rho), math.cos(rho)
+    c_v = -mbl * s * (rhodot * rhodot + omega * omega)
+    c_w = omega * s * (2.0 * ia * c * rhodot + mbl * v)
+    c_rho = -ia * s * c * omega * omega - mbl * pa[P_G] * s
+    return c_v, c_w, c_rho
+
+
+def yaw_inertia(pa: np.ndarray, rho: float) -> float:
+    """I_psi(rho) = I_psi0 + I_a sin^2 rho [kg m^2] (equations.md 1.2)."""
+    s = math.sin(rho)
+    return pa[P_IPSI0] + pa[P_IA] * s * s
+
+
+def xi_accel(
+    pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float,
+    tau_l: float, tau_r: float,
+) -> tuple[float, float, float]:
+    """Accelerations (dv/dt, domega/dt, d2rho/dt2) of the xi-form (equations.md 1.4, 1.7).
+
+    Solves H_xi(rho) xi_dot = Q_xi u - C_xi - G_xi with the analytic inverse of its block
+    structure: a 2x2 (v, rho) block and the decoupled yaw row.
+
+    Parameters
+    ----------
+    pa : ndarray
+        Flat parameter array (``WIPParams.as_array()``).
+    rho, v, omega, rhodot : float
+        Pitch [rad], forward speed [m/s], yaw rate [rad/s], pitch rate [rad/s].
+    tau_l, tau_r : float
+        Left and right wheel motor commands [N m when motor_gain = 1].
+    """
+    f_v, f_w, f_rho = generalized_forces(pa, v, omega, rhodot, tau_l, tau_r)
+    c_v, c_w, c_rho = xi_bias(pa, rho, v, omega, rhodot)
+    m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+    mx, ip = pa[P_MX], pa[P_IP]
+    r1 = f_v - c_v
+    r3 = f_rho - c_rho
+    det = mx * ip - m12 * m12
+    vdot = (ip * r1 - m12 * r3) / det
+    rhoddot = (mx * r3 - m12 * r1) / det
+    wdot = (f_w - c_w) / yaw_inertia(pa, rho)
+    return vdot, wdot, rhoddot
+
+
+def xi_mass_matrix(pa: np.ndarray, rho: float) -> np.ndarray:
+    """H_xi(rho) of equations.md 1.4 as a (3, 3) array."""
+    m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+    return np.array([[pa[P_MX], 0.0, m12], [0.0, yaw_inertia(pa, rho), 0.0],
+                     [m12, 0.0, pa[P_IP]]])
+
+
+def energy(pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float) -> float:
+    """Total mechanical energy T + V [J], V = M_b g L cos rho (equations.md 1.3)."""
+    m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+    t = 0.5 * (pa[P_MX] * v * v + yaw_inertia(pa, rho) * omega * omega
+               + pa[P_IP] * rhodot * rhodot) + m12 * v * rhodot
+    return t + pa[P_MB] * pa[P_G] * pa[P_L] * math.cos(rho)
+
+
+def applied_power(
+    pa: np.ndarray, v: float, omega: float, rhodot: float, tau_l: float, tau_r: float
+) -> float:
+    """Power delivered by the motors, beta tau_i times the motor rate (theta_i - rho)' [W]."""
+    dl, dr = wheel_rates(pa, v, omega)
+    return pa[P_BETA] * (tau_l * (dl - rhodot) + tau_r * (dr - rhodot))
+
+
+def dissipated_power(pa: np.ndarray, v: float, omega: float, rhodot: float) -> float:
+    """Power lost to motor and ground viscous friction (>= 0) [W]."""
+    dl, dr = wheel_rates(pa, v, omega)
+    bm, bg = pa[P_BM], pa[P_BG]
+    return bm * ((dl - rhodot) ** 2 + (dr - rhodot) ** 2) + bg * (dl * dl + dr * dr)
+
+
+def torque_free_row(
+    pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float
+) -> tuple[float, float, float, float]:
+    """The unactuated equation h21 v' + h22 rho'' + c_u + g_u = 0 (equations.md 1.6).
+
+    Pitch row plus R times the forward row: angular momentum about the contact line.
+    Motor torque and motor damping cancel; ground damping stays in ``c_u``.
+
+    Returns
+    -------
+    h21, h22, c_u, g_u : float
+    """
+    mbl = pa[P_MB] * pa[P_L]
+    R, ia = pa[P_R], pa[P_IA]
+    s, c = math.sin(rho), math.cos(rho)
+    h21 = mbl * c + R * pa[P_MX]
+    h22 = pa[P_IP] + mbl * R * c
+    c_u = -mbl * R * s * (rhodot * rhodot + omega * omega) - ia * s * c * omega * omega
+    c_u += 2.0 * pa[P_BG] * v / R
+    g_u = -mbl * pa[P_G] * s
+    return h21, h22, c_u, g_u
+
+
+def xi_jacobian(p: WIPParams) -> np.ndarray:
+    """Constant J with xi = J qdot, q = [theta_lw, theta_rw, rho] (equations.md 1.5)."""
+    R, W = p.wheel_radius, p.track_width
+    return np.array([[R / 2, R / 2, 0.0], [-R / W, R / W, 0.0], [0.0, 0.0, 1.0]])
+
+
+def eom_q(
+    p: WIPParams, q: np.ndarray, qdot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's eq. (2) terms H(q), C(qdot, q), G(q), Q at q = [theta_lw, theta_rw, rho].
+
+    ``H q'' + C + G = Q u`` with u = [tau_lw, tau_rw] (equations.md 1.5, signs of
+    section 0: G3 = -M_b g L sin rho and Q = beta [[1, 0], [0, 1], [-1, -1]]). C holds the
+    Coriolis/centrifugal terms and the optional damping of 1.7 (the paper: "C contains
+    damping terms").
+    """
+    pa = p.as_array()
+    J = xi_jacobian(p)
+    rho = float(q[2])
+    v, omega, rhodot = J @ np.asarray(qdot, dtype=float)
+    H = J.T @ xi_mass_matrix(pa, rho) @ J
+    c_v, c_w, c_rho = xi_bias(pa, rho, v, omega, rhodot)
+    grav = -pa[P_MB] * pa[P_G] * pa[P_L] * math.sin(rho)
+    # damping = generalized forces at zero input, moved to the left-hand side
+    d_v, d_w, d_rho = generalized_forces(pa, v, omega, rhodot, 0.0, 0.0)
+    C = J.T @ np.array([c_v - d_v, c_w - d_w, c_rho - grav - d_rho])
+    G = np.array([0.0, 0.0, grav])
+    Q = p.motor_gain * np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]])
+    return H, C, G, Q

@@ -51,7 +51,9 @@ def wip_rk4_inplace(
         s[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-def wip_rk4_step(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, dt: float) -> np.ndarray:
+def wip_rk4_step(
+    pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, dt: float
+) -> np.ndarray:
     """Return the state after one RK4 step of ``dt`` (a copy; ``s`` is unchanged)."""
     out = np.array(s, dtype=float)
     wip_rk4_inplace(pa, out, tau_l, tau_r, dt, np.empty((5, N_STATE)))

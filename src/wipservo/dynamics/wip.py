@@ -14,7 +14,19 @@ import math
 import numpy as np
 
 from ..params.robot import (
-    P_BETA, P_BG, P_BM, P_G, P_IA, P_IP, P_IPSI0, P_L, P_MB, P_MX, P_R, P_W, WIPParams,
+    P_BETA,
+    P_BG,
+    P_BM,
+    P_G,
+    P_IA,
+    P_IP,
+    P_IPSI0,
+    P_L,
+    P_MB,
+    P_MX,
+    P_R,
+    P_W,
+    WIPParams,
 )
 
 __all__ = [

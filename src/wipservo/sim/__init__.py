@@ -1,1 +1,18 @@
-"""wipservo.sim"""
+"""The multi-rate closed-loop simulator, plants and run records (SPEC.md 2, 4)."""
+
+from ..dynamics.state import STATE_NAMES, WIPState
+from .config import SimConfig
+from .plants import UnicyclePlant, WIPPlant
+from .result import FAILURE_STATUSES, STATUSES, SimResult
+from .simulator import (
+    ConstantReference,
+    IdealSensors,
+    ReferenceSource,
+    ReferenceUpdate,
+    Simulator,
+    simulate,
+)
+
+__all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
+           "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",
+           "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES"]

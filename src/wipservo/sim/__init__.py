@@ -4,6 +4,7 @@ from ..dynamics.state import STATE_NAMES, WIPState
 from .config import SimConfig
 from .plants import UnicyclePlant, WIPPlant
 from .result import FAILURE_STATUSES, STATUSES, SimResult
+from .visual import FEATURE_METHODS, VisionNoise, VisualServoSource
 from .simulator import (
     ConstantReference,
     IdealSensors,
@@ -15,4 +16,5 @@ from .simulator import (
 
 __all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
            "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",
-           "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES"]
+           "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES", "VisualServoSource",
+           "VisionNoise", "FEATURE_METHODS"]

@@ -1,0 +1,324 @@
+"""The switched visual-servo controller around a landmark (equations.md 6.3-6.5).
+
+A hybrid automaton with modes ROT (rotate in place to a target bearing), SPIRAL (drive
+along a fixed-bearing logarithmic spiral, forward inward or backward outward), FINAL
+(radial approach with the landmark centred) and DONE. The robot zig-zags around the
+landmark inside the annulus [r_min, r_max] while the landmark bearing never leaves
+[-beta_bar, beta_bar], beta_bar = max(|beta_0|, beta_s) < half field of view (6.5).
+
+The per-frame law is the pure function :func:`servo_law`, on floats and two small
+arrays (gains ``g`` and mode memory ``m``), so that it can be compiled unchanged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ..params._validate import check_real, check_unknown_keys
+
+__all__ = ["ServoParams", "SwitchedServoController", "ServoMeasurement", "ServoOutput",
+           "servo_law", "MODE_NAMES", "ROT", "SPIRAL", "FINAL", "DONE"]
+
+ROT, SPIRAL, FINAL, DONE = 0, 1, 2, 3
+MODE_NAMES = ("ROT", "SPIRAL", "FINAL", "DONE")
+
+# gain-array layout
+G_BETA_S, G_RMIN, G_RMAX, G_RSTAR, G_V0, G_WMAX, G_KB, G_KR = range(8)
+G_EPS_B, G_EPS_R, G_EPS_TH, G_DWELL = range(8, 12)
+N_GAINS = 12
+# mode-memory layout: current mode, target bearing, direction d, mode after ROT,
+# travel direction sigma, time the mode was entered, number of switches, initialised flag
+M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT = range(8)
+N_MEM = 8
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    """Gains and geometry of the switched controller (defaults: equations.md 6.4).
+
+    Parameters
+    ----------
+    beta_s : float
+        Spiral bearing [rad] (25 deg); must be below the camera's half field of view.
+    r_min, r_max : float
+        Annulus radii [m].
+    r_star : float
+        Goal distance from the landmark [m], inside the annulus.
+    v0 : float
+        Spiral speed [m/s].
+    omega_max : float
+        Yaw-rate command limit [rad/s].
+    k_beta : float
+        Bearing gain [1/s].
+    k_r : float
+        Radial gain of the final approach [1/s].
+    eps_beta, eps_r, eps_theta : float
+        Switching tolerances: bearing [rad], range [m], angular position [rad].
+    dwell : float
+        Minimum time in a mode before a guard may fire [s] (no chattering on a guard).
+    final : str
+        ``"A"`` radial approach (default) or ``"B"`` h-only two-dot IBVS (5.5).
+    k_ibvs : float
+        Gain of the FINAL variant B [1/s].
+    """
+
+    beta_s: float = math.radians(25.0)
+    r_min: float = 1.5
+    r_max: float = 4.5
+    r_star: float = 2.5
+    v0: float = 0.4
+    omega_max: float = 1.0
+    k_beta: float = 2.0
+    k_r: float = 0.5
+    eps_beta: float = 0.01
+    eps_r: float = 0.01
+    eps_theta: float = 1e-3
+    dwell: float = 0.0
+    final: str = "A"
+    k_ibvs: float = 0.5
+
+    def __post_init__(self) -> None:
+        o = "ServoParams"
+        for name in ("v0", "omega_max", "k_beta", "k_r", "eps_beta", "eps_r", "eps_theta",
+                     "r_min", "k_ibvs"):
+            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
+        object.__setattr__(self, "beta_s", check_real(o, "beta_s", self.beta_s, low=0.0,
+                                                      high=math.pi / 2, high_inclusive=False))
+        object.__setattr__(self, "dwell", check_real(o, "dwell", self.dwell, low=0.0,
+                                                     low_inclusive=True))
+        object.__setattr__(self, "r_max", check_real(o, "r_max", self.r_max, low=self.r_min))
+        object.__setattr__(self, "r_star", check_real(o, "r_star", self.r_star, low=self.r_min,
+                                                      high=self.r_max, low_inclusive=True))
+        if self.final not in ("A", "B"):
+            raise ValueError(f"ServoParams.final = {self.final!r}: allowed 'A' or 'B'")
+
+    def replace(self, **changes: Any) -> ServoParams:
+        """A validated copy with some fields changed."""
+        check_unknown_keys("ServoParams", changes, {f.name for f in dataclasses.fields(self)})
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ServoParams:
+        """Build from a dict (angles in radians; ``beta_s_deg`` accepted); unknown keys raise."""
+        data = dict(data)
+        if "beta_s_deg" in data:
+            data["beta_s"] = math.radians(check_real("ServoParams", "beta_s_deg",
+                                                     data.pop("beta_s_deg")))
+        check_unknown_keys("ServoParams", data, {f.name for f in dataclasses.fields(cls)})
+        return cls(**data)
+
+    def gains(self) -> np.ndarray:
+        """The flat gain array used by :func:`servo_law`."""
+        g = np.empty(N_GAINS)
+        g[:] = [self.beta_s, self.r_min, self.r_max, self.r_star, self.v0, self.omega_max,
+                self.k_beta, self.k_r, self.eps_beta, self.eps_r, self.eps_theta, self.dwell]
+        return g
+
+    @property
+    def leg_progress(self) -> float:
+        """Angular progress of one full spiral leg tan(beta_s) ln(r_max/r_min) [rad] (6.2)."""
+        return math.tan(self.beta_s) * math.log(self.r_max / self.r_min)
+
+    def max_legs(self, theta_err0: float) -> int:
+        """Bound on the number of spiral legs, ceil(|theta_err0| / leg) + 1 (6.5)."""
+        return math.ceil(abs(theta_err0) / self.leg_progress) + 1
+
+
+def _sat(x: float, lim: float) -> float:
+    return lim if x > lim else (-lim if x < -lim else x)
+
+
+def _enter(m: np.ndarray, mode: int, t: float) -> None:
+    m[M_MODE] = mode
+    m[M_T_ENTER] = t
+    m[M_SWITCHES] += 1.0
+
+
+def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
+              theta_err: float, v_meas: float) -> tuple[float, float]:
+    """One frame of the switched controller: update the mode memory ``m``, return (v, omega).
+
+    Parameters
+    ----------
+    g : ndarray
+        Gains (:meth:`ServoParams.gains`).
+    m : ndarray
+        Mode memory, length ``N_MEM``, zeros before the first frame (updated in place).
+    t : float
+        Time [s].
+    beta : float
+        Landmark bearing, CCW from the heading [rad] (from the image: beta = -atan(h/lambda)).
+    r : float
+        Range to the landmark [m].
+    theta_err : float
+        Angular position error wrap(theta - theta*) around the landmark [rad].
+    v_meas : float
+        Measured forward speed [m/s] (odometry).
+
+    Returns
+    -------
+    v_d, omega_d : float
+        Velocity command. FINAL variant B is handled by the caller (it needs features).
+    """
+    beta_s, kb, wmax, v0 = g[G_BETA_S], g[G_KB], g[G_WMAX], g[G_V0]
+    if m[M_INIT] == 0.0:
+        m[M_INIT] = 1.0
+        m[M_SWITCHES] = -1.0
+        sigma = -1.0 if theta_err > 0.0 else 1.0
+        m[M_SIGMA] = sigma
+        if abs(theta_err) <= g[G_EPS_TH]:
+            m[M_BETA_T], m[M_NEXT] = 0.0, FINAL
+        else:
+            d = 1.0 if r > 0.5 * (g[G_RMIN] + g[G_RMAX]) else -1.0
+            m[M_D], m[M_BETA_T], m[M_NEXT] = d, d * sigma * beta_s, SPIRAL
+        _enter(m, ROT, t)
+    dwell_ok = t - m[M_T_ENTER] >= g[G_DWELL] - 1e-12
+    mode = int(m[M_MODE])
+    # guards (evaluated before the law so that a switch takes effect in this frame)
+    if dwell_ok:
+        if mode == ROT and abs(beta - m[M_BETA_T]) < g[G_EPS_B]:
+            _enter(m, int(m[M_NEXT]), t)
+        elif mode == SPIRAL:
+            d, sigma = m[M_D], m[M_SIGMA]
+            if sigma * theta_err >= 0.0:
+                m[M_BETA_T], m[M_NEXT] = 0.0, FINAL
+                _enter(m, ROT, t)
+            elif (d > 0.0 and r <= g[G_RMIN]) or (d < 0.0 and r >= g[G_RMAX]):
+                d = -d
+                m[M_D], m[M_BETA_T], m[M_NEXT] = d, d * sigma * beta_s, SPIRAL
+                _enter(m, ROT, t)
+        elif mode == FINAL and abs(r - g[G_RSTAR]) < g[G_EPS_R] and abs(beta) < g[G_EPS_B]:
+            _enter(m, DONE, t)
+    mode = int(m[M_MODE])
+    if mode == ROT:
+        return 0.0, _sat(kb * (beta - m[M_BETA_T]), wmax)
+    if mode == SPIRAL:
+        v = m[M_D] * v0
+        return v, _sat(v_meas * math.sin(beta) / r + kb * (beta - m[M_BETA_T]), wmax)
+    if mode == FINAL:
+        v = _sat(g[G_KR] * (r - g[G_RSTAR]), v0)
+        return v, _sat(v_meas * math.sin(beta) / r + kb * beta, wmax)
+    return 0.0, 0.0
+
+
+class ServoMeasurement(NamedTuple):
+    """What the servo controller sees at a frame.
+
+    Attributes
+    ----------
+    t : float
+        Frame time [s].
+    h, n : ndarray
+        Image coordinates of the landmark dots [px] (pitch-corrected as configured).
+    visible : ndarray of bool
+        Which dots are in the image.
+    r : float
+        Range measurement [m].
+    v_meas : float
+        Odometry forward speed [m/s].
+    theta_err : float
+        wrap(theta - theta*) [rad], from image triangulation (5.2) or the simulator.
+    beta : float
+        Bearing of the landmark centre [rad], -atan(h_centre / lambda).
+    """
+
+    t: float
+    h: np.ndarray
+    n: np.ndarray
+    visible: np.ndarray
+    r: float
+    v_meas: float
+    theta_err: float
+    beta: float
+
+
+class ServoOutput(NamedTuple):
+    """Servo command: velocity, the current mode name, and diagnostics."""
+
+    v_d: float
+    omega_d: float
+    mode: str
+    info: dict[str, float]
+
+
+class SwitchedServoController:
+    """The switched controller of equations.md 6.3-6.4 behind the servo protocol.
+
+    Servo protocol: ``reset()`` and ``__call__(measurement) -> ServoOutput``; the mode
+    ``"DONE"`` means the goal is reached. A user's own servo controller plugs into
+    :class:`wipservo.sim.VisualServoSource` the same way.
+
+    Parameters
+    ----------
+    params : ServoParams
+        Gains and geometry.
+    h_goal : ndarray, optional
+        Goal image h of two dots (FINAL variant B); required when ``params.final == "B"``.
+    goal_depths : ndarray, optional
+        Depths of those two dots at the goal [m] (variant B's interaction matrix).
+    focal_px : float
+        Focal length, for variant B.
+    ibvs_dots : tuple of int
+        Which two dots variant B uses.
+    """
+
+    def __init__(self, params: ServoParams | None = None, *, h_goal: np.ndarray | None = None,
+                 goal_depths: np.ndarray | None = None, focal_px: float = 600.0,
+                 ibvs_dots: tuple[int, int] = (1, 2)) -> None:
+        self.params = params or ServoParams()
+        self.g = self.params.gains()
+        self.m = np.zeros(N_MEM)
+        if self.params.final == "B" and (h_goal is None or goal_depths is None):
+            raise ValueError("h_goal: FINAL variant B needs the goal image h and depths")
+        self.h_goal = None if h_goal is None else np.asarray(h_goal, dtype=float)
+        self.goal_depths = None if goal_depths is None else np.asarray(goal_depths, float)
+        self.focal_px = focal_px
+        self.ibvs_dots = ibvs_dots
+
+    def reset(self) -> None:
+        """Forget the mode (the next call re-initialises from the measurement)."""
+        self.m[:] = 0.0
+
+    @property
+    def mode(self) -> str:
+        """Current mode name."""
+        return MODE_NAMES[int(self.m[M_MODE])]
+
+    @property
+    def switches(self) -> int:
+        """Mode switches so far (the initial entry not counted)."""
+        return int(self.m[M_SWITCHES])
+
+    def __call__(self, meas: ServoMeasurement) -> ServoOutput:
+        """Velocity command for one frame."""
+        v, w = servo_law(self.g, self.m, meas.t, meas.beta, meas.r, meas.theta_err, meas.v_meas)
+        mode = int(self.m[M_MODE])
+        if mode == FINAL and self.params.final == "B":
+            v, w = self._ibvs(meas)
+            if abs(meas.r - self.params.r_star) < self.params.eps_r and \
+                    abs(meas.beta) < self.params.eps_beta:
+                _enter(self.m, DONE, meas.t)
+                v, w = 0.0, 0.0
+        return ServoOutput(v, w, MODE_NAMES[int(self.m[M_MODE])],
+                           {"mode": float(self.m[M_MODE]), "beta_t": float(self.m[M_BETA_T]),
+                            "d": float(self.m[M_D])})
+
+    def _ibvs(self, meas: ServoMeasurement) -> tuple[float, float]:
+        """FINAL variant B: [v, omega] = -k L_h^-1 (h - h*) on two dots (5.5)."""
+        from ..vision import h_only_ibvs  # vision is a lower layer; imported lazily
+
+        i, j = self.ibvs_dots
+        h = np.array([meas.h[i], meas.h[j]])
+        # depths from range and geometry: current depth ~ goal depth scaled by r / r*
+        z = self.goal_depths * (meas.r / self.params.r_star)
+        v, w = h_only_ibvs(h, self.h_goal, z, self.focal_px, self.params.k_ibvs)
+        return _sat(v, self.params.v0), _sat(w, self.params.omega_max)

@@ -1,0 +1,213 @@
+"""The visual-servo loop as a reference source: camera -> features -> pitch correction ->
+servo controller -> (v_d, omega_d), run at the camera frame rate (SPEC.md 2).
+
+The camera is this source's sensor: it projects the landmark dots through the full pose
+of the pitching camera (equations.md 5.1), adds the configured pixel noise and dropout,
+corrects the features with the measured pitch (5.4) and hands the servo controller the
+features, the range and the angular position error (image triangulation, 5.2, or the
+simulator's true value when ``theta_source="true"``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..control.servo import ServoMeasurement
+from ..dynamics.state import S_PSI, S_RHO, S_V, S_X, S_Y
+from ..params import CameraParams, WIPParams
+from ..params._validate import check_int, check_real, check_unknown_keys
+from ..params.landmark import LandmarkParams
+from ..vision import (
+    CENTRE, MINUS_COLUMN, PLUS_COLUMN, bearing_point, in_image, landmark_points,
+    pitch_correct_exact_point, pitch_correct_first_order_point, project_point,
+    triangulate_theta_error, wrap_angle,
+)
+from .simulator import ReferenceUpdate
+
+__all__ = ["VisionNoise", "VisualServoSource", "FEATURE_METHODS"]
+
+FEATURE_METHODS = ("exact", "first_order", "raw", "h_only")
+
+
+@dataclass(frozen=True)
+class VisionNoise:
+    """Imperfections of the camera pipeline (all zero by default).
+
+    Parameters
+    ----------
+    pixel_std : float
+        Standard deviation of Gaussian pixel noise on h and n [px].
+    range_std : float
+        Standard deviation of the range measurement noise [m].
+    pitch_std : float
+        Standard deviation of the pitch estimate used for correction [rad].
+    dropout : float
+        Probability that a dot is missed in a frame.
+    latency_frames : int
+        Frames between image capture and the command that uses it (0: same frame).
+    """
+
+    pixel_std: float = 0.0
+    range_std: float = 0.0
+    pitch_std: float = 0.0
+    dropout: float = 0.0
+    latency_frames: int = 0
+
+    def __post_init__(self) -> None:
+        o = "VisionNoise"
+        for name in ("pixel_std", "range_std", "pitch_std"):
+            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0,
+                                                      low_inclusive=True))
+        object.__setattr__(self, "dropout", check_real(o, "dropout", self.dropout, low=0.0,
+                                                       high=1.0, low_inclusive=True,
+                                                       high_inclusive=False))
+        object.__setattr__(self, "latency_frames",
+                           check_int(o, "latency_frames", self.latency_frames, low=0))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> VisionNoise:
+        """Build from a dict; unknown keys raise ``ValueError`` naming them."""
+        check_unknown_keys("VisionNoise", data, {f.name for f in dataclasses.fields(cls)})
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict."""
+        return dataclasses.asdict(self)
+
+
+class VisualServoSource:
+    """Camera, feature pipeline and servo controller, updated at the frame rate.
+
+    Parameters
+    ----------
+    servo : object
+        Servo controller: ``reset()`` and ``__call__(ServoMeasurement) -> ServoOutput``
+        whose ``mode == "DONE"`` ends the run with status ``done``.
+    camera : CameraParams
+    landmark : LandmarkParams
+    robot : WIPParams
+        Its wheel radius is the axle height.
+    method : {"exact", "first_order", "raw", "h_only"}
+        Feature pitch correction (5.4); ``raw`` and ``h_only`` use the uncorrected image
+        (the switched controller uses only h, the pitch-invariant coordinate of 5.5).
+    theta_source : {"image", "true"}
+        Angular position error from triangulation (5.2) or the simulator (flagged).
+    noise : VisionNoise
+    lost_timeout : float
+        The run ends ``lost_landmark`` once the landmark centre has been out of the image
+        longer than this [s] (0: at the first frame without it).
+    """
+
+    has_goal = True
+
+    def __init__(self, servo: Any, camera: CameraParams, landmark: LandmarkParams,
+                 robot: WIPParams, *, method: str = "exact", theta_source: str = "image",
+                 noise: VisionNoise | None = None, lost_timeout: float = 0.0) -> None:
+        if method not in FEATURE_METHODS:
+            raise ValueError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
+        if theta_source not in ("image", "true"):
+            raise ValueError(f"theta_source = {theta_source!r}: allowed 'image' or 'true'")
+        self.servo, self.camera, self.landmark, self.robot = servo, camera, landmark, robot
+        self.method, self.theta_source = method, theta_source
+        self.noise = noise or VisionNoise()
+        self.lost_timeout = check_real("VisualServoSource", "lost_timeout", lost_timeout,
+                                       low=0.0, low_inclusive=True)
+        self.points = landmark_points(landmark, camera, robot)
+        self.h_lim, self.n_lim = camera.h_limits, camera.n_limits
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """New run: fresh controller mode, noise stream and latency buffer."""
+        self.rng = rng
+        self.servo.reset()
+        self._lost_since: float | None = None
+        self._theta_est = math.nan
+        self._queue: deque[ServoMeasurement] = deque()
+
+    def measure(self, t: float, s: np.ndarray) -> tuple[ServoMeasurement, dict[str, float]]:
+        """Image, range and pose-error measurement of state ``s`` (and diagnostics)."""
+        cam, nz, lam = self.camera, self.noise, self.camera.focal_px
+        x, y, psi, rho = s[S_X], s[S_Y], s[S_PSI], s[S_RHO]
+        npt = len(self.points)
+        h = np.empty(npt)
+        n = np.empty(npt)
+        hc = np.empty(npt)
+        nc = np.empty(npt)
+        vis = np.zeros(npt, dtype=bool)
+        rho_meas = rho + (nz.pitch_std * self.rng.standard_normal() if nz.pitch_std else 0.0)
+        for i in range(npt):
+            px, py, pz = self.points[i]
+            hi, ni, zc = project_point(px, py, pz, x, y, psi, rho, self.robot.wheel_radius,
+                                       cam.mount_height, lam)
+            if nz.pixel_std and zc > 0.0:
+                hi += nz.pixel_std * self.rng.standard_normal()
+                ni += nz.pixel_std * self.rng.standard_normal()
+            vis[i] = zc > 0.0 and in_image(hi, ni, *self.h_lim, *self.n_lim)
+            if nz.dropout and self.rng.random() < nz.dropout:
+                vis[i] = False
+            h[i], n[i] = hi, ni
+            if self.method == "exact":
+                hc[i], nc[i] = pitch_correct_exact_point(hi, ni, rho_meas, lam)
+            elif self.method == "first_order":
+                hc[i], nc[i] = pitch_correct_first_order_point(hi, ni, rho_meas, lam)
+            else:
+                hc[i], nc[i] = hi, ni
+        lx, ly = self.landmark.position_xy
+        r_true = math.hypot(x - lx, y - ly)
+        r = r_true + (nz.range_std * self.rng.standard_normal() if nz.range_std else 0.0)
+        theta_true = wrap_angle(math.atan2(y - ly, x - lx) - self.landmark.facing)
+        beta_true = wrap_angle(math.atan2(y - ly, x - lx) + math.pi - psi)
+        beta = bearing_point(hc[CENTRE], lam) if vis[CENTRE] else math.nan
+        if self.theta_source == "true":
+            theta = theta_true
+        else:
+            cols_ok = vis[CENTRE] and all(vis[i] for i in PLUS_COLUMN + MINUS_COLUMN)
+            if cols_ok:
+                b_plus = bearing_point(float(np.mean(hc[list(PLUS_COLUMN)])), lam)
+                b_minus = bearing_point(float(np.mean(hc[list(MINUS_COLUMN)])), lam)
+                est = triangulate_theta_error(beta, b_plus, b_minus, r, self.landmark.size,
+                                              cam.mount_height * math.sin(rho_meas))
+                if math.isfinite(est):
+                    self._theta_est = est
+            theta = self._theta_est
+        meas = ServoMeasurement(t, hc, nc, vis, r, float(s[S_V]), theta, beta)
+        info = {"beta": beta, "beta_true": beta_true, "r": r, "r_true": r_true,
+                "theta_err": theta, "theta_err_true": theta_true,
+                "n_visible": float(vis.sum()), "rho_meas": rho_meas}
+        for i in range(npt):
+            info[f"h{i}"], info[f"n{i}"] = h[i], n[i]
+            info[f"hc{i}"], info[f"nc{i}"] = hc[i], nc[i]
+        return meas, info
+
+    def update(self, t: float, state: np.ndarray) -> ReferenceUpdate:
+        """One frame: measure, (delay), run the servo controller, check the end rules."""
+        meas, info = self.measure(t, state)
+        visible = bool(meas.visible[CENTRE])
+        if not visible:
+            if self._lost_since is None:
+                self._lost_since = t
+            if t - self._lost_since >= self.lost_timeout:
+                return ReferenceUpdate(0.0, 0.0, "lost_landmark",
+                                       f"landmark centre out of view at t = {t:.2f} s "
+                                       f"(beta = {info['beta_true']:.3f} rad, half FOV "
+                                       f"{self.camera.half_fov_h:.3f})", info)
+        else:
+            self._lost_since = None
+        self._queue.append(meas)
+        if len(self._queue) <= self.noise.latency_frames:
+            return ReferenceUpdate(0.0, 0.0, None, "", info)
+        used = self._queue.popleft()
+        if not visible or not math.isfinite(used.beta) or not math.isfinite(used.theta_err):
+            # landmark momentarily missing (within lost_timeout): stop and wait
+            return ReferenceUpdate(0.0, 0.0, None, "", info)
+        out = self.servo(used)
+        info.update(out.info)
+        info["v_d"], info["omega_d"] = out.v_d, out.omega_d
+        status = "done" if out.mode == "DONE" else None
+        return ReferenceUpdate(out.v_d, out.omega_d, status,
+                               f"goal reached at t = {t:.2f} s" if status else "", info)

@@ -4,7 +4,6 @@ from ..dynamics.state import STATE_NAMES, WIPState
 from .config import SimConfig
 from .plants import UnicyclePlant, WIPPlant
 from .result import FAILURE_STATUSES, STATUSES, SimResult
-from .visual import FEATURE_METHODS, VisionNoise, VisualServoSource
 from .simulator import (
     ConstantReference,
     IdealSensors,
@@ -13,6 +12,7 @@ from .simulator import (
     Simulator,
     simulate,
 )
+from .visual import FEATURE_METHODS, VisionNoise, VisualServoSource
 
 __all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
            "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",

@@ -24,9 +24,17 @@ from ..params import CameraParams, WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
 from ..params.landmark import LandmarkParams
 from ..vision import (
-    CENTRE, MINUS_COLUMN, PLUS_COLUMN, bearing_point, in_image, landmark_points,
-    pitch_correct_exact_point, pitch_correct_first_order_point, project_point,
-    triangulate_theta_error, wrap_angle,
+    CENTRE,
+    MINUS_COLUMN,
+    PLUS_COLUMN,
+    bearing_point,
+    in_image,
+    landmark_points,
+    pitch_correct_exact_point,
+    pitch_correct_first_order_point,
+    project_point,
+    triangulate_theta_error,
+    wrap_angle,
 )
 from .simulator import ReferenceUpdate
 

@@ -1,0 +1,593 @@
+"""The balancing scenarios of the paper (Figs. 2, 3) and claims C1-C6 (equations.md 7).
+
+Scenarios
+---------
+``balance`` (Fig. 2)
+    Zero input from rho0 = 0.1 rad at rest for 10 s: the LQR with v_d = omega_d = 0, the
+    PFL in its ``zero_input`` mode (a = alpha = 0, the paper's (23)).
+``constant_velocity`` (Fig. 3)
+    v_d = 0.5 m/s, omega_d = 1 rad/s from rest, upright, for 15 s: the LQR with the
+    integrated references (4.2 A), the PFL with its lean-angle outer loop (k_v = 1).
+
+Both run the nonlinear plant (RK4, 1 ms) through :class:`wipservo.sim.Simulator` with
+the torque controllers at 1 kHz and saturation at ``torque_limit``. Ground friction
+(b_g = 2 N m s/rad per wheel, equations.md 1.7 / 8.3) is optional; by default the
+controllers' models know it (the PFL cancels it, the LQR's linearization includes it).
+
+:func:`balance_claims` runs the default configurations and the sensitivity runs and
+computes the statuses of C1-C6 by the fixed criteria stated in its docstring.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control.lqr import Q_DEFAULT, Q_MILD, R_DEFAULT, R_MILD, LQRController
+from ..control.pfl import PFLController, pfl_equivalent_kv
+from ..dynamics.state import WIPState
+from ..params import WIPParams
+from ..params._validate import check_unknown_keys
+from ..sim import SimConfig, SimResult, Simulator, WIPPlant
+from .claims import Claim, jsonable, status_all_any, status_primary_fallback
+
+__all__ = [
+    "SCENARIOS", "FRICTION_B_G", "K_RHO_KV1", "K_RHO_KV3", "ROA_RECORDED",
+    "make_controller", "simulate_scenario", "scenario_metrics", "run_balance",
+    "run_constant_velocity", "region_of_attraction", "balance_claims",
+]
+
+#: Ground friction used when ``friction=True`` [N m s/rad per wheel] (equations.md 1.7).
+FRICTION_B_G = 2.0
+#: k_rho giving the equivalent k_v = 1 and k_v = 3 with K2 = 25 (equations.md 3.3).
+K_RHO_KV1 = 0.114
+K_RHO_KV3 = 0.34
+#: Regions of attraction measured by :func:`region_of_attraction` with the defaults
+#: (largest recoverable rho0 on a 0.01 rad grid, from rest, 5 s); locked by a test.
+ROA_RECORDED = {"lqr": float("nan"), "pfl": float("nan")}
+
+SCENARIOS: dict[str, dict[str, Any]] = {
+    "balance": {"rho0": 0.1, "duration": 10.0, "v_d": 0.0, "omega_d": 0.0,
+                "pfl_mode": "zero_input", "figure": "fig2.png",
+                "title": "Fig. 2: pitch with zero input (rho0 = 0.1 rad)"},
+    "constant_velocity": {"rho0": 0.0, "duration": 15.0, "v_d": 0.5, "omega_d": 1.0,
+                          "pfl_mode": "velocity", "figure": "fig3.png",
+                          "title": "Fig. 3: pitch under v_d = 0.5 m/s, omega_d = 1 rad/s"},
+}
+
+_OVERRIDES = {
+    "rho0", "duration", "v_d", "omega_d", "dt", "control_dt", "params", "ground_damping",
+    "controller_friction", "lqr_weights", "lqr_Q", "lqr_R", "lqr_reference", "lqr_discrete",
+    "pfl_K1", "pfl_K2", "pfl_k_rho", "pfl_rho_max", "pfl_k_omega", "pfl_mode", "pfl_variant",
+    "fall_limit",
+}
+_LQR_WEIGHTS = {"default": (Q_DEFAULT, R_DEFAULT), "mild": (Q_MILD, R_MILD)}
+
+
+# --------------------------------------------------------------------------- building
+def make_controller(kind: str, params: WIPParams, opts: Mapping[str, Any] | None = None
+                    ) -> LQRController | PFLController:
+    """Build the ``"lqr"`` or ``"pfl"`` controller from scenario options.
+
+    Options (all optional): ``lqr_weights`` ("default" | "mild"), ``lqr_Q``, ``lqr_R``,
+    ``lqr_reference``, ``lqr_discrete``, ``control_dt``, ``pfl_K1``, ``pfl_K2``,
+    ``pfl_k_rho``, ``pfl_rho_max``, ``pfl_k_omega``, ``pfl_mode``, ``pfl_variant``.
+    """
+    o = dict(opts or {})
+    if kind == "lqr":
+        wname = o.get("lqr_weights", "default")
+        if wname not in _LQR_WEIGHTS:
+            raise ValueError(f"lqr_weights = {wname!r}: allowed {', '.join(_LQR_WEIGHTS)}")
+        Q, R = _LQR_WEIGHTS[wname]
+        return LQRController(params, Q=o.get("lqr_Q", Q), R=o.get("lqr_R", R),
+                             reference=o.get("lqr_reference", "integrated"),
+                             discrete=bool(o.get("lqr_discrete", False)),
+                             dt=o.get("control_dt", 1e-3))
+    if kind == "pfl":
+        return PFLController(params, K1=o.get("pfl_K1", 10.0), K2=o.get("pfl_K2", 25.0),
+                             k_rho=o.get("pfl_k_rho", K_RHO_KV1),
+                             rho_max=o.get("pfl_rho_max", 0.3),
+                             k_omega=o.get("pfl_k_omega", 3.0),
+                             mode=o.get("pfl_mode", "velocity"),
+                             variant=o.get("pfl_variant", "exact"))
+    raise ValueError(f"plant = {kind!r}: allowed 'lqr', 'pfl'")
+
+
+def _plants(plant: str) -> list[str]:
+    if plant == "both":
+        return ["lqr", "pfl"]
+    if plant in ("lqr", "pfl"):
+        return [plant]
+    raise ValueError(f"plant = {plant!r}: allowed 'lqr', 'pfl', 'both'")
+
+
+def _options(scenario: str, friction: bool, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(SCENARIOS)}")
+    check_unknown_keys(f"{scenario} scenario", dict(overrides), _OVERRIDES)
+    o = {k: v for k, v in SCENARIOS[scenario].items() if k not in ("figure", "title")}
+    o.update({"dt": 1e-3, "control_dt": 1e-3, "controller_friction": True,
+              "ground_damping": FRICTION_B_G if friction else 0.0, "fall_limit": 0.6})
+    o.update(overrides)
+    return o
+
+
+def _params_for(o: Mapping[str, Any]) -> tuple[WIPParams, WIPParams]:
+    """(plant params, controller-model params) for scenario options."""
+    base = o.get("params") or WIPParams.segway_rmp200()
+    plant_p = base.replace(ground_damping=float(o["ground_damping"]))
+    ctrl_p = plant_p if o["controller_friction"] else plant_p.replace(ground_damping=0.0)
+    return plant_p, ctrl_p
+
+
+def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = False,
+                      **overrides: Any) -> dict[str, SimResult]:
+    """Run a scenario and return the raw results, plant name -> ``SimResult``.
+
+    Parameters
+    ----------
+    scenario : {"balance", "constant_velocity"}
+    plant : {"lqr", "pfl", "both"}
+    friction : bool
+        Ground friction b_g = :data:`FRICTION_B_G` in the plant (and, unless
+        ``controller_friction=False``, in the controllers' model).
+    **overrides
+        Scenario options: ``rho0``, ``duration``, ``v_d``, ``omega_d``, ``dt``,
+        ``control_dt``, ``fall_limit``, ``params`` (a ``WIPParams``), ``ground_damping``,
+        ``controller_friction`` and the controller options of :func:`make_controller`.
+        Unknown names raise ``ValueError``.
+    """
+    o = _options(scenario, friction, overrides)
+    plant_p, ctrl_p = _params_for(o)
+    cfg = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
+                    fall_limit=o["fall_limit"])
+    out: dict[str, SimResult] = {}
+    for kind in _plants(plant):
+        ctrl = make_controller(kind, ctrl_p, o)
+        meta = {"scenario": scenario, "controller": repr(ctrl),
+                "options": jsonable({k: v for k, v in o.items() if k != "params"})}
+        sim = Simulator(WIPPlant(plant_p), ctrl, reference=(o["v_d"], o["omega_d"]),
+                        config=cfg, meta=meta)
+        out[kind] = sim.run(WIPState(rho=float(o["rho0"])))
+    return out
+
+
+# --------------------------------------------------------------------------- metrics
+def _window(res: SimResult, t0: float, t1: float) -> np.ndarray:
+    t = res.t
+    return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+
+
+def scenario_metrics(res: SimResult, *, v_d: float = 0.0, omega_d: float = 0.0,
+                     rho0: float = 0.0) -> dict[str, float]:
+    """Attitude, tracking and effort metrics of one run (JSON-able floats).
+
+    Windows: ``rms`` over [1 s, T]; ``last5`` over [T - 5 s, T]; ``10_15`` over
+    [T - 5 s, T] as well when T = 15 s (the tail of Fig. 3). ``undershoot`` is the
+    largest excursion past zero opposite to rho0 (0 if none); ``settle_time`` is the
+    first time after which |rho| < 0.01 rad for the rest of the run.
+    """
+    t = res.t
+    T = float(t[-1]) if len(t) else 0.0
+    rho, rhodot, v, om = res["rho"], res["rhodot"], res["v"], res["omega"]
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    w_rms = _window(res, 1.0, T)
+    w_last = _window(res, max(0.0, T - 5.0), T)
+    sgn = 1.0 if rho0 >= 0.0 else -1.0
+    above = np.flatnonzero(np.abs(rho) >= 0.01)
+    settle = 0.0 if len(above) == 0 else (
+        float(t[above[-1] + 1]) if above[-1] + 1 < len(t) else math.nan)
+    rl = rho[w_last]
+    mean_last = float(np.mean(rl))
+    crossings = int(np.count_nonzero(np.diff(np.sign(rl - mean_last)) != 0))
+    m = {
+        "t_end": T,
+        "rho_rms_1_T": float(np.sqrt(np.mean(rho[w_rms] ** 2))) if w_rms.any() else math.nan,
+        "rho_rms_all": float(np.sqrt(np.mean(rho**2))),
+        "max_abs_rho": float(np.max(np.abs(rho))),
+        "min_rho": float(np.min(rho)),
+        "max_rho": float(np.max(rho)),
+        "undershoot": float(max(0.0, -sgn * float(np.min(sgn * rho)))),
+        "settle_time_001": settle,
+        "rho_at_1s": float(np.interp(1.0, t, rho)),
+        "mean_rho_last5": mean_last,
+        "std_rho_last5": float(np.std(rl)),
+        "crossings_last5": float(crossings),
+        "mean_abs_rho": float(np.mean(np.abs(rho))),
+        "mean_abs_rho_last5": float(np.mean(np.abs(rl))),
+        "max_abs_rhodot": float(np.max(np.abs(rhodot))),
+        "max_abs_rhodot_last5": float(np.max(np.abs(rhodot[w_last]))),
+        "rho_total_variation": float(np.sum(np.abs(np.diff(rho)))),
+        "rho_total_variation_last5": float(np.sum(np.abs(np.diff(rl)))),
+        "v_mean_last5": float(np.mean(v[w_last])),
+        "v_error_last5": float(v_d - np.mean(v[w_last])),
+        "omega_mean_last5": float(np.mean(om[w_last])),
+        "omega_rel_error_last5": (float((omega_d - np.mean(om[w_last])) / omega_d)
+                                  if omega_d else float(-np.mean(om[w_last]))),
+        "final_v": float(v[-1]),
+        "final_x": float(res["x"][-1]),
+        "max_abs_tau": float(np.max(np.abs(res.u))),
+        "max_abs_tau_cmd": float(np.max(np.abs(res.u_cmd))),
+        "saturated_fraction": _sat_fraction(res),
+        "dt": dt,
+    }
+    return m
+
+
+def _sat_fraction(res: SimResult) -> float:
+    if "saturated" in res.info:
+        s = res.info["saturated"]
+        s = s[np.isfinite(s)]
+        return float(np.mean(s)) if len(s) else 0.0
+    return 0.0
+
+
+def _summary(scenario: str, o: Mapping[str, Any], results: Mapping[str, SimResult]
+             ) -> dict[str, Any]:
+    plant_p, ctrl_p = _params_for(o)
+    out: dict[str, Any] = {
+        "scenario": scenario,
+        "plants": list(results),
+        "status": ("completed" if all(r.status == "completed" for r in results.values())
+                   else "failed"),
+        "friction": bool(o["ground_damping"] > 0.0),
+        "parameters": jsonable({k: v for k, v in o.items() if k != "params"}),
+        "results": {},
+    }
+    for name, res in results.items():
+        out["results"][name] = {
+            "status": res.status, "message": res.message,
+            "controller": res.meta.get("controller", ""),
+            "metrics": jsonable(scenario_metrics(res, v_d=o["v_d"], omega_d=o["omega_d"],
+                                                 rho0=o["rho0"])),
+        }
+    return out
+
+
+def _run(scenario: str, plant: str, out_dir: str | Path | None, friction: bool,
+         overrides: Mapping[str, Any]) -> dict[str, Any]:
+    o = _options(scenario, friction, overrides)
+    results = simulate_scenario(scenario, plant, friction=friction, **overrides)
+    summary = _summary(scenario, o, results)
+    if out_dir is not None:
+        from ..viz.time_series import plot_rho_comparison, save_figure
+
+        d = Path(out_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        spec = SCENARIOS[scenario]
+        title = spec["title"] + (" (ground friction)" if summary["friction"] else "")
+        fig = plot_rho_comparison(results, title)
+        summary["figure"] = str(save_figure(fig, d / spec["figure"]))
+        files = {}
+        for name, res in results.items():
+            files[name] = str(res.save(d / f"{scenario}_{name}.npz"))
+        summary["time_series"] = files
+        (d / f"{scenario}.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def run_balance(plant: str = "both", *, out_dir: str | Path | None = None,
+                friction: bool = False, **overrides: Any) -> dict[str, Any]:
+    """Scenario ``balance`` (Fig. 2): zero input from rho0 = 0.1 rad, 10 s.
+
+    Parameters
+    ----------
+    plant : {"lqr", "pfl", "both"}
+    out_dir : path, optional
+        Write ``fig2.png``, ``balance_<plant>.npz`` and ``balance.json`` there.
+    friction : bool
+        Ground friction b_g = 2 N m s/rad.
+    **overrides
+        See :func:`simulate_scenario`.
+
+    Returns
+    -------
+    dict
+        JSON-able summary: scenario, plants, overall status, parameters and per-plant
+        status and :func:`scenario_metrics` (e.g. ``rho_rms_1_T`` is the RMS over [1, 10] s).
+    """
+    return _run("balance", plant, out_dir, friction, overrides)
+
+
+def run_constant_velocity(plant: str = "both", *, out_dir: str | Path | None = None,
+                          friction: bool = False, **overrides: Any) -> dict[str, Any]:
+    """Scenario ``constant_velocity`` (Fig. 3): v_d = 0.5 m/s, omega_d = 1 rad/s, 15 s.
+
+    Same arguments and summary as :func:`run_balance`; writes ``fig3.png``.
+    """
+    return _run("constant_velocity", plant, out_dir, friction, overrides)
+
+
+# --------------------------------------------------------------------------- region of attraction
+def _recovered(res: SimResult, tol: float = 0.01) -> bool:
+    if res.status != "completed":
+        return False
+    w = res.t >= res.t[-1] - 1.0
+    return bool(np.max(np.abs(res["rho"][w])) < tol)
+
+
+def recovers(plant: str, rho0: float, *, horizon: float = 5.0, **overrides: Any) -> bool:
+    """True if ``plant`` ("lqr"/"pfl", velocity command 0) recovers from rho0 at rest:
+    no fall within ``horizon`` and |rho| < 0.01 rad over its last second."""
+    o = {"pfl_mode": "velocity"}
+    o.update(overrides)
+    res = simulate_scenario("balance", plant, rho0=rho0, duration=horizon, **o)[plant]
+    return _recovered(res)
+
+
+def region_of_attraction(plant: str, *, grid: float = 0.01, horizon: float = 5.0,
+                         rho_limit: float = 0.59, **overrides: Any) -> dict[str, Any]:
+    """Largest recoverable rho0 > 0 on a grid, scanning upward from ``grid``.
+
+    The run is the ``balance`` scenario with v_d = omega_d = 0 (the PFL in its velocity
+    mode, i.e. balancing in place), from rest, saturation on, for ``horizon`` seconds;
+    recovery is :func:`recovers`. The scan stops at the first failure; the model is
+    symmetric under rho -> -rho, so the negative side is the mirror image.
+
+    Returns
+    -------
+    dict
+        ``{"plant", "roa", "first_failure", "grid", "horizon"}`` (``roa`` = 0 when even the
+        first grid point fails; ``first_failure`` is None when none failed up to
+        ``rho_limit``).
+    """
+    n = int(math.floor(rho_limit / grid + 1e-9))
+    roa, first_fail = 0.0, None
+    for i in range(1, n + 1):
+        rho0 = round(i * grid, 10)
+        if recovers(plant, rho0, horizon=horizon, **overrides):
+            roa = rho0
+        else:
+            first_fail = rho0
+            break
+    return {"plant": plant, "roa": roa, "first_failure": first_fail, "grid": grid,
+            "horizon": horizon}
+
+
+# --------------------------------------------------------------------------- claims
+_SMALL = 1e-3  # rad: a mean lean smaller than this counts as zero
+
+
+def _m(res: SimResult, scenario: str, **kw: Any) -> dict[str, float]:
+    spec = SCENARIOS[scenario]
+    return scenario_metrics(res, v_d=kw.get("v_d", spec["v_d"]),
+                            omega_d=kw.get("omega_d", spec["omega_d"]),
+                            rho0=kw.get("rho0", spec["rho0"]))
+
+
+def _pick(m: Mapping[str, float], *keys: str) -> dict[str, float]:
+    return {k: m[k] for k in keys}
+
+
+def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
+                   ) -> list[dict[str, Any]]:
+    """Compute claims C1-C6 (equations.md 7) from the Fig. 2 / Fig. 3 runs.
+
+    Default configuration ("default"): default parameters, frictionless, LQR with the
+    Bryson weights of equations.md 4.3 and the integrated references (4.2 A), PFL with
+    K1 = 10, K2 = 25, k_rho = 0.114 (k_v = 1), k_omega = 3, rho_max = 0.3; 1 ms RK4, 1 kHz
+    control, torque limit 100 N m. "Friction" adds b_g = 2 N m s/rad to plant and models.
+
+    Fixed criteria (thresholds chosen before looking at the numbers):
+
+    * **C1** (Fig. 2, PFL regulates rho better): two checks on the ``balance`` runs,
+      (i) PFL RMS of rho over [1, 10] s < LQR's and (ii) no PFL undershoot,
+      min rho >= -1e-3 rad. Both -> reproduced, one -> partial, none -> not_reproduced.
+    * **C2** (Fig. 3, PFL much smoother): on the default ``constant_velocity`` runs over
+      the whole 15 s, (i) PFL max |rho_dot| < LQR's and (ii) PFL total variation of rho
+      < LQR's. Both / one / none.
+    * **C3** (PFL holds a positive lean): PFL mean rho over the last 5 s > +1e-3 rad.
+      Holds in the default -> reproduced; only with friction -> partial; else
+      not_reproduced.
+    * **C4** (LQR leans backward, no steady state): (i) LQR mean rho over the last 5 s
+      < -1e-3 rad and (ii) oscillation, std of rho over the last 5 s > 1e-3 rad. Both in
+      the default -> reproduced; both in one of the LQR sensitivity runs (friction, mild
+      weights Q = I R = I, references B or C) or exactly one in the default -> partial;
+      else not_reproduced.
+    * **C5** (average |rho| smaller for LQR): LQR mean |rho| over the whole 15 s < PFL's.
+      Default -> reproduced; only in a sensitivity pair (friction; PFL k_v = 3 vs default
+      LQR; mild LQR vs default PFL) -> partial; else not_reproduced.
+    * **C6** (PFL closed-loop, LQR "effectively open-loop" velocity control): with
+      friction (known to both models), |v_d - mean v| over the last 5 s of the PFL <
+      that of the LQR with the default references (A) -> reproduced; smaller only than
+      the LQR with references (B) or (C) -> partial; else not_reproduced.
+
+    Parameters
+    ----------
+    quick : bool
+        Run only the configurations that the statuses depend on (skips the display-only
+        sensitivity runs: unmodelled friction, paper-literal PFL, discrete LQR, mild
+        weights in Fig. 2, references B/C without friction, k_v = 3 with friction).
+        The statuses are the same in both modes.
+    out_dir : path, optional
+        Also write fig2.png / fig3.png and the default runs' time series there.
+
+    Returns
+    -------
+    list of dict
+        The six claim records (:class:`~wipservo.experiments.claims.Claim` dicts); each
+        ``measured`` has the headline numbers and a ``sensitivity`` sub-dict.
+    """
+    cv, bal = "constant_velocity", "balance"
+    # ---- runs the statuses depend on
+    if out_dir is not None:
+        run_balance("both", out_dir=out_dir)
+        run_constant_velocity("both", out_dir=out_dir)
+    b = simulate_scenario(bal, "both")
+    c = simulate_scenario(cv, "both")
+    cf = simulate_scenario(cv, "both", friction=True)
+    lqr_b_f = simulate_scenario(cv, "lqr", friction=True, lqr_reference="velocity")["lqr"]
+    lqr_c_f = simulate_scenario(cv, "lqr", friction=True, lqr_reference="literal")["lqr"]
+    lqr_mild = simulate_scenario(cv, "lqr", lqr_weights="mild")["lqr"]
+    pfl_kv3 = simulate_scenario(cv, "pfl", pfl_k_rho=K_RHO_KV3)["pfl"]
+    lqr_b = simulate_scenario(cv, "lqr", lqr_reference="velocity")["lqr"]
+    lqr_c = simulate_scenario(cv, "lqr", lqr_reference="literal")["lqr"]
+
+    mb = {k: _m(r, bal) for k, r in b.items()}
+    mc = {k: _m(r, cv) for k, r in c.items()}
+    mcf = {k: _m(r, cv) for k, r in cf.items()}
+    m_lqr_b_f, m_lqr_c_f = _m(lqr_b_f, cv), _m(lqr_c_f, cv)
+    m_lqr_mild, m_pfl_kv3 = _m(lqr_mild, cv), _m(pfl_kv3, cv)
+    m_lqr_b, m_lqr_c = _m(lqr_b, cv), _m(lqr_c, cv)
+
+    # ---- display-only sensitivity runs
+    extra: dict[str, dict[str, float]] = {}
+    if not quick:
+        extra["balance_lqr_mild"] = _m(simulate_scenario(bal, "lqr", lqr_weights="mild")["lqr"],
+                                       bal)
+        extra["balance_lqr_discrete"] = _m(
+            simulate_scenario(bal, "lqr", lqr_discrete=True)["lqr"], bal)
+        extra["balance_pfl_paper_literal"] = _m(
+            simulate_scenario(bal, "pfl", pfl_variant="paper_literal")["pfl"], bal)
+        bf = simulate_scenario(bal, "both", friction=True)
+        extra["balance_lqr_friction"] = _m(bf["lqr"], bal)
+        extra["balance_pfl_friction"] = _m(bf["pfl"], bal)
+        extra["cv_pfl_kv3_friction"] = _m(
+            simulate_scenario(cv, "pfl", friction=True, pfl_k_rho=K_RHO_KV3)["pfl"], cv)
+        um = simulate_scenario(cv, "both", friction=True, controller_friction=False)
+        extra["cv_lqr_unmodelled_friction"] = _m(um["lqr"], cv)
+        extra["cv_pfl_unmodelled_friction"] = _m(um["pfl"], cv)
+        extra["cv_lqr_discrete"] = _m(simulate_scenario(cv, "lqr", lqr_discrete=True)["lqr"],
+                                      cv)
+
+    def sens(*names: str, keys: tuple[str, ...]) -> dict[str, dict[str, float]]:
+        return {n: _pick(extra[n], *keys) for n in names if n in extra}
+
+    base_params = {
+        "lqr": {"Q": "diag(1,1,1,1,400,4)", "R": "diag(1/400,1/400)",
+                "reference": "integrated (4.2 A)", "rate_hz": 1000},
+        "pfl": {"K1": 10.0, "K2": 25.0, "k_rho": K_RHO_KV1,
+                "k_v": pfl_equivalent_kv(WIPParams(), 25.0, K_RHO_KV1), "k_omega": 3.0,
+                "rho_max": 0.3, "variant": "exact"},
+        "plant": {"dt": 1e-3, "torque_limit": 100.0, "ground_damping": 0.0},
+    }
+    claims: list[Claim] = []
+
+    # C1 -------------------------------------------------------------------------------
+    k = ("rho_rms_1_T", "min_rho", "undershoot", "rho_at_1s", "settle_time_001",
+         "max_abs_tau", "final_v")
+    c1 = [mb["pfl"]["rho_rms_1_T"] < mb["lqr"]["rho_rms_1_T"],
+          mb["pfl"]["min_rho"] >= -1e-3]
+    claims.append(Claim(
+        "C1", "Zero input (Fig. 2): PFL regulates rho about 0 much better than LQR",
+        "reproduced if PFL rho RMS over [1, 10] s < LQR's AND PFL min rho >= -1e-3 rad "
+        "(no undershoot); partial if one holds",
+        {"pfl": _pick(mb["pfl"], *k), "lqr": _pick(mb["lqr"], *k),
+         "checks": {"pfl_rms_lower": c1[0], "pfl_no_undershoot": c1[1]},
+         "sensitivity": sens("balance_lqr_mild", "balance_lqr_discrete",
+                             "balance_pfl_paper_literal", "balance_lqr_friction",
+                             "balance_pfl_friction", keys=k)},
+        status_all_any(c1),
+        {**base_params, "scenario": "balance", "rho0": 0.1, "duration": 10.0,
+         "pfl_mode": "zero_input"}))
+
+    # C2 -------------------------------------------------------------------------------
+    k = ("max_abs_rhodot", "rho_total_variation", "max_abs_rho", "max_abs_rhodot_last5",
+         "rho_total_variation_last5")
+    c2 = [mc["pfl"]["max_abs_rhodot"] < mc["lqr"]["max_abs_rhodot"],
+          mc["pfl"]["rho_total_variation"] < mc["lqr"]["rho_total_variation"]]
+    claims.append(Claim(
+        "C2", "Constant v = 0.5 m/s, omega = 1 rad/s (Fig. 3): PFL response much smoother",
+        "reproduced if, over the whole 15 s, PFL max |rho_dot| < LQR's AND PFL total "
+        "variation of rho < LQR's; partial if one holds",
+        {"pfl": _pick(mc["pfl"], *k), "lqr": _pick(mc["lqr"], *k),
+         "checks": {"pfl_max_rhodot_lower": c2[0], "pfl_tv_lower": c2[1]},
+         "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k), "lqr_mild": _pick(m_lqr_mild, *k),
+                         "pfl_friction": _pick(mcf["pfl"], *k),
+                         "lqr_friction": _pick(mcf["lqr"], *k)}},
+        status_all_any(c2),
+        {**base_params, "scenario": "constant_velocity", "v_d": 0.5, "omega_d": 1.0,
+         "duration": 15.0}))
+
+    # C3 -------------------------------------------------------------------------------
+    k = ("mean_rho_last5", "std_rho_last5", "v_mean_last5")
+    c3_default = mc["pfl"]["mean_rho_last5"] > _SMALL
+    c3_fric = mcf["pfl"]["mean_rho_last5"] > _SMALL
+    claims.append(Claim(
+        "C3", "In Fig. 3 the PFL holds a positive (forward) steady lean",
+        "reproduced if PFL mean rho over the last 5 s > +1e-3 rad in the default "
+        "(frictionless) run; partial if only with ground friction b_g = 2; else "
+        "not_reproduced",
+        {"pfl": _pick(mc["pfl"], *k), "pfl_friction": _pick(mcf["pfl"], *k),
+         "checks": {"default": c3_default, "friction": c3_fric},
+         "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k),
+                         **sens("cv_pfl_kv3_friction", "cv_pfl_unmodelled_friction",
+                                keys=k)}},
+        status_primary_fallback(c3_default, c3_fric),
+        {**base_params, "scenario": "constant_velocity", "friction_b_g": FRICTION_B_G}))
+
+    # C4 -------------------------------------------------------------------------------
+    k = ("mean_rho_last5", "std_rho_last5", "crossings_last5", "min_rho", "v_mean_last5")
+
+    def c4_checks(m: Mapping[str, float]) -> tuple[bool, bool]:
+        return m["mean_rho_last5"] < -_SMALL, m["std_rho_last5"] > _SMALL
+
+    c4d = c4_checks(mc["lqr"])
+    c4_sens = {"lqr_friction": mcf["lqr"], "lqr_mild": m_lqr_mild, "lqr_ref_B": m_lqr_b,
+               "lqr_ref_C": m_lqr_c, "lqr_ref_B_friction": m_lqr_b_f,
+               "lqr_ref_C_friction": m_lqr_c_f}
+    sens_both = {n: all(c4_checks(m)) for n, m in c4_sens.items()}
+    if all(c4d):
+        st4 = "reproduced"
+    else:
+        st4 = status_primary_fallback(False, [any(c4d), *sens_both.values()])
+    claims.append(Claim(
+        "C4", "In Fig. 3 the LQR leans backward (negative rho) with no steady state",
+        "reproduced if LQR mean rho over the last 5 s < -1e-3 rad AND its std there "
+        "> 1e-3 rad in the default run; partial if both hold in an LQR sensitivity run "
+        "(friction, mild weights, references B/C) or one holds in the default; else "
+        "not_reproduced",
+        {"lqr": _pick(mc["lqr"], *k),
+         "checks": {"negative_mean": c4d[0], "oscillating": c4d[1],
+                    "sensitivity_both": sens_both},
+         "sensitivity": {n: _pick(m, *k) for n, m in c4_sens.items()}},
+        st4, {**base_params, "scenario": "constant_velocity"}))
+
+    # C5 -------------------------------------------------------------------------------
+    k = ("mean_abs_rho", "mean_abs_rho_last5", "max_abs_rho")
+    c5d = mc["lqr"]["mean_abs_rho"] < mc["pfl"]["mean_abs_rho"]
+    c5s = {"friction": mcf["lqr"]["mean_abs_rho"] < mcf["pfl"]["mean_abs_rho"],
+           "pfl_kv3": mc["lqr"]["mean_abs_rho"] < m_pfl_kv3["mean_abs_rho"],
+           "lqr_mild": m_lqr_mild["mean_abs_rho"] < mc["pfl"]["mean_abs_rho"]}
+    claims.append(Claim(
+        "C5", "In Fig. 3 the average |rho| is smaller for the LQR than for the PFL",
+        "reproduced if LQR mean |rho| over 15 s < PFL's in the default run; partial if "
+        "only in a sensitivity pair (friction; PFL k_v = 3; mild LQR weights); else "
+        "not_reproduced",
+        {"lqr": _pick(mc["lqr"], *k), "pfl": _pick(mc["pfl"], *k),
+         "checks": {"default": c5d, **c5s},
+         "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k), "lqr_mild": _pick(m_lqr_mild, *k),
+                         "pfl_friction": _pick(mcf["pfl"], *k),
+                         "lqr_friction": _pick(mcf["lqr"], *k)}},
+        status_primary_fallback(c5d, c5s.values()),
+        {**base_params, "scenario": "constant_velocity"}))
+
+    # C6 -------------------------------------------------------------------------------
+    k = ("v_mean_last5", "v_error_last5", "omega_rel_error_last5", "mean_rho_last5")
+    e = {"pfl": abs(mcf["pfl"]["v_error_last5"]), "lqr_A": abs(mcf["lqr"]["v_error_last5"]),
+         "lqr_B": abs(m_lqr_b_f["v_error_last5"]), "lqr_C": abs(m_lqr_c_f["v_error_last5"])}
+    c6d = e["pfl"] < e["lqr_A"]
+    c6s = [e["pfl"] < e["lqr_B"], e["pfl"] < e["lqr_C"]]
+    claims.append(Claim(
+        "C6", "PFL gives closed-loop velocity control; LQR is effectively open-loop",
+        "with friction b_g = 2 known to both models: reproduced if PFL |v_d - mean v| over "
+        "the last 5 s < LQR-(A)'s; partial if smaller only than LQR-(B) or LQR-(C); else "
+        "not_reproduced",
+        {"abs_v_error_friction": e,
+         "pfl_friction": _pick(mcf["pfl"], *k), "lqr_A_friction": _pick(mcf["lqr"], *k),
+         "lqr_B_friction": _pick(m_lqr_b_f, *k), "lqr_C_friction": _pick(m_lqr_c_f, *k),
+         "frictionless": {"pfl": _pick(mc["pfl"], *k), "lqr_A": _pick(mc["lqr"], *k),
+                          "lqr_B": _pick(m_lqr_b, *k), "lqr_C": _pick(m_lqr_c, *k)},
+         "checks": {"pfl_below_lqr_A": c6d, "pfl_below_lqr_B": c6s[0],
+                    "pfl_below_lqr_C": c6s[1]},
+         "sensitivity": sens("cv_lqr_unmodelled_friction", "cv_pfl_unmodelled_friction",
+                             "cv_pfl_kv3_friction", "cv_lqr_discrete", keys=k)},
+        status_primary_fallback(c6d, c6s),
+        {**base_params, "scenario": "constant_velocity", "friction_b_g": FRICTION_B_G}))
+
+    return [cl.to_dict() for cl in claims]

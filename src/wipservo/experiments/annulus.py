@@ -1,0 +1,234 @@
+"""The annulus visual-servo task of the paper's Sec. IV (equations.md 6.4, 6.7).
+
+One switched controller, one simulator, three plants: the kinematic unicycle driven
+directly by (v_d, omega_d), and the WIP tracking (v_d, omega_d) with the LQR or the PFL
+balance controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..control.lqr import LQRController
+from ..control.pfl import PFLController
+from ..control.servo import MODE_NAMES, ServoParams, SwitchedServoController
+from ..dynamics.state import WIPState
+from ..params import CameraParams, WIPParams
+from ..params._validate import check_real, check_unknown_keys
+from ..params.landmark import LandmarkParams
+from ..sim import (
+    SimConfig, SimResult, Simulator, UnicyclePlant, VisionNoise, VisualServoSource, WIPPlant,
+)
+
+__all__ = ["AnnulusTask", "PLANTS", "make_balance_controller", "run_annulus",
+           "annulus_metrics", "start_state"]
+
+PLANTS = ("kinematic", "lqr", "pfl")
+
+
+@dataclass(frozen=True)
+class AnnulusTask:
+    """Geometry and options of the annulus task (defaults: equations.md 6.4).
+
+    Parameters
+    ----------
+    landmark : LandmarkParams
+        Landmark at the origin facing theta* = 90 deg by default.
+    r0 : float
+        Start distance from the landmark [m].
+    theta0 : float
+        Start polar angle about the landmark [rad] (-45 deg: the lower right).
+    beta0 : float
+        Start bearing of the landmark from the heading [rad] (0: facing it).
+    servo : ServoParams
+        Switched-controller gains and annulus radii.
+    duration : float
+        Time limit [s]; the run ends ``timeout`` after it.
+    method : str
+        Feature pitch correction ("exact", "first_order", "raw", "h_only").
+    theta_source : str
+        "image" (triangulation, 5.2) or "true" (simulator value, flagged).
+    noise : VisionNoise
+        Camera-pipeline imperfections.
+    lost_timeout : float
+        Seconds the landmark centre may be out of view before ``lost_landmark``.
+    """
+
+    landmark: LandmarkParams = field(default_factory=LandmarkParams)
+    r0: float = 4.0
+    theta0: float = -math.pi / 4
+    beta0: float = 0.0
+    servo: ServoParams = field(default_factory=ServoParams)
+    duration: float = 150.0
+    method: str = "exact"
+    theta_source: str = "image"
+    noise: VisionNoise = field(default_factory=VisionNoise)
+    lost_timeout: float = 0.0
+
+    def __post_init__(self) -> None:
+        o = "AnnulusTask"
+        object.__setattr__(self, "r0", check_real(o, "r0", self.r0, low=0.0))
+        object.__setattr__(self, "theta0", check_real(o, "theta0", self.theta0))
+        object.__setattr__(self, "beta0", check_real(o, "beta0", self.beta0, low=-math.pi,
+                                                     high=math.pi))
+        object.__setattr__(self, "duration", check_real(o, "duration", self.duration,
+                                                        low=0.0))
+
+    @property
+    def goal_xy(self) -> tuple[float, float]:
+        """Goal position: r* in front of the landmark along its normal [m]."""
+        lx, ly = self.landmark.position_xy
+        f = self.landmark.facing
+        return lx + self.servo.r_star * math.cos(f), ly + self.servo.r_star * math.sin(f)
+
+    def replace(self, **changes: Any) -> AnnulusTask:
+        """A validated copy with some fields changed."""
+        check_unknown_keys("AnnulusTask", changes, {f.name for f in dataclasses.fields(self)})
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able description (angles in radians)."""
+        return {"landmark": self.landmark.to_dict(), "r0": self.r0, "theta0": self.theta0,
+                "beta0": self.beta0, "servo": self.servo.to_dict(), "duration": self.duration,
+                "method": self.method, "theta_source": self.theta_source,
+                "noise": self.noise.to_dict(), "lost_timeout": self.lost_timeout}
+
+
+def start_state(task: AnnulusTask) -> WIPState:
+    """Initial state at (r0, theta0) about the landmark with bearing beta0, at rest."""
+    lx, ly = task.landmark.position_xy
+    x = lx + task.r0 * math.cos(task.theta0)
+    y = ly + task.r0 * math.sin(task.theta0)
+    psi = task.theta0 + math.pi - task.beta0
+    return WIPState(x=x, y=y, psi=(psi + math.pi) % (2 * math.pi) - math.pi)
+
+
+def make_balance_controller(plant: str, robot: WIPParams, options: dict[str, Any] | None = None,
+                            control_dt: float = 1e-3) -> Any:
+    """The balance controller for ``plant`` ("lqr" or "pfl"; ``None`` for "kinematic").
+
+    ``options`` are keyword arguments of :class:`~wipservo.control.lqr.LQRController` or
+    :class:`~wipservo.control.pfl.PFLController`; for the LQR, ``Q_diag``/``R_diag`` lists
+    are accepted for diagonal weights. Unknown options raise ``ValueError`` naming them.
+    """
+    opts = dict(options or {})
+    if plant == "kinematic":
+        if opts:
+            raise ValueError(f"controller: the kinematic plant takes no options, got {opts}")
+        return None
+    if plant == "lqr":
+        if "Q_diag" in opts:
+            opts["Q"] = np.diag(np.asarray(opts.pop("Q_diag"), dtype=float))
+        if "R_diag" in opts:
+            opts["R"] = np.diag(np.asarray(opts.pop("R_diag"), dtype=float))
+        check_unknown_keys("controller (lqr)", opts, {"Q", "R", "reference", "discrete"})
+        return LQRController(robot, dt=control_dt, **opts)
+    if plant == "pfl":
+        allowed = {"K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant"}
+        check_unknown_keys("controller (pfl)", opts, allowed)
+        return PFLController(robot, **opts)
+    raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)}")
+
+
+def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
+                camera: CameraParams | None = None, task: AnnulusTask | None = None,
+                config: SimConfig | None = None,
+                controller_options: dict[str, Any] | None = None,
+                servo: Any = None) -> SimResult:
+    """Run the annulus task for one plant and return the result with its metrics in meta.
+
+    Parameters
+    ----------
+    plant : {"kinematic", "lqr", "pfl"}
+    robot, camera, task, config : optional
+        Defaults: Segway RMP200 preset, the camera 3/4 up the body, the paper scenario,
+        1 ms plant step, 1 kHz control, 50 Hz vision.
+    controller_options : dict, optional
+        Balance-controller options (see :func:`make_balance_controller`).
+    servo : object, optional
+        A servo controller object (protocol of :class:`SwitchedServoController`); the
+        default is the switched controller with ``task.servo``.
+    """
+    if plant not in PLANTS:
+        raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)}")
+    robot = robot or WIPParams.segway_rmp200()
+    camera = camera or CameraParams.for_robot(robot)
+    task = task or AnnulusTask()
+    if task.servo.beta_s >= camera.half_fov_h:
+        raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
+                         f"camera's half field of view {camera.half_fov_h:.4f} rad")
+    config = (config or SimConfig()).replace(duration=task.duration)
+    ctrl = make_balance_controller(plant, robot, controller_options, config.control_dt)
+    servo = servo or SwitchedServoController(task.servo)
+    source = VisualServoSource(servo, camera, task.landmark, robot, method=task.method,
+                               theta_source=task.theta_source, noise=task.noise,
+                               lost_timeout=task.lost_timeout)
+    plant_obj = (UnicyclePlant(robot.wheel_radius, robot.track_width) if plant == "kinematic"
+                 else WIPPlant(robot))
+    meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
+            "camera": camera.to_dict(), "controller_options": _jsonable(controller_options)}
+    sim = Simulator(plant_obj, ctrl, source, config, meta=meta)
+    res = sim.run(start_state(task))
+    res.plant_kind = plant  # type: ignore[attr-defined]
+    res.meta["metrics"] = annulus_metrics(res, task, camera)
+    return res
+
+
+def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> dict[str, Any]:
+    """Task metrics of equations.md 6.7 from a run's record.
+
+    Completion time (first time in DONE, ``None`` if not reached), number of mode switches
+    and time per mode, max |beta| against the half field of view, max |n| against the image
+    half height, r range against the annulus, max and RMS rho, final errors.
+    """
+    fr = res.frames
+    t = fr["t"]
+    sp = task.servo
+    rho = res["rho"]
+    out: dict[str, Any] = {"status": res.status, "message": res.message,
+                           "completion_time": res.t_end if res.status == "done" else None,
+                           "t_end": res.t_end}
+    if len(t) == 0:
+        return out
+    mode = fr.get("mode", np.full(len(t), np.nan))
+    valid = np.isfinite(mode)
+    m = mode[valid].astype(int)
+    out["switches"] = int(np.count_nonzero(np.diff(m))) if len(m) else 0
+    dt_frame = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    out["time_in_mode"] = {MODE_NAMES[k]: round(float(np.count_nonzero(m == k) * dt_frame), 6)
+                           for k in range(len(MODE_NAMES))}
+    # legs: entries into SPIRAL
+    out["spiral_legs"] = int(np.count_nonzero((m[1:] == 1) & (m[:-1] != 1)) + (m[:1] == 1).sum())
+    out["rotations"] = int(np.count_nonzero((m[1:] == 0) & (m[:-1] != 0)) + (m[:1] == 0).sum())
+    beta = fr["beta_true"]
+    out["max_abs_beta"] = float(np.nanmax(np.abs(beta)))
+    out["half_fov_h"] = camera.half_fov_h
+    nc = np.column_stack([fr[f"n{i}"] for i in range(5)])
+    out["max_abs_n_raw"] = float(np.nanmax(np.abs(nc))) if np.isfinite(nc).any() else None
+    out["half_height_px"] = float(min(-camera.n_limits[0], camera.n_limits[1]))
+    out["fov_kept"] = bool(out["max_abs_beta"] < camera.half_fov_h and
+                           np.all(fr["n_visible"] >= 1))
+    r = fr["r_true"]
+    out["r_min"], out["r_max"] = float(np.min(r)), float(np.max(r))
+    out["annulus"] = [sp.r_min, sp.r_max]
+    out["max_abs_rho"] = float(np.max(np.abs(rho)))
+    out["rms_rho"] = float(np.sqrt(np.mean(rho**2)))
+    out["final_e_r"] = float(r[-1] - sp.r_star)
+    out["final_e_theta"] = float(fr["theta_err_true"][-1])
+    out["final_e_beta"] = float(beta[-1])
+    ok = np.isfinite(fr["theta_err"]) & np.isfinite(fr["theta_err_true"])
+    out["max_theta_estimate_error"] = (float(np.max(np.abs(fr["theta_err"][ok]
+                                                          - fr["theta_err_true"][ok])))
+                                       if ok.any() else None)
+    return out
+
+
+def _jsonable(d: dict[str, Any] | None) -> dict[str, Any] | None:
+    if d is None:
+        return None
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}

@@ -22,7 +22,13 @@ from ..params import CameraParams, WIPParams
 from ..params._validate import check_real, check_unknown_keys
 from ..params.landmark import LandmarkParams
 from ..sim import (
-    SimConfig, SimResult, Simulator, UnicyclePlant, VisionNoise, VisualServoSource, WIPPlant,
+    SimConfig,
+    SimResult,
+    Simulator,
+    UnicyclePlant,
+    VisionNoise,
+    VisualServoSource,
+    WIPPlant,
 )
 
 __all__ = ["AnnulusTask", "PLANTS", "make_balance_controller", "run_annulus",

@@ -4,8 +4,8 @@ Reference implementation of N. Gans and S. Hutchinson, "Visual Servo Velocity an
 Control of a Wheeled Inverted Pendulum through Partial-Feedback Linearization" (IROS 2006).
 """
 
-from .params import CameraParams, WIPParams
+from .params import CameraParams, LandmarkParams, WIPParams
 
 __version__ = "0.1.0"
 
-__all__ = ["CameraParams", "WIPParams", "__version__"]
+__all__ = ["CameraParams", "LandmarkParams", "WIPParams", "__version__"]

@@ -1,6 +1,7 @@
-"""Validated, frozen parameter dataclasses (robot, camera) with presets and TOML loading."""
+"""Validated, frozen parameter dataclasses (robot, camera, landmark) with presets and TOML."""
 
 from .camera import CameraParams
+from .landmark import LandmarkParams
 from .robot import N_PARAMS, PARAM_FIELDS, WIPParams
 
-__all__ = ["CameraParams", "WIPParams", "PARAM_FIELDS", "N_PARAMS"]
+__all__ = ["CameraParams", "LandmarkParams", "WIPParams", "PARAM_FIELDS", "N_PARAMS"]

@@ -1,0 +1,212 @@
+"""Claims C9-C13 of equations.md 7 (the annulus task, Figs. 6-8), with fixed criteria.
+
+The criteria are pure functions of measured numbers (so they are testable both ways on
+constructed inputs); :func:`annulus_claims` runs the task and applies them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..sim.result import SimResult
+from .annulus import AnnulusTask, run_annulus
+from .claims import NOT_REPRODUCED, PARTIAL, REPRODUCED, Claim, status_all_any, status_count
+
+__all__ = ["path_deviation", "error_difference", "criterion_c9", "criterion_c10",
+           "criterion_c11", "criterion_c12", "criterion_c13", "annulus_claims",
+           "C10_SIMILAR_PATH_M", "C10_ERRORS_DIFFER_M", "C11_TWICE", "C11_PARTIAL",
+           "LQR_SENSITIVITY"]
+
+C10_SIMILAR_PATH_M = 0.25   # mean distance to the kinematic path below which paths are "similar"
+C10_ERRORS_DIFFER_M = 0.25  # RMS difference of e_r(t) above which errors "differ quite a bit"
+C11_TWICE = 1.7             # completion-time ratio counted as "almost twice"
+C11_PARTIAL = 1.25          # ratio counted as clearly slower
+C9_E_THETA = 0.01           # final |e_theta| [rad] for "e_theta -> 0"
+
+LQR_SENSITIVITY: dict[str, dict[str, Any]] = {
+    "default weights, (A) integrated": {"reference": "integrated"},
+    "default weights, (B) velocity-only": {"reference": "velocity"},
+    "default weights, (C) literal (7)/(9)": {"reference": "literal"},
+    "mild Q=I R=I, (A) integrated": {"Q_diag": [1.0] * 6, "R_diag": [1.0, 1.0],
+                                     "reference": "integrated"},
+    "mild Q=I R=I, (B) velocity-only": {"Q_diag": [1.0] * 6, "R_diag": [1.0, 1.0],
+                                        "reference": "velocity"},
+}
+
+
+def path_deviation(res: SimResult, ref: SimResult) -> float:
+    """Mean distance [m] from each point of ``res``'s path to the nearest point of ``ref``'s."""
+    tree = cKDTree(ref.states[:, :2])
+    d, _ = tree.query(res.states[:, :2])
+    return float(np.mean(d))
+
+
+def error_difference(res: SimResult, ref: SimResult, r_star: float) -> dict[str, float]:
+    """RMS differences of e_r(t) [m] and e_theta(t) [rad] over the common time span.
+
+    Both runs are sampled at their frame times; the shorter run's final values are held
+    to the longer run's end, so a slower run is penalised for its extra time.
+    """
+    t1, t2 = res.frames["t"], ref.frames["t"]
+    t = t1 if len(t1) >= len(t2) else t2
+    out = {}
+    for key, off in (("r_true", r_star), ("theta_err_true", 0.0)):
+        a = np.interp(t, t1, res.frames[key] - off)
+        b = np.interp(t, t2, ref.frames[key] - off)
+        out["e_r" if key == "r_true" else "e_theta"] = float(np.sqrt(np.mean((a - b) ** 2)))
+    return out
+
+
+def criterion_c9(m: Mapping[str, Any], max_legs: int, eps_r: float) -> str:
+    """C9 (Fig. 6): the kinematic unicycle goes around the annulus with rotations and
+    curves and e_r, e_theta -> 0. Reproduced iff status done, >= 1 rotation and >= 1
+    spiral leg, legs <= the bound of 6.5, final |e_r| <= 2 eps_r and |e_theta| <= 0.01 rad."""
+    ok = (m["status"] == "done" and m["rotations"] >= 1 and 1 <= m["spiral_legs"] <= max_legs
+          and abs(m["final_e_r"]) <= 2 * eps_r and abs(m["final_e_theta"]) <= C9_E_THETA)
+    return REPRODUCED if ok else NOT_REPRODUCED
+
+
+def criterion_c10(path_dev: float, err_rms_e_r: float, done: bool) -> str:
+    """C10 (Fig. 7): the LQR path looks like the kinematic one (mean distance < 0.25 m) but
+    the pose errors differ quite a bit (RMS of the e_r(t) difference > 0.25 m). Both:
+    reproduced; one: partial; none or the run not done: not reproduced."""
+    if not done:
+        return NOT_REPRODUCED
+    return status_all_any([path_dev < C10_SIMILAR_PATH_M, err_rms_e_r > C10_ERRORS_DIFFER_M])
+
+
+def criterion_c11(ratio: float | None, sensitivity_ratios: list[float | None]) -> str:
+    """C11: LQR takes almost twice as long as the kinematic model. Reproduced iff the
+    default ratio T_LQR / T_kin >= 1.7; partial iff it is >= 1.25 or some sensitivity
+    configuration that completes reaches >= 1.7; else not reproduced."""
+    if ratio is not None and ratio >= C11_TWICE:
+        return REPRODUCED
+    if (ratio is not None and ratio >= C11_PARTIAL) or any(
+            r is not None and r >= C11_TWICE for r in sensitivity_ratios):
+        return PARTIAL
+    return NOT_REPRODUCED
+
+
+def criterion_c12(checks: Mapping[str, bool]) -> str:
+    """C12 (Fig. 8): PFL path closer to the kinematic one than LQR's, its errors closer,
+    its RMS rho lower and its completion time shorter. All four: reproduced; some:
+    partial; none: not reproduced."""
+    return status_all_any(list(checks.values()))
+
+
+def criterion_c13(kept: Mapping[str, bool]) -> str:
+    """C13: the field of view is kept (max |beta| < phi_h and the landmark in every
+    frame) for each plant: all plants reproduced, some partial, none not reproduced."""
+    return status_count(sum(bool(v) for v in kept.values()), len(kept))
+
+
+def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
+                   progress: Callable[[str], None] | None = None
+                   ) -> tuple[list[dict[str, Any]], dict[str, SimResult], dict[str, Any]]:
+    """Run the annulus task on the three plants plus the LQR sensitivity set and evaluate
+    C9-C13.
+
+    Returns
+    -------
+    claims : list of dict
+        SPEC.md 6 claim records.
+    results : dict
+        The three main runs by plant.
+    sensitivity : dict
+        Completion times and statuses of the LQR sensitivity runs.
+    """
+    task = task or AnnulusTask()
+    say = progress or (lambda s: None)
+    results: dict[str, SimResult] = {}
+    for plant in ("kinematic", "lqr", "pfl"):
+        say(f"annulus task, {plant}")
+        results[plant] = run_annulus(plant, task=task)
+    met = {k: r.meta["metrics"] for k, r in results.items()}
+    kin, lqr, pfl = results["kinematic"], results["lqr"], results["pfl"]
+    r_star = task.servo.r_star
+    t_kin = met["kinematic"]["completion_time"]
+
+    def ratio(m: Mapping[str, Any]) -> float | None:
+        t = m["completion_time"]
+        return None if t is None or t_kin is None else t / t_kin
+
+    sens: dict[str, Any] = {}
+    configs = list(LQR_SENSITIVITY.items())
+    if quick:
+        configs = [configs[1], configs[3]]
+    for name, opts in configs:
+        if opts == {"reference": "integrated"}:
+            m = met["lqr"]
+        else:
+            say(f"annulus task, LQR sensitivity: {name}")
+            m = run_annulus("lqr", task=task, controller_options=opts).meta["metrics"]
+        sens[name] = {"status": m["status"], "completion_time": m["completion_time"],
+                      "ratio_to_kinematic": ratio(m), "max_abs_beta": m["max_abs_beta"],
+                      "max_abs_rho": m["max_abs_rho"]}
+
+    dev = {k: path_deviation(results[k], kin) for k in ("lqr", "pfl")}
+    err = {k: error_difference(results[k], kin, r_star) for k in ("lqr", "pfl")}
+    claims = []
+    mk = met["kinematic"]
+    sp = task.servo
+    legs_bound = sp.max_legs(task.theta0 - task.landmark.facing)
+    claims.append(Claim(
+        "C9", "Kinematic unicycle goes around the annulus by rotations and curves; e_r, "
+        "e_theta -> 0 (Fig. 6)", criterion_c9.__doc__.split("\n\n")[0].replace("\n", " "),
+        {"status": mk["status"], "completion_time": t_kin, "rotations": mk["rotations"],
+         "spiral_legs": mk["spiral_legs"], "legs_bound": legs_bound,
+         "final_e_r": mk["final_e_r"], "final_e_theta": mk["final_e_theta"],
+         "r_range": [mk["r_min"], mk["r_max"]]},
+        criterion_c9(mk, legs_bound, sp.eps_r), {"task": task.to_dict()}).to_dict())
+    claims.append(Claim(
+        "C10", "LQR-WIP trajectory similar to the kinematic one, pose errors differ quite a "
+        "bit (Fig. 7)", criterion_c10.__doc__.split("\n\n")[0].replace("\n", " "),
+        {"path_deviation_m": dev["lqr"], "rms_diff_e_r_m": err["lqr"]["e_r"],
+         "rms_diff_e_theta_rad": err["lqr"]["e_theta"], "lqr_status": met["lqr"]["status"]},
+        criterion_c10(dev["lqr"], err["lqr"]["e_r"], met["lqr"]["status"] == "done"),
+        {"lqr": "default weights, (A) integrated references"}).to_dict())
+    r_lqr = ratio(met["lqr"])
+    claims.append(Claim(
+        "C11", "LQR-WIP takes almost twice as long as the kinematic model",
+        criterion_c11.__doc__.split("\n\n")[0].replace("\n", " "),
+        {"t_kinematic": t_kin, "t_lqr": met["lqr"]["completion_time"], "ratio": r_lqr,
+         "sensitivity": sens},
+        criterion_c11(r_lqr, [v["ratio_to_kinematic"] for v in sens.values()]),
+        {"sensitivity_configs": [k for k, _ in configs]}).to_dict())
+    t_pfl, t_lqr = met["pfl"]["completion_time"], met["lqr"]["completion_time"]
+    both_done = met["pfl"]["status"] == "done" and met["lqr"]["status"] == "done"
+    checks = {
+        "path_closer_than_lqr": both_done and dev["pfl"] < dev["lqr"],
+        "errors_closer_than_lqr": both_done and err["pfl"]["e_r"] < err["lqr"]["e_r"],
+        "rms_rho_below_lqr": met["pfl"]["rms_rho"] < met["lqr"]["rms_rho"],
+        "faster_than_lqr": both_done and t_pfl < t_lqr,
+    }
+    claims.append(Claim(
+        "C12", "PFL-WIP very similar to kinematic; errors closer than LQR's; better attitude "
+        "and task time than LQR (Fig. 8)", criterion_c12.__doc__.split("\n\n")[0].replace(
+            "\n", " "),
+        {"path_deviation_m": dev, "rms_diff_e_r_m": {k: v["e_r"] for k, v in err.items()},
+         "rms_rho": {k: met[k]["rms_rho"] for k in ("lqr", "pfl")},
+         "max_abs_rho": {k: met[k]["max_abs_rho"] for k in ("lqr", "pfl")},
+         "completion_time": {k: met[k]["completion_time"] for k in met}, "checks": checks},
+        criterion_c12(checks), {"pfl": "K1=10, K2=25, k_rho=0.114 (k_v=1)"}).to_dict())
+    kept = {k: bool(m["fov_kept"] and m["status"] != "lost_landmark") for k, m in met.items()}
+    claims.append(Claim(
+        "C13", "The landmark stays in the field of view throughout",
+        criterion_c13.__doc__.split("\n\n")[0].replace("\n", " "),
+        {"max_abs_beta": {k: m["max_abs_beta"] for k, m in met.items()},
+         "half_fov_h": mk["half_fov_h"],
+         "max_abs_n_raw_px": {k: m["max_abs_n_raw"] for k, m in met.items()},
+         "half_height_px": mk["half_height_px"], "kept": kept,
+         "sensitivity_max_abs_beta": {k: v["max_abs_beta"] for k, v in sens.items()}},
+        criterion_c13(kept), {}).to_dict())
+    return claims, results, sens
+
+
+def _finite(x: float | None) -> bool:
+    return x is not None and math.isfinite(x)

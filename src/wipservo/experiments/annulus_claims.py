@@ -6,7 +6,6 @@ constructed inputs); :func:`annulus_claims` runs the task and applies them.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -127,7 +126,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
         say(f"annulus task, {plant}")
         results[plant] = run_annulus(plant, task=task)
     met = {k: r.meta["metrics"] for k, r in results.items()}
-    kin, lqr, pfl = results["kinematic"], results["lqr"], results["pfl"]
+    kin = results["kinematic"]
     r_star = task.servo.r_star
     t_kin = met["kinematic"]["completion_time"]
 
@@ -206,7 +205,3 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
          "sensitivity_max_abs_beta": {k: v["max_abs_beta"] for k, v in sens.items()}},
         criterion_c13(kept), {}).to_dict())
     return claims, results, sens
-
-
-def _finite(x: float | None) -> bool:
-    return x is not None and math.isfinite(x)

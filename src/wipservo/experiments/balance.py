@@ -37,9 +37,9 @@ from ..sim import SimConfig, SimResult, Simulator, WIPPlant
 from .claims import Claim, jsonable, status_all_any, status_primary_fallback
 
 __all__ = [
-    "SCENARIOS", "FRICTION_B_G", "K_RHO_KV1", "K_RHO_KV3", "ROA_RECORDED",
+    "SCENARIOS", "FRICTION_B_G", "K_RHO_KV1", "K_RHO_KV3", "ROA_RECORDED", "ROA_FALL_LIMIT",
     "make_controller", "simulate_scenario", "scenario_metrics", "run_balance",
-    "run_constant_velocity", "region_of_attraction", "balance_claims",
+    "run_constant_velocity", "recovers", "region_of_attraction", "balance_claims",
 ]
 
 #: Ground friction used when ``friction=True`` [N m s/rad per wheel] (equations.md 1.7).
@@ -304,24 +304,33 @@ def run_constant_velocity(plant: str = "both", *, out_dir: str | Path | None = N
 
 
 # --------------------------------------------------------------------------- region of attraction
-def _recovered(res: SimResult, tol: float = 0.01) -> bool:
+ROA_FALL_LIMIT = 1.5  # rad: body close to horizontal, the physical fall
+
+
+def _recovered(res: SimResult, rho_tol: float = 0.05, rhodot_tol: float = 0.1) -> bool:
     if res.status != "completed":
         return False
     w = res.t >= res.t[-1] - 1.0
-    return bool(np.max(np.abs(res["rho"][w])) < tol)
+    return bool(np.max(np.abs(res["rho"][w])) < rho_tol
+                and np.max(np.abs(res["rhodot"][w])) < rhodot_tol)
 
 
 def recovers(plant: str, rho0: float, *, horizon: float = 5.0, **overrides: Any) -> bool:
-    """True if ``plant`` ("lqr"/"pfl", velocity command 0) recovers from rho0 at rest:
-    no fall within ``horizon`` and |rho| < 0.01 rad over its last second."""
-    o = {"pfl_mode": "velocity"}
+    """True if ``plant`` ("lqr"/"pfl", velocity command 0) recovers from rho0 at rest.
+
+    Recovery: the run completes ``horizon`` seconds without |rho| exceeding
+    ``fall_limit`` (default :data:`ROA_FALL_LIMIT` = 1.5 rad, the body nearly lying on
+    the ground) and, over its last second, |rho| < 0.05 rad and |rho_dot| < 0.1 rad/s
+    (back near upright and slow, inside the linear basin). Torque saturation is on.
+    """
+    o: dict[str, Any] = {"pfl_mode": "velocity", "fall_limit": ROA_FALL_LIMIT}
     o.update(overrides)
     res = simulate_scenario("balance", plant, rho0=rho0, duration=horizon, **o)[plant]
     return _recovered(res)
 
 
 def region_of_attraction(plant: str, *, grid: float = 0.01, horizon: float = 5.0,
-                         rho_limit: float = 0.59, **overrides: Any) -> dict[str, Any]:
+                         rho_limit: float = 1.45, **overrides: Any) -> dict[str, Any]:
     """Largest recoverable rho0 > 0 on a grid, scanning upward from ``grid``.
 
     The run is the ``balance`` scenario with v_d = omega_d = 0 (the PFL in its velocity
@@ -332,9 +341,9 @@ def region_of_attraction(plant: str, *, grid: float = 0.01, horizon: float = 5.0
     Returns
     -------
     dict
-        ``{"plant", "roa", "first_failure", "grid", "horizon"}`` (``roa`` = 0 when even the
-        first grid point fails; ``first_failure`` is None when none failed up to
-        ``rho_limit``).
+        ``{"plant", "roa", "first_failure", "grid", "horizon", "fall_limit"}`` (``roa``
+        = 0 when even the first grid point fails; ``first_failure`` is None when none
+        failed up to ``rho_limit``).
     """
     n = int(math.floor(rho_limit / grid + 1e-9))
     roa, first_fail = 0.0, None
@@ -346,7 +355,7 @@ def region_of_attraction(plant: str, *, grid: float = 0.01, horizon: float = 5.0
             first_fail = rho0
             break
     return {"plant": plant, "roa": roa, "first_failure": first_fail, "grid": grid,
-            "horizon": horizon}
+            "horizon": horizon, "fall_limit": overrides.get("fall_limit", ROA_FALL_LIMIT)}
 
 
 # --------------------------------------------------------------------------- claims

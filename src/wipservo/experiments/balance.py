@@ -48,8 +48,12 @@ FRICTION_B_G = 2.0
 K_RHO_KV1 = 0.114
 K_RHO_KV3 = 0.34
 #: Regions of attraction measured by :func:`region_of_attraction` with the defaults
-#: (largest recoverable rho0 on a 0.01 rad grid, from rest, 5 s); locked by a test.
-ROA_RECORDED = {"lqr": float("nan"), "pfl": float("nan")}
+#: (largest recoverable rho0 on a 0.01 rad grid, from rest, 5 s, fall limit 1.5 rad);
+#: locked by a test. At 1.20 rad the LQR falls backward after its overshoot while the
+#: PFL does not fall but has not settled within 5 s (|rho| = 0.051 rad at 4-5 s: its
+#: slow outer velocity pole); with the simulator's default fall limit 0.6 rad both
+#: recover from every rho0 up to 0.59 rad (the limit itself).
+ROA_RECORDED = {"lqr": 1.19, "pfl": 1.19}
 
 SCENARIOS: dict[str, dict[str, Any]] = {
     "balance": {"rho0": 0.1, "duration": 10.0, "v_d": 0.0, "omega_d": 0.0,

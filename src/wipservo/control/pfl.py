@@ -39,7 +39,8 @@ from .base import ControlOutput
 
 __all__ = [
     "PFL_MODES", "PFL_VARIANTS", "H21_MIN_FRACTION", "pfl_law", "pfl_outer_loop",
-    "pfl_equivalent_kv", "pfl_stability_margins", "check_pfl_gains", "PFLController",
+    "pfl_equivalent_kv", "pfl_stability_margins", "check_pfl_gains", "pfl_steady_state",
+    "PFLController",
 ]
 
 PFL_MODES = ("velocity", "zero_input")
@@ -212,6 +213,44 @@ def check_pfl_gains(
             f"i.e. k_rho < {kv_max * h21_0 / (h22_0 * K2):.4g}, with K1 = {K1:g}, K2 = {K2:g})"
         )
     return K1, K2, k_rho
+
+
+def pfl_steady_state(p: WIPParams, k_rho: float, v_d: float, omega_d: float = 0.0,
+                     rho_max: float = 0.3) -> tuple[float, float]:
+    """Steady state (v_ss, rho_ss) of the velocity-mode PFL for a constant command.
+
+    With the model equal to the plant the closed loop is exact, so at a steady state
+    rho = rho_d = sat(k_rho (v_d - v)), omega = omega_d, and the torque-free row (1.6)
+    gives c_u + g_u = 0:
+
+        2 b_g v / R = sin(rho) (M_b L R omega^2 + I_a cos(rho) omega^2 + M_b g L).
+
+    Without ground friction rho_ss = 0 and v_ss = v_d (no steady-state error); with it the
+    P outer loop leaves the error v_d - v_ss = rho_ss / k_rho (the documented steady-state
+    error of equations.md 3.3). Solved by bisection on v in [0, v_d] (v_d >= 0 assumed
+    by symmetry).
+    """
+    sgn = 1.0 if v_d >= 0.0 else -1.0
+    vd = abs(v_d)
+    mbl = p.body_mass * p.com_height
+    R, bg, w2 = p.wheel_radius, p.ground_damping, omega_d * omega_d
+
+    def resid(v: float) -> float:
+        rho = min(max(k_rho * (vd - v), -rho_max), rho_max)
+        return (math.sin(rho) * (mbl * R * w2 + p.I_a * math.cos(rho) * w2
+                                 + mbl * p.gravity) - 2.0 * bg * v / R)
+
+    lo, hi = 0.0, vd  # resid(lo) >= 0 >= resid(hi)
+    if vd == 0.0 or bg == 0.0:
+        return sgn * vd, 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if resid(mid) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    v = 0.5 * (lo + hi)
+    return sgn * v, sgn * min(max(k_rho * (vd - v), -rho_max), rho_max)
 
 
 class PFLController:

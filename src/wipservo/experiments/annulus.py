@@ -30,9 +30,10 @@ from ..sim import (
     VisualServoSource,
     WIPPlant,
 )
+from ..vision import landmark_points, project_points
 
 __all__ = ["AnnulusTask", "PLANTS", "make_balance_controller", "run_annulus",
-           "annulus_metrics", "start_state"]
+           "annulus_metrics", "start_state", "goal_image"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
 
@@ -170,7 +171,10 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
                          f"camera's half field of view {camera.half_fov_h:.4f} rad")
     config = (config or SimConfig()).replace(duration=task.duration)
     ctrl = make_balance_controller(plant, robot, controller_options, config.control_dt)
-    servo = servo or SwitchedServoController(task.servo)
+    if servo is None:
+        h_goal, z_goal = goal_image(task, camera, robot)
+        servo = SwitchedServoController(task.servo, h_goal=h_goal[[1, 2]],
+                                        goal_depths=z_goal[[1, 2]], focal_px=camera.focal_px)
     source = VisualServoSource(servo, camera, task.landmark, robot, method=task.method,
                                theta_source=task.theta_source, noise=task.noise,
                                lost_timeout=task.lost_timeout)
@@ -183,6 +187,18 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     res.plant_kind = plant  # type: ignore[attr-defined]
     res.meta["metrics"] = annulus_metrics(res, task, camera)
     return res
+
+
+def goal_image(task: AnnulusTask, camera: CameraParams, robot: WIPParams
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """h and depth of the five landmark dots seen from the goal pose (upright, at rest).
+
+    FINAL variant B servoes the h of two dots to these values (equations.md 5.5).
+    """
+    gx, gy = task.goal_xy
+    goal = WIPState(x=gx, y=gy, psi=task.landmark.facing + math.pi).to_array()
+    proj = project_points(landmark_points(task.landmark, camera, robot), goal, camera, robot)
+    return np.asarray(proj.h, dtype=float), np.asarray(proj.depth, dtype=float)
 
 
 def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> dict[str, Any]:

@@ -8,11 +8,23 @@ import numpy as np
 import pytest
 
 from wipservo.control.servo import (
-    DONE, FINAL, ROT, SPIRAL, ServoMeasurement, ServoParams, SwitchedServoController, servo_law,
+    DONE,
+    FINAL,
+    ROT,
+    SPIRAL,
+    ServoMeasurement,
+    ServoParams,
+    SwitchedServoController,
+    servo_law,
 )
 from wipservo.experiments.annulus import AnnulusTask, run_annulus
 from wipservo.experiments.annulus_claims import (
-    criterion_c9, criterion_c10, criterion_c11, criterion_c12, criterion_c13, path_deviation,
+    criterion_c9,
+    criterion_c10,
+    criterion_c11,
+    criterion_c12,
+    criterion_c13,
+    path_deviation,
 )
 from wipservo.params import CameraParams, WIPParams
 from wipservo.sim import SimConfig

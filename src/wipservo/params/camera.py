@@ -66,6 +66,11 @@ class CameraParams:
     def replace(self, **changes: Any) -> CameraParams:
         """Return a validated copy with some fields changed."""
         check_unknown_keys("CameraParams", changes, set(_FIELDS))
+        # a centred principal point stays centred when the image size changes
+        if "width_px" in changes and "cx" not in changes and self.cx == self.width_px / 2.0:
+            changes["cx"] = None
+        if "height_px" in changes and "cy" not in changes and self.cy == self.height_px / 2.0:
+            changes["cy"] = None
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

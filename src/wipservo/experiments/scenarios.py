@@ -1,0 +1,169 @@
+"""Named scenarios and TOML scenario files (SPEC.md 3: ``wipservo run``).
+
+A scenario file names a scenario and a plant and may override any parameter set::
+
+    scenario = "annulus"          # balance | constant_velocity | pitch_correction |
+    plant = "pfl"                 # feature_errors | annulus;  plant: kinematic | lqr | pfl
+    [robot]                       # WIPParams fields, or preset = "pathak"
+    [camera]                      # CameraParams fields
+    [landmark]                    # LandmarkParams fields (facing_deg accepted)
+    [task]                        # annulus: r0, theta0_deg, beta0_deg, duration, method,
+                                  #          theta_source, lost_timeout
+    [servo]                       # ServoParams fields (beta_s_deg accepted)
+    [noise]                       # VisionNoise fields
+    [sim]                         # SimConfig fields
+    [controller]                  # balance-controller options
+    [options]                     # balance/constant_velocity/feature_errors options
+
+Unknown tables and keys are errors that name them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..control.servo import ServoParams
+from ..params import CameraParams, LandmarkParams, WIPParams
+from ..params._validate import check_unknown_keys
+from ..sim import SimConfig, VisionNoise
+from .annulus import PLANTS, AnnulusTask, run_annulus
+from .claims import jsonable
+
+__all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario"]
+
+SCENARIO_NAMES = ("balance", "constant_velocity", "pitch_correction", "feature_errors",
+                  "annulus")
+_TABLES = {"scenario", "plant", "robot", "camera", "landmark", "task", "servo", "noise", "sim",
+           "controller", "options", "description"}
+_BALANCE_PLANTS = ("lqr", "pfl", "both")
+
+
+@dataclass
+class ScenarioSpec:
+    """A parsed scenario: its name, plant and override tables (validated when run)."""
+
+    scenario: str
+    plant: str | None = None
+    tables: dict[str, dict[str, Any]] = field(default_factory=dict)
+    source: str = "<flags>"
+
+
+def load_scenario(path: str | Path) -> ScenarioSpec:
+    """Parse a scenario TOML file; unknown tables raise ``ValueError`` naming them."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"scenario file {str(path)!r} not found")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+    check_unknown_keys(str(path), data, _TABLES)
+    if "scenario" not in data:
+        raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(SCENARIO_NAMES)})")
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    return ScenarioSpec(str(data["scenario"]), data.get("plant"), tables, str(path))
+
+
+def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict[str, Any]:
+    """Accept ``<name>_deg`` for the given angle fields."""
+    d = dict(d)
+    for n in names:
+        if f"{n}_deg" in d:
+            if n in d:
+                raise ValueError(f"{owner}: give {n} or {n}_deg, not both")
+            d[n] = math.radians(float(d.pop(f"{n}_deg")))
+    return d
+
+
+def _build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
+    t = spec.tables
+    robot = WIPParams.from_dict(t.get("robot", {})) if "robot" in t else WIPParams()
+    cam_d = dict(t.get("camera", {}))
+    if "mount_height" not in cam_d:
+        cam_d["mount_height"] = 0.75 * robot.body_height
+    camera = CameraParams.from_dict(cam_d)
+    lm = LandmarkParams.from_dict(_angle_fields(t.get("landmark", {}), "landmark", ("facing",)))
+    task_d = _angle_fields(t.get("task", {}), "task", ("theta0", "beta0"))
+    check_unknown_keys("task", task_d, {"r0", "theta0", "beta0", "duration", "method",
+                                        "theta_source", "lost_timeout"})
+    servo = ServoParams.from_dict(t.get("servo", {}))
+    noise = VisionNoise.from_dict(t.get("noise", {}))
+    task = AnnulusTask(landmark=lm, servo=servo, noise=noise, **task_d)
+    sim_d = dict(t.get("sim", {}))
+    if "duration" in sim_d:
+        raise ValueError("sim.duration: set the annulus time limit as task.duration")
+    config = SimConfig.from_dict(sim_d)
+    return {"robot": robot, "camera": camera, "task": task, "config": config,
+            "controller_options": t.get("controller") or None}
+
+
+def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
+                 out_dir: str | Path | None = None) -> dict[str, Any]:
+    """Run a scenario and return its JSON-able summary (key ``status`` always present).
+
+    ``plant`` overrides the file's plant. With ``out_dir``, figures, the time series
+    (``.npz``) and ``summary.json`` are written there.
+    """
+    name = spec.scenario
+    if name not in SCENARIO_NAMES:
+        raise ValueError(f"scenario = {name!r}: allowed {', '.join(SCENARIO_NAMES)}")
+    plant = plant or spec.plant
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    t = spec.tables
+    if name == "annulus":
+        plant = plant or "pfl"
+        if plant not in PLANTS:
+            raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)} for annulus")
+        extra = set(t) - {"robot", "camera", "landmark", "task", "servo", "noise", "sim",
+                          "controller"}
+        if extra:
+            raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
+        res = run_annulus(plant, **_build_annulus(spec))
+        summary = {"scenario": name, "plant": plant, "status": res.status,
+                   "message": res.message, "metrics": res.meta["metrics"]}
+        if out is not None:
+            from ..viz.annulus_plots import plot_annulus_run
+
+            fig = plot_annulus_run(res)
+            fig.savefig(out / f"annulus_{plant}.png", dpi=120)
+            res.save(out / f"annulus_{plant}.npz")
+            summary["files"] = [f"annulus_{plant}.png", f"annulus_{plant}.npz"]
+    elif name in ("balance", "constant_velocity"):
+        from . import balance
+
+        plant = plant or "both"
+        if plant not in _BALANCE_PLANTS:
+            raise ValueError(f"plant = {plant!r}: allowed {', '.join(_BALANCE_PLANTS)} for {name}")
+        extra = set(t) - {"robot", "options", "controller"}
+        if extra:
+            raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
+        opts = dict(t.get("options", {}))
+        opts.update(t.get("controller", {}))
+        friction = bool(opts.pop("friction", False))
+        if "robot" in t:
+            opts["params"] = WIPParams.from_dict(t["robot"])
+        fn = balance.run_balance if name == "balance" else balance.run_constant_velocity
+        summary = fn(plant, out_dir=out, friction=friction, **opts)
+    else:
+        from . import vision_scenarios as vs
+
+        if plant not in (None, "lqr"):
+            raise ValueError(f"plant = {plant!r}: {name} uses the LQR-balanced robot only")
+        extra = set(t) - {"options"}
+        if extra:
+            raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
+        fn = vs.run_pitch_correction if name == "pitch_correction" else vs.run_feature_errors
+        summary = fn(out_dir=out, **t.get("options", {}))
+        summary.setdefault("status", "completed")
+    summary = jsonable(summary)
+    if out is not None:
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

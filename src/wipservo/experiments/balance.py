@@ -58,10 +58,10 @@ ROA_RECORDED = {"lqr": 1.19, "pfl": 1.19}
 SCENARIOS: dict[str, dict[str, Any]] = {
     "balance": {"rho0": 0.1, "duration": 10.0, "v_d": 0.0, "omega_d": 0.0,
                 "pfl_mode": "zero_input", "figure": "fig2.png",
-                "title": "Fig. 2: pitch with zero input (rho0 = 0.1 rad)"},
+                "title": "Fig. 2: pitch \u03c1 with zero input (\u03c1\u2080 = 0.1 rad)"},
     "constant_velocity": {"rho0": 0.0, "duration": 15.0, "v_d": 0.5, "omega_d": 1.0,
                           "pfl_mode": "velocity", "figure": "fig3.png",
-                          "title": "Fig. 3: pitch under v_d = 0.5 m/s, omega_d = 1 rad/s"},
+                          "title": "Fig. 3: pitch \u03c1 under v_d = 0.5 m/s, \u03c9_d = 1 rad/s"},
 }
 
 _OVERRIDES = {
@@ -233,7 +233,6 @@ def _sat_fraction(res: SimResult) -> float:
 
 def _summary(scenario: str, o: Mapping[str, Any], results: Mapping[str, SimResult]
              ) -> dict[str, Any]:
-    plant_p, ctrl_p = _params_for(o)
     out: dict[str, Any] = {
         "scenario": scenario,
         "plants": list(results),
@@ -393,7 +392,8 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
       min rho >= -1e-3 rad. Both -> reproduced, one -> partial, none -> not_reproduced.
     * **C2** (Fig. 3, PFL much smoother): on the default ``constant_velocity`` runs over
       the whole 15 s, (i) PFL max |rho_dot| < LQR's and (ii) PFL total variation of rho
-      < LQR's. Both / one / none.
+      < LQR's. Both / one / none. (The 10-15 s tail alone, where both have settled to
+      ~1e-5 rad, is reported as information only.)
     * **C3** (PFL holds a positive lean): PFL mean rho over the last 5 s > +1e-3 rad.
       Holds in the default -> reproduced; only with friction -> partial; else
       not_reproduced.
@@ -404,7 +404,8 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
       else not_reproduced.
     * **C5** (average |rho| smaller for LQR): LQR mean |rho| over the whole 15 s < PFL's.
       Default -> reproduced; only in a sensitivity pair (friction; PFL k_v = 3 vs default
-      LQR; mild LQR vs default PFL) -> partial; else not_reproduced.
+      LQR; mild LQR vs default PFL) -> partial; else not_reproduced. (The last-5-s
+      means, ~1e-6 rad for both, are reported as information only.)
     * **C6** (PFL closed-loop, LQR "effectively open-loop" velocity control): with
       friction (known to both models), |v_d - mean v| over the last 5 s of the PFL <
       that of the LQR with the default references (A) -> reproduced; smaller only than
@@ -509,7 +510,12 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
         "reproduced if, over the whole 15 s, PFL max |rho_dot| < LQR's AND PFL total "
         "variation of rho < LQR's; partial if one holds",
         {"pfl": _pick(mc["pfl"], *k), "lqr": _pick(mc["lqr"], *k),
-         "checks": {"pfl_max_rhodot_lower": c2[0], "pfl_tv_lower": c2[1]},
+         "checks": {"pfl_max_rhodot_lower": c2[0], "pfl_tv_lower": c2[1],
+                    # informational, not used for the status: the 10-15 s tail alone
+                    "info_pfl_max_rhodot_lower_10_15": mc["pfl"]["max_abs_rhodot_last5"]
+                    < mc["lqr"]["max_abs_rhodot_last5"],
+                    "info_pfl_tv_lower_10_15": mc["pfl"]["rho_total_variation_last5"]
+                    < mc["lqr"]["rho_total_variation_last5"]},
          "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k), "lqr_mild": _pick(m_lqr_mild, *k),
                          "pfl_friction": _pick(mcf["pfl"], *k),
                          "lqr_friction": _pick(mcf["lqr"], *k)}},
@@ -573,7 +579,10 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
         "only in a sensitivity pair (friction; PFL k_v = 3; mild LQR weights); else "
         "not_reproduced",
         {"lqr": _pick(mc["lqr"], *k), "pfl": _pick(mc["pfl"], *k),
-         "checks": {"default": c5d, **c5s},
+         "checks": {"default": c5d, **c5s,
+                    # informational, not used for the status: the 10-15 s tail alone
+                    "info_default_last5": mc["lqr"]["mean_abs_rho_last5"]
+                    < mc["pfl"]["mean_abs_rho_last5"]},
          "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k), "lqr_mild": _pick(m_lqr_mild, *k),
                          "pfl_friction": _pick(mcf["pfl"], *k),
                          "lqr_friction": _pick(mcf["lqr"], *k)}},

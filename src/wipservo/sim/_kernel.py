@@ -1,0 +1,634 @@
+"""The compiled closed loop: one numba episode kernel and its parallel batch driver.
+
+Nothing here re-implements physics or control. The hot pure functions of the package
+(plant RK4, LQR and PFL laws, camera projection, pitch correction, triangulation, the
+switched servo law) are registered with :func:`numba.extending.register_jitable` *at
+import of this module*: they stay the very same Python function objects, so the Python
+path keeps calling them as plain Python, and numba compiles those same sources when this
+module's kernels call them. What lives here is the orchestration of
+:class:`wipservo.sim.Simulator` (the order of operations per tick, zero-order hold, the
+status rules) and of :class:`wipservo.sim.VisualServoSource` (camera -> features ->
+servo, latency and lost-landmark rules) written as one loop over flat arrays; the tests
+check it against the Python path.
+
+Episode description (built by :mod:`wipservo.sim.compiled`): an int64 array ``ip`` and
+a float64 array ``fp`` with the layouts of the ``I_*`` and ``F_*`` constants below.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+
+import numpy as np
+from numba import njit, prange
+from numba.extending import register_jitable
+
+from ..control import base as _base
+from ..control import lqr as _lqr
+from ..control import pfl as _pfl
+from ..control import servo as _servo
+from ..dynamics import integrate as _integrate
+from ..dynamics import kinematics as _kinematics
+from ..dynamics import wip as _wip
+from ..vision import _kernels as _vk
+
+# --------------------------------------------------------------------------- one source
+#: The package functions compiled into the kernels (registered, not copied).
+JITABLE_FUNCTIONS = (
+    _wip.generalized_forces, _wip.xi_bias, _wip.yaw_inertia, _wip.xi_accel,
+    _wip.torque_free_row, _integrate.wip_deriv, _integrate.wip_rk4_inplace,
+    _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
+    _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl.pfl_law,
+    _pfl.pfl_outer_loop, _servo._sat, _servo._enter, _servo.servo_law,
+    _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
+    _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
+    _vk.wrap_angle,
+)
+for _fn in JITABLE_FUNCTIONS:
+    register_jitable(_fn)
+
+wip_rk4_inplace = _integrate.wip_rk4_inplace
+unicycle_step = _kinematics.unicycle_step
+lqr_law = _lqr.lqr_law
+lqr_reference_rates = _lqr.lqr_reference_rates
+pfl_law = _pfl.pfl_law
+pfl_outer_loop = _pfl.pfl_outer_loop
+servo_law = _servo.servo_law
+project_point = _vk.project_point
+in_image = _vk.in_image
+pitch_correct_exact_point = _vk.pitch_correct_exact_point
+pitch_correct_first_order_point = _vk.pitch_correct_first_order_point
+bearing_point = _vk.bearing_point
+triangulate_theta_error = _vk.triangulate_theta_error
+vision_wrap_angle = _vk.wrap_angle
+M_MODE, M_SWITCHES, DONE = _servo.M_MODE, _servo.M_SWITCHES, _servo.DONE
+N_MEM = _servo.N_MEM
+
+# --------------------------------------------------------------------------- cache stamp
+_THIS_FILE = os.path.abspath(__file__)
+
+
+def _dependency_digest() -> bytes:
+    """sha256 over the sources of every module whose functions the kernels compile."""
+    h = hashlib.sha256()
+    mods = sorted({fn.__module__ for fn in JITABLE_FUNCTIONS} | {__name__})
+    import sys
+
+    for name in mods:
+        path = getattr(sys.modules[name], "__file__", None)
+        if path and os.path.exists(path):
+            with open(path, "rb") as fh:
+                h.update(fh.read())
+    h.update(np.__version__.encode())
+    return h.digest()
+
+
+def _install_cache_locator() -> None:
+    """Make numba's on-disk cache of these kernels depend on all compiled sources.
+
+    numba keys a cached kernel on its own file only; the physics and control functions
+    it inlines live in other files. This prepends a locator (numba's documented
+    extension point, ``CacheImpl._locator_classes``) that behaves like the default one
+    for this file but stamps the cache with a digest of every dependency, so editing,
+    e.g., ``dynamics/wip.py`` recompiles instead of loading a stale kernel.
+    """
+    try:
+        from numba.core import caching
+    except ImportError:  # pragma: no cover - numba internals moved
+        return
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if impl is None or not hasattr(impl, "_locator_classes"):  # pragma: no cover
+        return
+    if any(getattr(c, "_wipservo", False) for c in impl._locator_classes):
+        return
+    defaults = list(impl._locator_classes)
+    digest = _dependency_digest()
+
+    class _DependencyStampedLocator:
+        _wipservo = True
+
+        @classmethod
+        def from_function(cls, py_func, py_file):  # noqa: ANN001, ANN206 - numba API
+            if os.path.abspath(py_file) != _THIS_FILE:
+                return None
+            for base in defaults:
+                loc = base.from_function(py_func, py_file)
+                if loc is not None:
+                    stamp = loc.get_source_stamp()
+                    loc.get_source_stamp = lambda stamp=stamp: (stamp, digest)
+                    return loc
+            return None
+
+    impl._locator_classes = [_DependencyStampedLocator] + defaults
+
+
+_install_cache_locator()
+
+# --------------------------------------------------------------------------- layouts
+# int64 episode array
+(I_PLANT, I_CTRL, I_LQR_REF, I_PFL_ZERO, I_PFL_LITERAL, I_REF, I_METHOD, I_THETA_TRUE,
+ I_LATENCY, I_N_STEPS, I_CONTROL_EVERY, I_FRAME_EVERY, I_RECORD_EVERY, I_HAS_GOAL,
+ I_SEED, I_NOISE) = range(16)
+N_I = 16
+PLANT_WIP, PLANT_UNICYCLE = 0, 1
+CTRL_NONE, CTRL_LQR, CTRL_PFL = 0, 1, 2
+REF_CONSTANT, REF_VISUAL = 0, 1
+METHOD_EXACT, METHOD_FIRST_ORDER, METHOD_RAW = 0, 1, 2
+
+# float64 episode array
+F_PA = 0                   # plant parameters (WIPParams.as_array), 21
+F_UNI = 21                 # unicycle R, W, v_limit, omega_limit
+F_DT, F_FALL, F_TAU_PLANT, F_CONST_V, F_CONST_W = 25, 26, 27, 28, 29
+F_CPA = 30                 # controller model parameters, 21
+F_K = 51                   # LQR gain (2, 6) row-major, 12
+F_TAU_CTRL, F_K1, F_K2, F_KRHO, F_RHO_MAX, F_KOMEGA = 63, 64, 65, 66, 67, 68
+F_G = 69                   # servo gains, 12
+F_PTS = 81                 # landmark dots (5, 3), 15
+(F_LAM, F_AXLE, F_MOUNT, F_HMIN, F_HMAX, F_NMIN, F_NMAX, F_LX, F_LY, F_FACING, F_SIZE,
+ F_LOST_TIMEOUT, F_PIX_STD, F_RANGE_STD, F_PITCH_STD, F_DROPOUT) = range(96, 112)
+N_F = 112
+N_PA = 21
+
+# status codes: index into wipservo.sim.result.STATUSES
+ST_RUNNING, ST_COMPLETED, ST_DONE, ST_FELL, ST_LOST, ST_TIMEOUT, ST_DIVERGED = range(-1, 6)
+# diagnostic array: why and where the run ended (for the messages)
+D_K, D_CAUSE, D_INDEX, D_VALUE = 0, 1, 2, 3
+D_SPRE = 4                 # pre-step state (9) of a plant-step divergence
+D_UAPP = 13                # applied input (2) of that step
+N_DIAG = 15
+CAUSE_NONE, CAUSE_CONTROLLER, CAUSE_PLANT = 0, 1, 2
+# summary array
+(S_STATUS, S_T_END, S_MAX_RHO, S_RMS_RHO, S_MAX_TAU, S_N_REC, S_N_FRAMES, S_MODE,
+ S_SWITCHES, S_K_END, S_INFO_SEEN, S_SERVO_RAN) = range(12)
+N_SUMMARY = 12
+# frame columns (after "t"): the keys VisualServoSource records, in its order
+N_FRAME_BASE = 8 + 4 * 5
+N_FRAME_COLS = 1 + N_FRAME_BASE + 5
+N_INFO_LQR, N_INFO_PFL = 5, 7
+N_INFO = 7
+
+_NAN = math.nan
+_DBL_MIN = 2.2250738585072014e-308
+
+
+# --------------------------------------------------------------------------- helpers
+@register_jitable
+def _two_prod(x: float, y: float) -> tuple[float, float]:
+    """Exact product x y = p + e (Dekker / Veltkamp split)."""
+    p = x * y
+    c = 134217729.0 * x
+    xh = c - (c - x)
+    xl = x - xh
+    c = 134217729.0 * y
+    yh = c - (c - y)
+    yl = y - yh
+    return p, ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
+
+
+@register_jitable
+def _vector_norm2(x0: float, x1: float, mx: float) -> float:
+    """CPython's ``vector_norm`` for two finite, non-negative entries, max ``mx`` > 0."""
+    e = math.frexp(mx)[1]
+    scale = math.ldexp(1.0, -e)
+    csum, f1, f2 = 1.0, 0.0, 0.0
+    for x in (x0 * scale, x1 * scale):
+        hi, lo = _two_prod(x, x)
+        s = csum + hi
+        f2 += (csum - s) + hi
+        csum = s
+        f1 += lo
+    h = math.sqrt(csum - 1.0 + (f1 + f2))
+    hi, lo = _two_prod(-h, h)
+    s = csum + hi
+    f2 += (csum - s) + hi
+    csum = s
+    f1 += lo
+    x = csum - 1.0 + (f1 + f2)
+    h += x / (2.0 * h)
+    return h / scale
+
+
+@register_jitable
+def py_hypot(a: float, b: float) -> float:
+    """CPython's ``math.hypot`` (its correctly rounded ``vector_norm``) bit for bit.
+
+    numba's ``math.hypot`` calls the C library, which differs from CPython in the last
+    bit for about 0.5 % of arguments; this port keeps the compiled and Python paths
+    bit-identical.
+    """
+    x0, x1 = abs(a), abs(b)
+    if math.isinf(x0) or math.isinf(x1):
+        return math.inf
+    if x0 != x0 or x1 != x1:
+        return _NAN
+    mx = x0 if x0 > x1 else x1
+    if mx == 0.0:
+        return mx
+    if math.frexp(mx)[1] < -1023:  # subnormal: scale up first, as CPython does
+        return _DBL_MIN * _vector_norm2(x0 / _DBL_MIN, x1 / _DBL_MIN, mx / _DBL_MIN)
+    return _vector_norm2(x0, x1, mx)
+
+
+@register_jitable
+def _clip(x: float, lim: float) -> float:
+    """``np.clip(x, -lim, lim)`` for a finite x."""
+    return -lim if x < -lim else (lim if x > lim else x)
+
+
+@register_jitable
+def _randn() -> float:
+    return np.random.standard_normal()
+
+
+# --------------------------------------------------------------------------- episode
+@register_jitable
+def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info,
+             frames, summ, s_out, diag):
+    """Run one closed loop; the ``Simulator.step`` semantics, tick by tick.
+
+    Writes the records (when ``record``), the summary ``summ``, the final state ``s_out``
+    and the end diagnostics ``diag``.
+    """
+    plant = ip[I_PLANT]
+    ctrl = ip[I_CTRL]
+    lqr_ref = ip[I_LQR_REF]
+    pfl_zero = ip[I_PFL_ZERO] != 0
+    pfl_literal = ip[I_PFL_LITERAL] != 0
+    ref_kind = ip[I_REF]
+    method = ip[I_METHOD]
+    theta_true_src = ip[I_THETA_TRUE] != 0
+    latency = ip[I_LATENCY]
+    n_steps = ip[I_N_STEPS]
+    control_every = ip[I_CONTROL_EVERY]
+    frame_every = ip[I_FRAME_EVERY]
+    record_every = ip[I_RECORD_EVERY]
+    has_goal = ip[I_HAS_GOAL] != 0
+    noisy = ip[I_NOISE] != 0
+    if noisy:
+        np.random.seed(ip[I_SEED] % 4294967296)
+
+    pa = fp[F_PA:F_PA + N_PA]
+    uni_r, uni_w = fp[F_UNI], fp[F_UNI + 1]
+    uni_vlim, uni_wlim = fp[F_UNI + 2], fp[F_UNI + 3]
+    dt = fp[F_DT]
+    fall_limit = fp[F_FALL]
+    tau_plant = fp[F_TAU_PLANT]
+    cpa = fp[F_CPA:F_CPA + N_PA]
+    K = fp[F_K:F_K + 12].reshape((2, 6))
+    tau_ctrl = fp[F_TAU_CTRL]
+    K1, K2, k_rho = fp[F_K1], fp[F_K2], fp[F_KRHO]
+    rho_max, k_omega = fp[F_RHO_MAX], fp[F_KOMEGA]
+    g = fp[F_G:F_G + 12]
+    pts = fp[F_PTS:F_PTS + 15].reshape((5, 3))
+    lam, axle_h, mount_h = fp[F_LAM], fp[F_AXLE], fp[F_MOUNT]
+    h_min, h_max, n_min, n_max = fp[F_HMIN], fp[F_HMAX], fp[F_NMIN], fp[F_NMAX]
+    lx, ly, facing, lm_size = fp[F_LX], fp[F_LY], fp[F_FACING], fp[F_SIZE]
+    lost_timeout = fp[F_LOST_TIMEOUT]
+    pix_std, range_std = fp[F_PIX_STD], fp[F_RANGE_STD]
+    pitch_std, dropout = fp[F_PITCH_STD], fp[F_DROPOUT]
+    c_R, c_W = cpa[3], cpa[4]
+
+    s = s0.copy()
+    s_pre = np.empty(9)
+    work = np.empty((5, 9))
+    u_cmd0 = u_cmd1 = 0.0
+    u0 = u1 = 0.0
+    ref0 = ref1 = 0.0
+    info = np.full(N_INFO, _NAN)
+    ctrl_ran = False
+    info_seen = False
+    # LQR reference memory
+    lqr_tprev_ok = False
+    lqr_tprev = 0.0
+    th_r_ref_i = th_l_ref_i = 0.0
+    dth_r_prev = dth_l_prev = 0.0
+    # visual source memory
+    m = np.zeros(N_MEM)
+    lost = False
+    lost_since = 0.0
+    theta_est = _NAN
+    qlen = latency + 1
+    q_t = np.empty(qlen)
+    q_r = np.empty(qlen)
+    q_v = np.empty(qlen)
+    q_theta = np.empty(qlen)
+    q_beta = np.empty(qlen)
+    q_head = 0
+    q_n = 0
+    hh = np.empty(5)
+    nn = np.empty(5)
+    hc = np.empty(5)
+    nc = np.empty(5)
+    vis = np.zeros(5, dtype=np.bool_)
+    servo_ran = False
+    # controller outputs (defined on every path for the type inference)
+    c0 = c1 = raw_l = raw_r = 0.0
+    th_r_ref = th_l_ref = 0.0
+    rho_d = alpha = h21 = h22 = guard = 0.0
+
+    nrec = 0
+    nfr = 0
+    last_t = 0.0
+    max_rho = 0.0
+    sum_rho2 = 0.0
+    max_tau = 0.0
+    status = ST_RUNNING
+    cause = CAUSE_NONE
+    d_index = 0
+    d_value = 0.0
+    k = 0
+    while True:
+        t = k * dt
+        do_record = False
+        if k % frame_every == 0:
+            # ---------------------------------------------------- reference source
+            fstatus = ST_RUNNING
+            frame_servo = False
+            if ref_kind == REF_CONSTANT:
+                ref0, ref1 = fp[F_CONST_V], fp[F_CONST_W]
+            else:
+                x, y, psi, rho = s[0], s[1], s[2], s[3]
+                rho_meas = rho + (pitch_std * _randn() if pitch_std != 0.0 else 0.0)
+                nvis = 0
+                for i in range(5):
+                    hi, ni, zc = project_point(pts[i, 0], pts[i, 1], pts[i, 2], x, y, psi, rho,
+                                               axle_h, mount_h, lam)
+                    if pix_std != 0.0 and zc > 0.0:
+                        hi += pix_std * _randn()
+                        ni += pix_std * _randn()
+                    vis[i] = zc > 0.0 and in_image(hi, ni, h_min, h_max, n_min, n_max)
+                    if dropout != 0.0 and np.random.random() < dropout:
+                        vis[i] = False
+                    if vis[i]:
+                        nvis += 1
+                    hh[i] = hi
+                    nn[i] = ni
+                    if method == METHOD_EXACT:
+                        hc[i], nc[i] = pitch_correct_exact_point(hi, ni, rho_meas, lam)
+                    elif method == METHOD_FIRST_ORDER:
+                        hc[i], nc[i] = pitch_correct_first_order_point(hi, ni, rho_meas, lam)
+                    else:
+                        hc[i], nc[i] = hi, ni
+                r_true = py_hypot(x - lx, y - ly)
+                r = r_true + (range_std * _randn() if range_std != 0.0 else 0.0)
+                theta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) - facing)
+                beta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) + math.pi - psi)
+                beta = bearing_point(hc[0], lam) if vis[0] else _NAN
+                if theta_true_src:
+                    theta = theta_true
+                else:
+                    if vis[0] and vis[1] and vis[4] and vis[2] and vis[3]:
+                        b_plus = bearing_point((hc[1] + hc[4]) / 2.0, lam)
+                        b_minus = bearing_point((hc[2] + hc[3]) / 2.0, lam)
+                        est = triangulate_theta_error(beta, b_plus, b_minus, r, lm_size,
+                                                      mount_h * math.sin(rho_meas))
+                        if math.isfinite(est):
+                            theta_est = est
+                    theta = theta_est
+                v_now = s[4]
+                visible = vis[0]
+                vd = 0.0
+                wd = 0.0
+                queue_it = True
+                if not visible:
+                    if not lost:
+                        lost = True
+                        lost_since = t
+                    if t - lost_since >= lost_timeout:
+                        fstatus = ST_LOST
+                        d_value = beta_true
+                        queue_it = False
+                else:
+                    lost = False
+                if queue_it:
+                    j = (q_head + q_n) % qlen
+                    q_t[j], q_r[j], q_v[j], q_theta[j], q_beta[j] = t, r, v_now, theta, beta
+                    q_n += 1
+                    if q_n > latency:
+                        j = q_head
+                        q_head = (q_head + 1) % qlen
+                        q_n -= 1
+                        if visible and math.isfinite(q_beta[j]) and math.isfinite(q_theta[j]):
+                            vd, wd = servo_law(g, m, q_t[j], q_beta[j], q_r[j], q_theta[j],
+                                               q_v[j])
+                            frame_servo = True
+                            servo_ran = True
+                            if int(m[M_MODE]) == DONE:
+                                fstatus = ST_DONE
+                ref0, ref1 = vd, wd
+                if record:
+                    fr = frames[nfr]
+                    fr[1], fr[2], fr[3], fr[4] = beta, beta_true, r, r_true
+                    fr[5], fr[6], fr[7], fr[8] = theta, theta_true, float(nvis), rho_meas
+                    for i in range(5):
+                        fr[9 + 4 * i] = hh[i]
+                        fr[10 + 4 * i] = nn[i]
+                        fr[11 + 4 * i] = hc[i]
+                        fr[12 + 4 * i] = nc[i]
+                    if frame_servo:
+                        fr[29], fr[30], fr[31] = m[M_MODE], m[_servo.M_BETA_T], m[_servo.M_D]
+                        fr[32], fr[33] = vd, wd
+                    else:
+                        for i in range(29, 34):
+                            fr[i] = _NAN
+            if record:
+                frames[nfr, 0] = t
+            nfr += 1
+            if fstatus != ST_RUNNING:
+                status = fstatus
+                do_record = True
+        if status == ST_RUNNING and k % control_every == 0:
+            # ---------------------------------------------------- balance controller
+            if ctrl == CTRL_NONE:
+                c0, c1 = ref0, ref1
+            elif ctrl == CTRL_LQR:
+                v, omega = s[4], s[5]
+                th_l, th_r = s[7], s[8]
+                dth_r = (v + 0.5 * c_W * omega) / c_R
+                dth_l = (v - 0.5 * c_W * omega) / c_R
+                dth_r_ref, dth_l_ref = lqr_reference_rates(cpa, ref0, ref1)
+                if lqr_ref == 0:
+                    if not lqr_tprev_ok:
+                        th_r_ref_i, th_l_ref_i = th_r, th_l
+                    else:
+                        hstep = t - lqr_tprev
+                        th_r_ref_i += dth_r_prev * hstep
+                        th_l_ref_i += dth_l_prev * hstep
+                    th_r_ref, th_l_ref = th_r_ref_i, th_l_ref_i
+                elif lqr_ref == 1:
+                    th_r_ref, th_l_ref = th_r, th_l
+                else:
+                    th_r_ref, th_l_ref = -th_l, -th_r
+                lqr_tprev_ok = True
+                lqr_tprev = t
+                dth_r_prev, dth_l_prev = dth_r_ref, dth_l_ref
+                c0, c1, raw_l, raw_r = lqr_law(K, th_r, dth_r, th_l, dth_l, s[3], s[6],
+                                               th_r_ref, dth_r_ref, th_l_ref, dth_l_ref,
+                                               tau_ctrl)
+            else:
+                v, omega = s[4], s[5]
+                a, alpha, rho_d = pfl_outer_loop(v, omega, ref0, ref1, k_rho, rho_max,
+                                                 k_omega, pfl_zero)
+                c0, c1, raw_l, raw_r, h21, h22, guard = pfl_law(
+                    cpa, s[3], v, omega, s[6], a, alpha, rho_d, K1, K2, pfl_literal, tau_ctrl)
+            u_cmd0, u_cmd1 = c0, c1
+            if not (math.isfinite(c0) and math.isfinite(c1)):
+                status = ST_DIVERGED
+                cause = CAUSE_CONTROLLER
+                d_index = 0 if not math.isfinite(c0) else 1
+                do_record = True
+            else:
+                if plant == PLANT_WIP:
+                    u0, u1 = _clip(c0, tau_plant), _clip(c1, tau_plant)
+                else:
+                    u0, u1 = _clip(c0, uni_vlim), _clip(c1, uni_wlim)
+                ctrl_ran = True
+                if ctrl == CTRL_LQR:
+                    info[0] = 0.0
+                    info[1] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
+                    info[2], info[3] = th_r_ref, th_l_ref
+                    info[4] = raw_l + raw_r
+                elif ctrl == CTRL_PFL:
+                    info[0], info[1], info[2], info[3], info[4] = rho_d, alpha, h21, h22, guard
+                    info[5] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
+                    info[6] = raw_l + raw_r
+        if status == ST_RUNNING and k % record_every == 0:
+            do_record = True
+        if do_record:
+            # ---------------------------------------------------- record
+            if record:
+                rec_t[nrec] = t
+                for i in range(9):
+                    rec_s[nrec, i] = s[i]
+                rec_ucmd[nrec, 0], rec_ucmd[nrec, 1] = u_cmd0, u_cmd1
+                rec_u[nrec, 0], rec_u[nrec, 1] = u0, u1
+                rec_ref[nrec, 0], rec_ref[nrec, 1] = ref0, ref1
+                for i in range(N_INFO):
+                    rec_info[nrec, i] = info[i]
+            if ctrl_ran:
+                info_seen = True
+            last_t = t
+            ar = abs(s[3])
+            if ar > max_rho:
+                max_rho = ar
+            sum_rho2 += s[3] * s[3]
+            if abs(u0) > max_tau:
+                max_tau = abs(u0)
+            if abs(u1) > max_tau:
+                max_tau = abs(u1)
+            nrec += 1
+        if status != ST_RUNNING:
+            break
+        # -------------------------------------------------------- plant step
+        for i in range(9):
+            s_pre[i] = s[i]
+        if plant == PLANT_WIP:
+            wip_rk4_inplace(pa, s, u0, u1, dt, work)
+        else:
+            s[0], s[1], s[2] = unicycle_step(s[0], s[1], s[2], u0, u1, dt)
+            s[4], s[5] = u0, u1
+            s[7] += (u0 - 0.5 * uni_w * u1) / uni_r * dt
+            s[8] += (u0 + 0.5 * uni_w * u1) / uni_r * dt
+        k += 1
+        t = k * dt
+        finite = True
+        for i in range(9):
+            if not math.isfinite(s[i]):
+                finite = False
+                d_index = i
+                break
+        if not finite:
+            status = ST_DIVERGED
+            cause = CAUSE_PLANT
+            break
+        end = False
+        if plant == PLANT_WIP and abs(s[3]) > fall_limit:
+            status = ST_FELL
+            end = True
+        elif k >= n_steps:
+            status = ST_TIMEOUT if has_goal else ST_COMPLETED
+            end = True
+        if end:
+            if record:
+                rec_t[nrec] = t
+                for i in range(9):
+                    rec_s[nrec, i] = s[i]
+                rec_ucmd[nrec, 0], rec_ucmd[nrec, 1] = u_cmd0, u_cmd1
+                rec_u[nrec, 0], rec_u[nrec, 1] = u0, u1
+                rec_ref[nrec, 0], rec_ref[nrec, 1] = ref0, ref1
+                for i in range(N_INFO):
+                    rec_info[nrec, i] = info[i]
+            if ctrl_ran:
+                info_seen = True
+            last_t = t
+            ar = abs(s[3])
+            if ar > max_rho:
+                max_rho = ar
+            sum_rho2 += s[3] * s[3]
+            if abs(u0) > max_tau:
+                max_tau = abs(u0)
+            if abs(u1) > max_tau:
+                max_tau = abs(u1)
+            nrec += 1
+            break
+
+    summ[S_STATUS] = status
+    summ[S_T_END] = last_t if nrec > 0 else 0.0
+    summ[S_MAX_RHO] = max_rho
+    summ[S_RMS_RHO] = math.sqrt(sum_rho2 / nrec) if nrec > 0 else 0.0
+    summ[S_MAX_TAU] = max_tau
+    summ[S_N_REC] = nrec
+    summ[S_N_FRAMES] = nfr
+    summ[S_MODE] = m[M_MODE] if servo_ran else _NAN
+    summ[S_SWITCHES] = m[M_SWITCHES] if servo_ran else _NAN
+    summ[S_K_END] = k
+    summ[S_INFO_SEEN] = 1.0 if info_seen else 0.0
+    summ[S_SERVO_RAN] = 1.0 if servo_ran else 0.0
+    for i in range(9):
+        s_out[i] = s[i]
+    diag[D_K] = k
+    diag[D_CAUSE] = cause
+    diag[D_INDEX] = d_index
+    diag[D_VALUE] = d_value
+    for i in range(9):
+        diag[D_SPRE + i] = s_pre[i]
+    diag[D_UAPP], diag[D_UAPP + 1] = u0, u1
+
+
+# --------------------------------------------------------------------------- entry points
+@njit(cache=True)
+def run_episode(ip, fp, s0, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info, frames, summ,
+                s_out, diag):
+    """One recorded episode (arrays preallocated by the caller)."""
+    _episode(ip, fp, s0, True, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info, frames,
+             summ, s_out, diag)
+
+
+@njit(cache=True, parallel=True)
+def run_batch_kernel(IP, FP, S0, SUMM, S_OUT, DIAG):
+    """N independent unrecorded episodes in parallel (``prange`` over the rows)."""
+    n = IP.shape[0]
+    for e in prange(n):
+        rec_t = np.empty(0)
+        rec_2 = np.empty((0, 2))
+        rec_s = np.empty((0, 9))
+        rec_info = np.empty((0, N_INFO))
+        frames = np.empty((0, N_FRAME_COLS))
+        _episode(IP[e], FP[e], S0[e], False, rec_t, rec_s, rec_2, rec_2, rec_2, rec_info,
+                 frames, SUMM[e], S_OUT[e], DIAG[e])
+
+
+@njit(cache=True)
+def run_batch_serial(IP, FP, S0, SUMM, S_OUT, DIAG):
+    """The same as :func:`run_batch_kernel` on one thread (for timing and checks)."""
+    n = IP.shape[0]
+    for e in range(n):
+        rec_t = np.empty(0)
+        rec_2 = np.empty((0, 2))
+        rec_s = np.empty((0, 9))
+        rec_info = np.empty((0, N_INFO))
+        frames = np.empty((0, N_FRAME_COLS))
+        _episode(IP[e], FP[e], S0[e], False, rec_t, rec_s, rec_2, rec_2, rec_2, rec_info,
+                 frames, SUMM[e], S_OUT[e], DIAG[e])

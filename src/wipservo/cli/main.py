@@ -70,6 +70,90 @@ def params(preset: str, config_path: str | None, as_json: bool) -> None:
         click.echo(f"  {k:<24s} {v:12.6g}  {units.get(k, '')}")
 
 
+def _parse_set(items: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    """``--set table.key=value`` overrides (values parsed as TOML scalars)."""
+    import tomllib
+
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ValueError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. servo.v0=0.3")
+        key, raw = item.split("=", 1)
+        table, name = key.split(".", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw  # a bare word: keep it as a string
+        out.setdefault(table, {})[name] = value
+    return out
+
+
+@cli.command()
+@click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
+@click.option("--scenario", "name", help="Scenario name: balance, constant_velocity, "
+              "pitch_correction, feature_errors, annulus.")
+@click.option("--plant", type=click.Choice(["kinematic", "lqr", "pfl", "both"]),
+              help="Plant (kinematic unicycle, LQR- or PFL-balanced WIP; both for balance).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="Write figures, time series (.npz) and summary.json here.")
+@click.option("--json", "as_json", is_flag=True, help="Print the run's summary as JSON.")
+@click.option("--set", "sets", multiple=True, metavar="TABLE.KEY=VALUE",
+              help="Override a scenario value, e.g. --set servo.v0=0.3 (repeatable).")
+@_user_errors
+def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir: str | None,
+        as_json: bool, sets: tuple[str, ...]) -> None:
+    """Run one scenario from a TOML file or by name, on one plant.
+
+    Exit code 1 when the run ends in a failure status (fell, lost_landmark, timeout,
+    diverged).
+    """
+    from ..experiments.scenarios import ScenarioSpec, load_scenario, run_scenario
+
+    if (scenario_file is None) == (name is None):
+        raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
+    spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name)
+    for table, values in _parse_set(sets).items():
+        spec.tables.setdefault(table, {}).update(values)
+    summary = run_scenario(spec, plant=plant, out_dir=out_dir)
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        click.echo(f"{spec.scenario} [{summary.get('plant', plant or '')}]: "
+                   f"{summary['status']}  {summary.get('message', '')}")
+        for key in ("completion_time", "switches", "max_abs_beta", "max_abs_rho", "rms_rho"):
+            if key in summary.get("metrics", {}):
+                click.echo(f"  {key:<18s} {summary['metrics'][key]}")
+        if out_dir:
+            click.echo(f"  files in {out_dir}/")
+    if summary["status"] in ("fell", "lost_landmark", "timeout", "diverged"):
+        sys.exit(EXIT_FAILURE_STATUS)
+
+
+@cli.command()
+@click.option("--out", "out_dir", default="results", show_default=True,
+              type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--quick", is_flag=True, help="Skip display-only sensitivity runs (for CI).")
+@_user_errors
+def reproduce(out_dir: str, quick: bool) -> None:
+    """Regenerate Figs. 2-8, metrics.json and report.md with claims C1-C13."""
+    from ..experiments.reproduce import claims_table
+    from ..experiments.reproduce import reproduce as run_all
+
+    with click.progressbar(length=100, label="reproducing", file=sys.stderr,
+                           show_eta=False, item_show_func=lambda s: s) as bar:
+        stage = {"n": 0}
+
+        def progress(text: str) -> None:
+            stage["n"] += 1
+            bar.update(min(12, 100 - bar.pos), text)
+
+        metrics = run_all(out_dir, quick=quick, progress=progress)
+        bar.update(100 - bar.pos, "done")
+    click.echo(claims_table(metrics["claims"]))
+    click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json and report.md to "
+               f"{out_dir}/ in {metrics['wall_time_s']:.1f} s")
+
+
 def load_robot_toml(path: Path, base: WIPParams | None = None) -> WIPParams:
     """Robot parameters from a TOML file: its ``[robot]`` table, else its top level."""
     import tomllib

@@ -118,7 +118,8 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        click.echo(f"{spec.scenario} [{summary.get('plant', plant or '')}]: "
+        plants = summary.get("plant") or summary.get("plants") or plant or ""
+        click.echo(f"{spec.scenario} [{plants}]: "
                    f"{summary['status']}  {summary.get('message', '')}")
         for key in ("completion_time", "switches", "max_abs_beta", "max_abs_rho", "rms_rho"):
             if key in summary.get("metrics", {}):

@@ -239,7 +239,7 @@ def _clip(x: float, lim: float) -> float:
 
 @register_jitable
 def _randn() -> float:
-    return np.random.standard_normal()
+    return np.random.standard_normal()  # noqa: NPY002 - numba's per-thread generator
 
 
 # --------------------------------------------------------------------------- episode
@@ -267,7 +267,7 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
     has_goal = ip[I_HAS_GOAL] != 0
     noisy = ip[I_NOISE] != 0
     if noisy:
-        np.random.seed(ip[I_SEED] % 4294967296)
+        np.random.seed(ip[I_SEED] % 4294967296)  # noqa: NPY002 - numba's generator
 
     pa = fp[F_PA:F_PA + N_PA]
     uni_r, uni_w = fp[F_UNI], fp[F_UNI + 1]
@@ -339,10 +339,11 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
     d_index = 0
     d_value = 0.0
     k = 0
+    fcount = ccount = rcount = 0
     while True:
         t = k * dt
         do_record = False
-        if k % frame_every == 0:
+        if fcount == 0:
             # ---------------------------------------------------- reference source
             fstatus = ST_RUNNING
             frame_servo = False
@@ -359,7 +360,7 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
                         hi += pix_std * _randn()
                         ni += pix_std * _randn()
                     vis[i] = zc > 0.0 and in_image(hi, ni, h_min, h_max, n_min, n_max)
-                    if dropout != 0.0 and np.random.random() < dropout:
+                    if dropout != 0.0 and np.random.random() < dropout:  # noqa: NPY002
                         vis[i] = False
                     if vis[i]:
                         nvis += 1
@@ -439,7 +440,7 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
             if fstatus != ST_RUNNING:
                 status = fstatus
                 do_record = True
-        if status == ST_RUNNING and k % control_every == 0:
+        if status == ST_RUNNING and ccount == 0:
             # ---------------------------------------------------- balance controller
             if ctrl == CTRL_NONE:
                 c0, c1 = ref0, ref1
@@ -494,7 +495,7 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
                     info[0], info[1], info[2], info[3], info[4] = rho_d, alpha, h21, h22, guard
                     info[5] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
                     info[6] = raw_l + raw_r
-        if status == ST_RUNNING and k % record_every == 0:
+        if status == ST_RUNNING and rcount == 0:
             do_record = True
         if do_record:
             # ---------------------------------------------------- record
@@ -533,6 +534,16 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
             s[8] += (u0 + 0.5 * uni_w * u1) / uni_r * dt
         k += 1
         t = k * dt
+        # k % every == 0 without integer divisions in the hot loop
+        fcount += 1
+        if fcount == frame_every:
+            fcount = 0
+        ccount += 1
+        if ccount == control_every:
+            ccount = 0
+        rcount += 1
+        if rcount == record_every:
+            rcount = 0
         finite = True
         for i in range(9):
             if not math.isfinite(s[i]):
@@ -598,7 +609,7 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
 
 
 # --------------------------------------------------------------------------- entry points
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_episode(ip, fp, s0, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info, frames, summ,
                 s_out, diag):
     """One recorded episode (arrays preallocated by the caller)."""
@@ -606,7 +617,7 @@ def run_episode(ip, fp, s0, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info, fr
              summ, s_out, diag)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def run_batch_kernel(IP, FP, S0, SUMM, S_OUT, DIAG):
     """N independent unrecorded episodes in parallel (``prange`` over the rows)."""
     n = IP.shape[0]
@@ -620,7 +631,7 @@ def run_batch_kernel(IP, FP, S0, SUMM, S_OUT, DIAG):
                  frames, SUMM[e], S_OUT[e], DIAG[e])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_batch_serial(IP, FP, S0, SUMM, S_OUT, DIAG):
     """The same as :func:`run_batch_kernel` on one thread (for timing and checks)."""
     n = IP.shape[0]

@@ -36,7 +36,6 @@ Examples
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -53,8 +52,8 @@ from .plants import UnicyclePlant, WIPPlant
 from .result import STATUSES, SimResult
 from .simulator import ConstantReference, IdealSensors, ReferenceSource
 
-__all__ = ["NotCompilable", "compile_reason", "pack_episode", "run_compiled", "run_batch",
-           "run_batch_packed", "BatchResult", "warmup", "ENGINES"]
+__all__ = ["NotCompilableError", "compile_reason", "supports_compiled", "pack_episode",
+           "run_compiled", "run_batch", "run_batch_packed", "BatchResult", "warmup", "ENGINES"]
 
 ENGINES = ("python", "compiled", "auto")
 
@@ -66,7 +65,7 @@ _FRAME_BASE = ("beta", "beta_true", "r", "r_true", "theta_err", "theta_err_true"
 _FRAME_SERVO = ("mode", "beta_t", "d", "v_d", "omega_d")
 
 
-class NotCompilable(TypeError):
+class NotCompilableError(TypeError):
     """The components of a run are outside what the compiled kernel implements."""
 
 
@@ -82,7 +81,7 @@ def _reference_source(reference: Any) -> Any:
     if isinstance(reference, ReferenceSource):
         return reference
     if callable(reference):
-        raise NotCompilable("reference: a function of time runs on the Python engine only")
+        raise NotCompilableError("reference: a function of time runs on the Python engine only")
     v, w = reference
     return ConstantReference(v, w)
 
@@ -91,10 +90,16 @@ def compile_reason(plant: Any, controller: Any = None, reference: Any = (0.0, 0.
                    sensors: Any = None) -> str | None:
     """Why a run cannot use the compiled engine, or ``None`` when it can."""
     try:
-        pack_episode(plant, controller, reference, SimConfig(duration=0.0), sensors=sensors)
-    except NotCompilable as exc:
+        pack_episode(plant, controller, reference, SimConfig(), sensors=sensors)
+    except NotCompilableError as exc:
         return str(exc)
     return None
+
+
+def supports_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
+                      sensors: Any = None, meta: Any = None) -> bool:
+    """True when :func:`run_compiled` implements these components (see :func:`compile_reason`)."""
+    return compile_reason(plant, controller, reference, sensors) is None
 
 
 def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
@@ -116,13 +121,13 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
 
     Raises
     ------
-    NotCompilable
+    NotCompilableError
         When a component is not one the kernel implements (the message says which).
     """
     K = _k()
     cfg = config or SimConfig()
     if sensors is not None and type(sensors) is not IdealSensors:
-        raise NotCompilable("sensors: only ideal sensors are compiled")
+        raise NotCompilableError("sensors: only ideal sensors are compiled")
     ip = np.zeros(K.N_I, dtype=np.int64)
     fp = np.zeros(K.N_F)
     # plant
@@ -136,7 +141,7 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
         fp[K.F_UNI:K.F_UNI + 4] = (plant.R, plant.W, plant.v_limit, plant.omega_limit)
         fp[K.F_TAU_PLANT] = math.inf
     else:
-        raise NotCompilable(f"plant: {type(plant).__name__} is not compiled "
+        raise NotCompilableError(f"plant: {type(plant).__name__} is not compiled "
                             "(WIPPlant and UnicyclePlant are)")
     # controller
     fp[K.F_CPA:K.F_CPA + K.N_PA] = fp[K.F_PA:K.F_PA + K.N_PA]
@@ -145,7 +150,7 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
             raise ValueError(f"controller: plant {plant.name!r} needs a balance controller")
         ip[K.I_CTRL] = K.CTRL_NONE
     elif type(plant) is not WIPPlant:
-        raise NotCompilable("controller: the compiled unicycle takes no balance controller")
+        raise NotCompilableError("controller: the compiled unicycle takes no balance controller")
     elif type(controller) is LQRController:
         ip[K.I_CTRL] = K.CTRL_LQR
         ip[K.I_LQR_REF] = REFERENCE_VARIANTS.index(controller.reference)
@@ -161,7 +166,7 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
         fp[K.F_K1:K.F_KOMEGA + 1] = (controller.K1, controller.K2, controller.k_rho,
                                      controller.rho_max, controller.k_omega)
     else:
-        raise NotCompilable(f"controller: {type(controller).__name__} is not compiled "
+        raise NotCompilableError(f"controller: {type(controller).__name__} is not compiled "
                             "(LQRController and PFLController are); use engine='python'")
     # reference
     src = _reference_source(reference)
@@ -173,7 +178,7 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
     elif type(src) is VisualServoSource:
         servo = src.servo
         if type(servo) is not SwitchedServoController or servo.params.final != "A":
-            raise NotCompilable("reference: the compiled visual servo needs "
+            raise NotCompilableError("reference: the compiled visual servo needs "
                                 "SwitchedServoController with FINAL variant A")
         ip[K.I_REF] = K.REF_VISUAL
         ip[K.I_METHOD] = {"exact": K.METHOD_EXACT, "first_order": K.METHOD_FIRST_ORDER,
@@ -195,7 +200,7 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
         fp[K.F_PIX_STD], fp[K.F_RANGE_STD] = nz.pixel_std, nz.range_std
         fp[K.F_PITCH_STD], fp[K.F_DROPOUT] = nz.pitch_std, nz.dropout
     else:
-        raise NotCompilable(f"reference: {type(src).__name__} is not compiled "
+        raise NotCompilableError(f"reference: {type(src).__name__} is not compiled "
                             "(constants and VisualServoSource are)")
     ip[K.I_HAS_GOAL] = int(bool(src.has_goal))
     # configuration
@@ -240,7 +245,7 @@ def run_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
 
     Raises
     ------
-    NotCompilable
+    NotCompilableError
         For components the kernel does not implement.
     """
     K = _k()
@@ -502,7 +507,7 @@ def warmup() -> dict[str, float]:
 
     out: dict[str, float] = {}
     t0 = time.perf_counter()
-    K = _k()
+    _k()
     out["import"] = time.perf_counter() - t0
     p = WIPParams()
     cfg = SimConfig(duration=0.01)
@@ -516,7 +521,4 @@ def warmup() -> dict[str, float]:
     t0 = time.perf_counter()
     run_batch_packed(ip[None], fp[None], np.zeros((1, N_STATE)), parallel=False)
     out["run_batch_serial"] = time.perf_counter() - t0
-    out["cache_dir"] = float("nan")
-    del out["cache_dir"]
-    _ = K, os
     return out

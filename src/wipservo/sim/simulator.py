@@ -296,6 +296,18 @@ class Simulator:
 
 def simulate(plant: Any, controller: Any = None, state0: WIPState | np.ndarray | None = None,
              reference: Any = (0.0, 0.0), config: SimConfig | None = None,
-             **kwargs: Any) -> SimResult:
-    """Run one closed loop to its end status (a shorthand for ``Simulator(...).run``)."""
+             engine: str = "python", **kwargs: Any) -> SimResult:
+    """Run one closed loop to its end status (a shorthand for ``Simulator(...).run``).
+
+    ``engine="compiled"`` runs the same loop in the numba kernel of
+    :mod:`wipservo.sim.compiled` (built-in plants, controllers and references only);
+    ``"auto"`` uses it when the components allow and the Python loop otherwise.
+    """
+    if engine != "python":
+        from .compiled import run_compiled, supports_compiled
+
+        if engine not in ("compiled", "auto"):
+            raise ValueError(f"engine = {engine!r}: allowed 'python', 'compiled', 'auto'")
+        if engine == "compiled" or supports_compiled(plant, controller, reference, **kwargs):
+            return run_compiled(plant, controller, reference, config, state0, **kwargs)
     return Simulator(plant, controller, reference, config, **kwargs).run(state0)

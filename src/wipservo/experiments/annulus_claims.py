@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 
 from ..sim.result import SimResult
 from .annulus import AnnulusTask, run_annulus
+from .balance import K_RHO_KV3
 from .claims import NOT_REPRODUCED, PARTIAL, REPRODUCED, Claim, status_all_any, status_count
 
 __all__ = ["path_deviation", "error_difference", "criterion_c9", "criterion_c10",
@@ -150,6 +151,14 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
 
     dev = {k: path_deviation(results[k], kin) for k in ("lqr", "pfl")}
     err = {k: error_difference(results[k], kin, r_star) for k in ("lqr", "pfl")}
+    say("annulus task, PFL sensitivity: k_v = 3")
+    pfl3 = run_annulus("pfl", task=task, controller_options={"k_rho": K_RHO_KV3})
+    m3 = pfl3.meta["metrics"]
+    pfl_kv3 = {"status": m3["status"], "completion_time": m3["completion_time"],
+               "path_deviation_m": path_deviation(pfl3, kin),
+               "rms_diff_e_r_m": error_difference(pfl3, kin, r_star)["e_r"],
+               "rms_rho": m3["rms_rho"], "max_abs_rho": m3["max_abs_rho"],
+               "r_range": [m3["r_min"], m3["r_max"]], "max_abs_beta": m3["max_abs_beta"]}
     claims = []
     mk = met["kinematic"]
     sp = task.servo
@@ -192,7 +201,8 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
         {"path_deviation_m": dev, "rms_diff_e_r_m": {k: v["e_r"] for k, v in err.items()},
          "rms_rho": {k: met[k]["rms_rho"] for k in ("lqr", "pfl")},
          "max_abs_rho": {k: met[k]["max_abs_rho"] for k in ("lqr", "pfl")},
-         "completion_time": {k: met[k]["completion_time"] for k in met}, "checks": checks},
+         "completion_time": {k: met[k]["completion_time"] for k in met}, "checks": checks,
+         "sensitivity": {"pfl_k_v_3": pfl_kv3}},
         criterion_c12(checks), {"pfl": "K1=10, K2=25, k_rho=0.114 (k_v=1)"}).to_dict())
     kept = {k: bool(m["fov_kept"] and m["status"] != "lost_landmark") for k, m in met.items()}
     claims.append(Claim(

@@ -14,7 +14,7 @@ from .. import __version__
 from .annulus_claims import annulus_claims
 from .claims import jsonable, validate_claim_dict
 
-__all__ = ["reproduce", "render_report", "FIGURES"]
+__all__ = ["reproduce", "render_report", "claims_table", "task_table", "FIGURES", "HEADLINE"]
 
 FIGURES = {
     "fig2.png": "Fig. 2: pitch rho(t) of both controllers with zero input (rho0 = 0.1 rad)",
@@ -119,17 +119,58 @@ def _flat(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
     return items
 
 
+# measured values shown in the claims table, per claim (flattened key paths)
+HEADLINE: dict[str, tuple[str, ...]] = {
+    "C1": ("pfl.rho_rms_1_T", "lqr.rho_rms_1_T", "pfl.undershoot", "lqr.undershoot"),
+    "C2": ("pfl.max_abs_rhodot", "lqr.max_abs_rhodot", "pfl.max_abs_rho", "lqr.max_abs_rho"),
+    "C3": ("pfl.mean_rho_last5", "pfl_friction.mean_rho_last5"),
+    "C4": ("lqr.mean_rho_last5", "lqr.std_rho_last5", "lqr.min_rho"),
+    "C5": ("lqr.mean_abs_rho", "pfl.mean_abs_rho"),
+    "C6": ("abs_v_error_friction.pfl", "abs_v_error_friction.lqr_A",
+           "abs_v_error_friction.lqr_B", "abs_v_error_friction.lqr_C"),
+    "C7": ("max_range_raw_n", "max_range_corrected_n", "max_range_raw_h"),
+    "C8": ("max_abs_h_raw_minus_corrected", "ratio_raw_n_range_to_h_diff"),
+    "C9": ("completion_time", "rotations", "spiral_legs", "final_e_r", "final_e_theta"),
+    "C10": ("path_deviation_m", "rms_diff_e_r_m"),
+    "C11": ("t_kinematic", "t_lqr", "ratio"),
+    "C12": ("path_deviation_m.pfl", "path_deviation_m.lqr", "rms_rho.pfl", "rms_rho.lqr",
+            "completion_time.pfl", "completion_time.lqr"),
+    "C13": ("max_abs_beta.kinematic", "max_abs_beta.lqr", "max_abs_beta.pfl", "half_fov_h"),
+}
+
+
 def headline(c: Mapping[str, Any], limit: int = 6) -> str:
-    """The first few measured values of a claim (sensitivity details left out)."""
-    items = [(k, v) for k, v in _flat(c["measured"]) if not k.startswith("sensitivity")]
-    return "; ".join(f"{k} = {_fmt(v)}" for k, v in items[:limit])
+    """The headline measured values of a claim (:data:`HEADLINE`, else the first few)."""
+    flat = dict(_flat(c["measured"]))
+    keys = [k for k in HEADLINE.get(c["id"], ()) if k in flat]
+    if not keys:
+        keys = [k for k in flat if not k.startswith("sensitivity")][:limit]
+    return "; ".join(f"{k} = {_fmt(flat[k])}" for k in keys)
 
 
 def claims_table(claims: list[Mapping[str, Any]]) -> str:
     """Markdown table: id, claim, status, headline measured values."""
     lines = ["| id | claim (paper) | status | measured |", "|---|---|---|---|"]
     for c in claims:
-        lines.append(f"| {c['id']} | {c['claim']} | **{c['status']}** | {headline(c)} |")
+        text = c["claim"].replace("|", "\\|")  # a literal | would split the table cell
+        lines.append(f"| {c['id']} | {text} | **{c['status']}** | {headline(c)} |")
+    return "\n".join(lines)
+
+
+def task_table(task_metrics: Mapping[str, Mapping[str, Any]]) -> str:
+    """Markdown table of the annulus-task metrics per plant."""
+    lines = [
+        "| plant | status | completion time [s] | switches | max abs beta [rad] (half FOV) "
+        "| r range [m] | max abs rho [rad] | RMS rho [rad] | final e_r [m] | final e_theta [rad] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for plant, m in task_metrics.items():
+        lines.append(
+            f"| {plant} | {m['status']} | {_fmt(m['completion_time'])} | {m.get('switches')} | "
+            f"{_fmt(m.get('max_abs_beta'))} ({_fmt(m.get('half_fov_h'))}) | "
+            f"[{_fmt(m.get('r_min'))}, {_fmt(m.get('r_max'))}] | {_fmt(m.get('max_abs_rho'))} | "
+            f"{_fmt(m.get('rms_rho'))} | {_fmt(m.get('final_e_r'))} | "
+            f"{_fmt(m.get('final_e_theta'))} |")
     return "\n".join(lines)
 
 
@@ -156,17 +197,8 @@ def render_report(metrics: Mapping[str, Any]) -> str:
         "",
         "## Annulus task metrics",
         "",
-        "| plant | status | completion time [s] | switches | max abs beta [rad] (half FOV) "
-        "| r range [m] | max abs rho [rad] | RMS rho [rad] | final e_r [m] | final e_theta [rad] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        task_table(metrics["task_metrics"]),
     ]
-    for plant, m in metrics["task_metrics"].items():
-        lines.append(
-            f"| {plant} | {m['status']} | {_fmt(m['completion_time'])} | {m.get('switches')} | "
-            f"{_fmt(m.get('max_abs_beta'))} ({_fmt(m.get('half_fov_h'))}) | "
-            f"[{_fmt(m.get('r_min'))}, {_fmt(m.get('r_max'))}] | {_fmt(m.get('max_abs_rho'))} | "
-            f"{_fmt(m.get('rms_rho'))} | {_fmt(m.get('final_e_r'))} | "
-            f"{_fmt(m.get('final_e_theta'))} |")
     lines += ["", "LQR sensitivity on the task (claims C11, C13):", "",
               "| configuration | status | completion time [s] | ratio to kinematic | "
               "max abs beta [rad] |", "|---|---|---|---|---|"]

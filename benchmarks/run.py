@@ -1,0 +1,361 @@
+"""Closed-loop speed of wipservo's engines against peers, side by side in one process.
+
+Run ``python benchmarks/run.py [--quick] [--json out.json]`` (MuJoCo rows need
+``pip install wipservo[bench]``). Every row simulates the same robot
+(``WIPParams.segway_rmp200()``) balancing at 1 kHz with zero-order hold:
+
+a. compiled closed loop (numba kernel): balance with PFL / LQR, and the full annulus
+   task (plant + PFL or LQR at 1 kHz + camera, pitch correction and switched servo at
+   50 Hz); unrecorded kernel and the recorded ``run_compiled``;
+b. the project's pure-Python ``Simulator``;
+c. ``scipy.integrate.solve_ivp`` (RK45) called once per control period on the same model;
+d. MuJoCo: an MJCF of the same robot (body + two wheel bodies on hinge joints, cylinder
+   wheels on a ground plane with friction contact), ``mj_step`` alone and with the LQR
+   law in Python;
+e. the parallel batch kernel against ``mujoco.rollout`` (open-loop controls, all cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+from wipservo import WIPParams
+from wipservo.control.lqr import LQRController, lqr_law
+from wipservo.control.pfl import PFLController
+from wipservo.control.servo import SwitchedServoController
+from wipservo.dynamics.integrate import wip_deriv
+from wipservo.params import CameraParams
+from wipservo.params.landmark import LandmarkParams
+from wipservo.sim import SimConfig, VisualServoSource, WIPPlant, WIPState
+from wipservo.sim import simulate as py_simulate
+from wipservo.sim.compiled import pack_episode, run_batch_packed, run_compiled, warmup
+
+P = WIPParams.segway_rmp200()
+S_BAL = WIPState(rho=0.05)
+S_ANN = WIPState(x=4 * math.cos(-math.pi / 4), y=4 * math.sin(-math.pi / 4),
+                 psi=-math.pi / 4 + math.pi)
+
+
+def _best(fn: Any, repeat: int) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _row(rows: list[dict[str, Any]], name: str, seconds: float, steps: float,
+         **extra: Any) -> None:
+    rows.append({"name": name, "ns_per_step": 1e9 * seconds / steps,
+                 "steps_per_s": steps / seconds, "steps": steps, **extra})
+    print(f"  {name:<62s} {1e9 * seconds / steps:12.1f} ns/step "
+          f"{steps / seconds:12.3e} steps/s", flush=True)
+
+
+def _annulus(ctrl: Any, plant: Any = None) -> tuple[Any, Any, VisualServoSource]:
+    src = VisualServoSource(SwitchedServoController(), CameraParams.for_robot(P),
+                            LandmarkParams(), P)
+    return plant or WIPPlant(P), ctrl, src
+
+
+# --------------------------------------------------------------------------- (a), (b)
+def _kernel_call(ip: np.ndarray, fp: np.ndarray, s0: WIPState) -> Any:
+    """One unrecorded episode through the serial kernel, without the Python wrapper."""
+    from wipservo.sim import _kernel as kern
+
+    args = (ip[None].copy(), fp[None].copy(), s0.to_array()[None], np.empty((1, kern.N_SUMMARY)),
+            np.empty((1, 9)), np.empty((1, kern.N_DIAG)))
+    return lambda: kern.run_batch_serial(*args)
+
+
+def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
+    cfg10 = SimConfig(duration=10.0)
+    rep = 3 if quick else 7
+    for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
+        ip, fp = pack_episode(WIPPlant(P), ctrl, (0.5, 0.2), cfg10)
+        sec = _best(_kernel_call(ip, fp, S_BAL), rep)
+        _row(rows, f"(a) compiled balance {name}, 1 robot, kernel", sec, 1e4,
+             group="a", task="balance", controller=name)
+        sec = _best(lambda c=ctrl: run_compiled(WIPPlant(P), c, (0.5, 0.2), cfg10, S_BAL), rep)
+        _row(rows, f"(a) compiled balance {name}, run_compiled (recorded)", sec, 1e4,
+             group="a", task="balance", controller=name)
+    for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
+        plant, c, src = _annulus(ctrl)
+        res = run_compiled(plant, c, src, SimConfig(duration=150), S_ANN)
+        steps = round(res.t_end / 1e-3)
+        ip, fp = pack_episode(plant, c, src, SimConfig(duration=150))
+        sec = _best(_kernel_call(ip, fp, S_ANN), rep)
+        _row(rows, f"(a) compiled annulus task {name} + camera + servo, kernel", sec, steps,
+             group="a", task="annulus", controller=name)
+    # (b) the pure-Python loop
+    dur = 1.0 if quick else 3.0
+    for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
+        cfg = SimConfig(duration=dur)
+        sec = _best(lambda c=ctrl, cfg=cfg: py_simulate(WIPPlant(P), c, S_BAL, (0.5, 0.2),
+                                                        cfg), 2)
+        _row(rows, f"(b) Python Simulator balance {name}", sec, dur / 1e-3, group="b",
+             task="balance", controller=name)
+    plant, c, src = _annulus(PFLController(P))
+    cfg = SimConfig(duration=dur * 3)
+    sec = _best(lambda: py_simulate(plant, c, S_ANN, src, cfg), 1)
+    _row(rows, "(b) Python Simulator annulus task PFL + camera + servo", sec, dur * 3 / 1e-3,
+         group="b", task="annulus", controller="PFL")
+
+
+# --------------------------------------------------------------------------- (c)
+def bench_solve_ivp(rows: list[dict[str, Any]], quick: bool) -> None:
+    from scipy.integrate import solve_ivp
+
+    pa = P.as_array()
+    ctrl = PFLController(P)
+    dur = 0.5 if quick else 2.0
+    n = round(dur / 1e-3)
+
+    def run() -> None:
+        s = S_BAL.to_array()
+        ctrl.reset()
+        for k in range(n):
+            t = k * 1e-3
+            tau_l, tau_r, _ = ctrl(t, s, 0.5, 0.2)
+            tl, tr = max(-100.0, min(100.0, tau_l)), max(-100.0, min(100.0, tau_r))
+
+            def rhs(_t: float, y: np.ndarray, tl: float = tl, tr: float = tr) -> np.ndarray:
+                out = np.empty(9)
+                wip_deriv(pa, y, tl, tr, out)
+                return out
+
+            s = solve_ivp(rhs, (t, t + 1e-3), s, method="RK45", rtol=1e-8, atol=1e-10).y[:, -1]
+
+    sec = _best(run, 1)
+    _row(rows, "(c) scipy solve_ivp RK45 per 1 ms period + PFL (Python)", sec, n, group="c",
+         task="balance", controller="PFL")
+
+
+# --------------------------------------------------------------------------- (d), (e)
+def wip_mjcf(p: WIPParams, timestep: float = 1e-3, integrator: str = "implicitfast") -> str:
+    """MJCF of the WIP built from ``p``: a free body and two wheels on hinge joints.
+
+    The body's mass and principal inertias are ``p``'s (centre of mass ``com_height``
+    above the axle); each wheel is a cylinder with the wheel mass and its axle/diameter
+    inertias, touching a ground plane (friction 1, no slip in practice). Motors are
+    torque actuators on the hinges (reaction on the body, as in equations.md 1.4).
+    """
+    R, W, L = p.wheel_radius, p.track_width, p.com_height
+    return f"""
+<mujoco model="wip">
+  <option timestep="{timestep}" integrator="{integrator}" gravity="0 0 {-p.gravity}"/>
+  <default><geom friction="1.0 0.005 0.0001" condim="3"/></default>
+  <worldbody>
+    <geom name="floor" type="plane" size="50 50 0.1"/>
+    <body name="body" pos="0 0 {R}">
+      <freejoint/>
+      <inertial pos="0 0 {L}" mass="{p.body_mass}"
+                diaginertia="{p.inertia_roll} {p.inertia_pitch} {p.inertia_yaw}"/>
+      <geom type="box" size="0.1 0.2 {p.body_height / 2}" pos="0 0 {p.body_height / 2}"
+            mass="0" contype="0" conaffinity="0"/>
+      <body name="wheel_l" pos="0 {W / 2} 0">
+        <joint name="hinge_l" type="hinge" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="{p.wheel_mass}"
+                  diaginertia="{p.wheel_inertia_diameter} {p.wheel_inertia_axle}
+                               {p.wheel_inertia_diameter}"/>
+        <geom type="cylinder" size="{R} 0.03" euler="90 0 0" mass="0"/>
+      </body>
+      <body name="wheel_r" pos="0 {-W / 2} 0">
+        <joint name="hinge_r" type="hinge" axis="0 1 0"/>
+        <inertial pos="0 0 0" mass="{p.wheel_mass}"
+                  diaginertia="{p.wheel_inertia_diameter} {p.wheel_inertia_axle}
+                               {p.wheel_inertia_diameter}"/>
+        <geom type="cylinder" size="{R} 0.03" euler="90 0 0" mass="0"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="hinge_l" ctrlrange="-{p.torque_limit} {p.torque_limit}" ctrllimited="true"/>
+    <motor joint="hinge_r" ctrlrange="-{p.torque_limit} {p.torque_limit}" ctrllimited="true"/>
+  </actuator>
+</mujoco>"""
+
+
+def _mj_state(d: Any) -> tuple[float, float, float, float, float, float]:
+    """(rho, rhodot, theta_l, dtheta_l, theta_r, dtheta_r) in the project's conventions."""
+    w, x, y, z = d.qpos[3:7]
+    rho = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    rhodot = d.qvel[4]                     # body-frame pitch rate of the free joint
+    return (rho, rhodot, d.qpos[7] + rho, d.qvel[6] + rhodot, d.qpos[8] + rho,
+            d.qvel[7] + rhodot)
+
+
+def bench_mujoco(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
+    try:
+        import mujoco
+    except ImportError:
+        print("  (d) MuJoCo not installed: pip install wipservo[bench]")
+        return {}
+    m_rk4 = mujoco.MjModel.from_xml_string(wip_mjcf(P, integrator="RK4"))
+    m = mujoco.MjModel.from_xml_string(wip_mjcf(P))
+    d = mujoco.MjData(m)
+    K = LQRController(P, reference="velocity").K
+    n = 3000 if quick else 10000
+
+    def reset() -> None:
+        mujoco.mj_resetData(m, d)
+        d.qpos[3:7] = (math.cos(0.025), 0.0, math.sin(0.025), 0.0)  # rho = 0.05
+
+    def steps_only(model: Any = m) -> None:
+        reset()
+        for _ in range(n):
+            mujoco.mj_step(model, d)
+
+    def with_ctrl() -> None:
+        reset()
+        for _ in range(n):
+            rho, rhod, thl, dthl, thr, dthr = _mj_state(d)
+            tau_l, tau_r, _, _ = lqr_law(K, thr, dthr, thl, dthl, rho, rhod,
+                                         thr, 0.0, thl, 0.0, 100.0)
+            d.ctrl[0], d.ctrl[1] = tau_l, tau_r
+            mujoco.mj_step(m, d)
+
+    sec = _best(steps_only, 3)
+    _row(rows, "(d) MuJoCo mj_step alone (implicitfast, contact)", sec, n, group="d")
+    sec = _best(lambda: steps_only(m_rk4), 2)
+    _row(rows, "(d) MuJoCo mj_step alone (RK4, contact)", sec, n, group="d")
+    sec = _best(with_ctrl, 3)
+    with_ctrl()
+    rho_end = _mj_state(d)[0]
+    _row(rows, "(d) MuJoCo mj_step + Python LQR law (balance)", sec, n, group="d",
+         task="balance", controller="LQR", rho_end=rho_end)
+    # (e) mujoco.rollout, open loop, all cores
+    from mujoco import rollout
+
+    nthread = os.cpu_count() or 1
+    nbatch, nstep = (64, 1000) if quick else (256, 2000)
+    reset()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    st = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, st, spec)
+    init = np.tile(st, (nbatch, 1))
+    ctrl = np.zeros((nbatch, nstep, m.nu))
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    rollout.rollout(m, datas, init[:2], ctrl[:2, :10])
+    sec = _best(lambda: rollout.rollout(m, datas, init, ctrl), 2)
+    _row(rows, f"(e) mujoco.rollout {nbatch} robots, {nthread} threads (open loop)", sec,
+         nbatch * nstep, group="e", threads=nthread)
+    return {"mujoco_version": mujoco.__version__}
+
+
+def bench_batch(rows: list[dict[str, Any]], quick: bool) -> None:
+    rng = np.random.default_rng(0)
+    nthread = os.cpu_count() or 1
+    n = 256 if quick else 2000
+    cfg = SimConfig(duration=10.0)
+    for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
+        ip, fp = pack_episode(WIPPlant(P), ctrl, (0.5, 0.2), cfg)
+        IP, FP = np.repeat(ip[None], n, 0), np.repeat(fp[None], n, 0)
+        S0 = np.zeros((n, 9))
+        S0[:, 3] = rng.uniform(-0.1, 0.1, n)
+        best = min((run_batch_packed(IP, FP, S0) for _ in range(3)), key=lambda r: r.wall_s)
+        _row(rows, f"(e) batch kernel balance {name}, {n} robots, {nthread} threads",
+             best.wall_s, float(best.n_steps.sum()), group="e", task="balance",
+             controller=name, threads=nthread, statuses=best.counts())
+        one = run_batch_packed(IP, FP, S0, parallel=False)
+        _row(rows, f"(e) batch kernel balance {name}, {n} robots, 1 thread", one.wall_s,
+             float(one.n_steps.sum()), group="e", task="balance", controller=name,
+             threads=1)
+    na = 16 if quick else 64
+    plant, c, src = _annulus(PFLController(P))
+    ip, fp = pack_episode(plant, c, src, SimConfig(duration=150))
+    S0 = np.tile(S_ANN.to_array(), (na, 1))
+    S0[:, 2] += rng.uniform(-0.05, 0.05, na)
+    r = min((run_batch_packed(np.repeat(ip[None], na, 0), np.repeat(fp[None], na, 0), S0)
+             for _ in range(2)), key=lambda r: r.wall_s)
+    _row(rows, f"(e) batch kernel annulus task PFL, {na} robots, {nthread} threads",
+         r.wall_s, float(r.n_steps.sum()), group="e", task="annulus", controller="PFL",
+         threads=nthread, statuses=r.counts())
+
+
+# --------------------------------------------------------------------------- compile time
+def compile_times() -> dict[str, Any]:
+    """Kernel load/compile time in fresh processes: cold (empty cache), then warm."""
+    code = ("import json, time; t0 = time.perf_counter(); "
+            "from wipservo.sim.compiled import warmup; w = warmup(); "
+            "w['total'] = time.perf_counter() - t0; print(json.dumps(w))")
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("cold", "warm"):
+            res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True)
+            out[label] = json.loads(res.stdout.strip().splitlines()[-1])
+            print(f"  compile {label}: {out[label]['total']:.2f} s "
+                  f"({', '.join(f'{k} {v:.2f}' for k, v in out[label].items())})", flush=True)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
+    ap.add_argument("--json", default="benchmarks/results.json", help="output file")
+    ap.add_argument("--no-compile-time", action="store_true")
+    args = ap.parse_args(argv)
+    info: dict[str, Any] = {
+        "python": platform.python_version(), "machine": platform.machine(),
+        "cpu_count": os.cpu_count(), "numpy": np.__version__,
+        "load_average_start": os.getloadavg() if hasattr(os, "getloadavg") else None,
+    }
+    import numba
+
+    info["numba"] = numba.__version__
+    if not args.no_compile_time:
+        info["compile_s"] = compile_times()
+    warmup()
+    rows: list[dict[str, Any]] = []
+    print("per-step timings (best of several runs):")
+    bench_compiled_and_python(rows, args.quick)
+    bench_solve_ivp(rows, args.quick)
+    info.update(bench_mujoco(rows, args.quick))
+    bench_batch(rows, args.quick)
+    info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+    by = {r["name"]: r for r in rows}
+    ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)
+    if ref:
+        for r in rows:
+            r["speedup_vs_mujoco_python_ctrl"] = ref["ns_per_step"] / r["ns_per_step"]
+    rollout_row = next((r for n, r in by.items() if n.startswith("(e) mujoco.rollout")), None)
+    if rollout_row:
+        for r in rows:
+            if r["group"] == "e":
+                r["throughput_vs_mujoco_rollout"] = r["steps_per_s"] / rollout_row["steps_per_s"]
+    with open(args.json, "w") as fh:
+        json.dump({"info": info, "rows": rows}, fh, indent=2, default=str)
+    print(f"wrote {args.json}")
+    print(markdown_table(rows))
+    return 0
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    """The Performance table of the README."""
+    lines = ["| run | ns / step | steps / s | vs MuJoCo + Python ctrl | vs mujoco.rollout |",
+             "|---|---:|---:|---:|---:|"]
+    for r in rows:
+        sp = r.get("speedup_vs_mujoco_python_ctrl")
+        th = r.get("throughput_vs_mujoco_rollout")
+        lines.append(f"| {r['name']} | {r['ns_per_step']:.1f} | {r['steps_per_s']:.3g} | "
+                     f"{'' if sp is None else f'{sp:.2f}x'} | "
+                     f"{'' if th is None else f'{th:.2f}x'} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

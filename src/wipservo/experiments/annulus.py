@@ -14,8 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from ..control.lqr import LQRController
-from ..control.pfl import PFLController
 from ..control.servo import MODE_NAMES, ServoParams, SwitchedServoController
 from ..dynamics.state import WIPState
 from ..params import CameraParams, WIPParams
@@ -31,8 +29,9 @@ from ..sim import (
     WIPPlant,
 )
 from ..vision import landmark_points, project_points
+from .controllers import make_controller
 
-__all__ = ["AnnulusTask", "PLANTS", "make_balance_controller", "run_annulus",
+__all__ = ["AnnulusTask", "PLANTS", "run_annulus",
            "annulus_metrics", "start_state", "goal_image"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
@@ -115,33 +114,6 @@ def start_state(task: AnnulusTask) -> WIPState:
     return WIPState(x=x, y=y, psi=(psi + math.pi) % (2 * math.pi) - math.pi)
 
 
-def make_balance_controller(plant: str, robot: WIPParams, options: dict[str, Any] | None = None,
-                            control_dt: float = 1e-3) -> Any:
-    """The balance controller for ``plant`` ("lqr" or "pfl"; ``None`` for "kinematic").
-
-    ``options`` are keyword arguments of :class:`~wipservo.control.lqr.LQRController` or
-    :class:`~wipservo.control.pfl.PFLController`; for the LQR, ``Q_diag``/``R_diag`` lists
-    are accepted for diagonal weights. Unknown options raise ``ValueError`` naming them.
-    """
-    opts = dict(options or {})
-    if plant == "kinematic":
-        if opts:
-            raise ValueError(f"controller: the kinematic plant takes no options, got {opts}")
-        return None
-    if plant == "lqr":
-        if "Q_diag" in opts:
-            opts["Q"] = np.diag(np.asarray(opts.pop("Q_diag"), dtype=float))
-        if "R_diag" in opts:
-            opts["R"] = np.diag(np.asarray(opts.pop("R_diag"), dtype=float))
-        check_unknown_keys("controller (lqr)", opts, {"Q", "R", "reference", "discrete"})
-        return LQRController(robot, dt=control_dt, **opts)
-    if plant == "pfl":
-        allowed = {"K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant"}
-        check_unknown_keys("controller (pfl)", opts, allowed)
-        return PFLController(robot, **opts)
-    raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)}")
-
-
 def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
                 camera: CameraParams | None = None, task: AnnulusTask | None = None,
                 config: SimConfig | None = None,
@@ -156,7 +128,7 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
         Defaults: Segway RMP200 preset, the camera 3/4 up the body, the paper scenario,
         1 ms plant step, 1 kHz control, 50 Hz vision.
     controller_options : dict, optional
-        Balance-controller options (see :func:`make_balance_controller`).
+        Balance-controller options (:func:`wipservo.experiments.controllers.make_controller`).
     servo : object, optional
         A servo controller object (protocol of :class:`SwitchedServoController`); the
         default is the switched controller with ``task.servo``.
@@ -170,7 +142,7 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
         raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
                          f"camera's half field of view {camera.half_fov_h:.4f} rad")
     config = (config or SimConfig()).replace(duration=task.duration)
-    ctrl = make_balance_controller(plant, robot, controller_options, config.control_dt)
+    ctrl = make_controller(plant, robot, controller_options, config.control_dt)
     if servo is None:
         h_goal, z_goal = goal_image(task, camera, robot)
         servo = SwitchedServoController(task.servo, h_goal=h_goal[[1, 2]],

@@ -28,13 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from ..control.lqr import Q_DEFAULT, Q_MILD, R_DEFAULT, R_MILD, LQRController
+from ..control.lqr import LQRController
 from ..control.pfl import PFLController, pfl_equivalent_kv
 from ..dynamics.state import WIPState
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, SimResult, Simulator, WIPPlant
 from .claims import Claim, jsonable, status_all_any, status_primary_fallback
+from .controllers import LQR_WEIGHTS
+from .controllers import make_controller as build_controller
 
 __all__ = [
     "SCENARIOS", "FRICTION_B_G", "K_RHO_KV1", "K_RHO_KV3", "ROA_RECORDED", "ROA_FALL_LIMIT",
@@ -66,11 +68,11 @@ SCENARIOS: dict[str, dict[str, Any]] = {
 
 _OVERRIDES = {
     "rho0", "duration", "v_d", "omega_d", "dt", "control_dt", "params", "ground_damping",
-    "controller_friction", "lqr_weights", "lqr_Q", "lqr_R", "lqr_reference", "lqr_discrete",
+    "controller_friction", "lqr_weights", "lqr_Q", "lqr_R", "lqr_Q_diag", "lqr_R_diag",
+    "lqr_reference", "lqr_discrete",
     "pfl_K1", "pfl_K2", "pfl_k_rho", "pfl_rho_max", "pfl_k_omega", "pfl_mode", "pfl_variant",
     "fall_limit",
 }
-_LQR_WEIGHTS = {"default": (Q_DEFAULT, R_DEFAULT), "mild": (Q_MILD, R_MILD)}
 
 
 # --------------------------------------------------------------------------- building
@@ -80,26 +82,20 @@ def make_controller(kind: str, params: WIPParams, opts: Mapping[str, Any] | None
 
     Options (all optional): ``lqr_weights`` ("default" | "mild"), ``lqr_Q``, ``lqr_R``,
     ``lqr_reference``, ``lqr_discrete``, ``control_dt``, ``pfl_K1``, ``pfl_K2``,
-    ``pfl_k_rho``, ``pfl_rho_max``, ``pfl_k_omega``, ``pfl_mode``, ``pfl_variant``.
+    ``pfl_k_rho``, ``pfl_rho_max``, ``pfl_k_omega``, ``pfl_mode``, ``pfl_variant``: the
+    options of :func:`wipservo.experiments.controllers.make_controller` with the
+    controller's prefix.
     """
+    if kind not in ("lqr", "pfl"):
+        raise ValueError(f"plant = {kind!r}: allowed 'lqr', 'pfl'")
     o = dict(opts or {})
-    if kind == "lqr":
-        wname = o.get("lqr_weights", "default")
-        if wname not in _LQR_WEIGHTS:
-            raise ValueError(f"lqr_weights = {wname!r}: allowed {', '.join(_LQR_WEIGHTS)}")
-        Q, R = _LQR_WEIGHTS[wname]
-        return LQRController(params, Q=o.get("lqr_Q", Q), R=o.get("lqr_R", R),
-                             reference=o.get("lqr_reference", "integrated"),
-                             discrete=bool(o.get("lqr_discrete", False)),
-                             dt=o.get("control_dt", 1e-3))
+    prefix = f"{kind}_"
+    own = {k[len(prefix):]: v for k, v in o.items() if k.startswith(prefix)}
     if kind == "pfl":
-        return PFLController(params, K1=o.get("pfl_K1", 10.0), K2=o.get("pfl_K2", 25.0),
-                             k_rho=o.get("pfl_k_rho", K_RHO_KV1),
-                             rho_max=o.get("pfl_rho_max", 0.3),
-                             k_omega=o.get("pfl_k_omega", 3.0),
-                             mode=o.get("pfl_mode", "velocity"),
-                             variant=o.get("pfl_variant", "exact"))
-    raise ValueError(f"plant = {kind!r}: allowed 'lqr', 'pfl'")
+        own.setdefault("k_rho", K_RHO_KV1)
+    elif own.get("weights", "default") not in LQR_WEIGHTS:
+        raise ValueError(f"lqr_weights = {own['weights']!r}: allowed {', '.join(LQR_WEIGHTS)}")
+    return build_controller(kind, params, own, o.get("control_dt", 1e-3))
 
 
 def _plants(plant: str) -> list[str]:

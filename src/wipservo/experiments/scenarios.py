@@ -33,6 +33,7 @@ from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, VisionNoise
 from .annulus import PLANTS, AnnulusTask, run_annulus
 from .claims import jsonable
+from .controllers import split_options
 
 __all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario"]
 
@@ -146,7 +147,9 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         if extra:
             raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
         opts = dict(t.get("options", {}))
-        opts.update(t.get("controller", {}))
+        lqr_opts, pfl_opts = split_options(t.get("controller"))
+        opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
+        opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})
         friction = bool(opts.pop("friction", False))
         if "robot" in t:
             opts["params"] = WIPParams.from_dict(t["robot"])

@@ -22,13 +22,14 @@ from ..params.landmark import LandmarkParams
 from ..sim import (
     SimConfig,
     SimResult,
-    Simulator,
     UnicyclePlant,
     VisionNoise,
     VisualServoSource,
     WIPPlant,
+    simulate,
 )
 from ..vision import landmark_points, project_points
+from ._engine import default_engine
 from .controllers import make_controller
 
 __all__ = ["AnnulusTask", "PLANTS", "run_annulus",
@@ -118,7 +119,7 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
                 camera: CameraParams | None = None, task: AnnulusTask | None = None,
                 config: SimConfig | None = None,
                 controller_options: dict[str, Any] | None = None,
-                servo: Any = None) -> SimResult:
+                servo: Any = None, engine: str | None = None) -> SimResult:
     """Run the annulus task for one plant and return the result with its metrics in meta.
 
     Parameters
@@ -132,6 +133,8 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     servo : object, optional
         A servo controller object (protocol of :class:`SwitchedServoController`); the
         default is the switched controller with ``task.servo``.
+    engine : {"auto", "compiled", "python"}, optional
+        Simulation engine (default: :func:`~wipservo.experiments._engine.default_engine`).
     """
     if plant not in PLANTS:
         raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)}")
@@ -154,8 +157,8 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
                  else WIPPlant(robot))
     meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
             "camera": camera.to_dict(), "controller_options": _jsonable(controller_options)}
-    sim = Simulator(plant_obj, ctrl, source, config, meta=meta)
-    res = sim.run(start_state(task))
+    res = simulate(plant_obj, ctrl, start_state(task), reference=source, config=config,
+                   meta=meta, engine=engine or default_engine())
     res.plant_kind = plant  # type: ignore[attr-defined]
     res.meta["metrics"] = annulus_metrics(res, task, camera)
     return res

@@ -33,7 +33,8 @@ from ..control.pfl import PFLController, pfl_equivalent_kv
 from ..dynamics.state import WIPState
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
-from ..sim import SimConfig, SimResult, Simulator, WIPPlant
+from ..sim import SimConfig, SimResult, WIPPlant, simulate
+from ._engine import default_engine
 from .claims import Claim, jsonable, status_all_any, status_primary_fallback
 from .controllers import LQR_WEIGHTS
 from .controllers import make_controller as build_controller
@@ -151,9 +152,9 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         ctrl = make_controller(kind, ctrl_p, o)
         meta = {"scenario": scenario, "controller": repr(ctrl),
                 "options": jsonable({k: v for k, v in o.items() if k != "params"})}
-        sim = Simulator(WIPPlant(plant_p), ctrl, reference=(o["v_d"], o["omega_d"]),
-                        config=cfg, meta=meta)
-        out[kind] = sim.run(WIPState(rho=float(o["rho0"])))
+        out[kind] = simulate(WIPPlant(plant_p), ctrl, WIPState(rho=float(o["rho0"])),
+                             reference=(o["v_d"], o["omega_d"]), config=cfg, meta=meta,
+                             engine=default_engine())
     return out
 
 

@@ -47,9 +47,10 @@ from ..dynamics.state import WIPState
 from ..params.camera import CameraParams
 from ..params.landmark import LandmarkParams
 from ..params.robot import WIPParams
-from ..sim import SimConfig, SimResult, Simulator, WIPPlant
+from ..sim import SimConfig, SimResult, WIPPlant, simulate
 from ..vision.features import FeatureTrack, features_over_trajectory
 from ..vision.landmark import DOT_LABELS
+from ._engine import default_engine
 from .claims import NOT_REPRODUCED, PARTIAL, REPRODUCED, Claim, jsonable
 
 __all__ = [
@@ -240,8 +241,8 @@ def simulate_feature_errors(
     cfg = SimConfig(dt=dt, control_dt=dt, duration=duration, fall_limit=fall_limit)
     meta = {"scenario": "feature_errors", "controller": repr(ctrl), "rho0": rho0,
             "camera": cam.to_dict(), "landmark": lm.to_dict(), "robot": rob.to_dict()}
-    sim = Simulator(WIPPlant(rob), ctrl, reference=(0.0, 0.0), config=cfg, meta=meta)
-    return sim.run(WIPState(rho=float(rho0)))
+    return simulate(WIPPlant(rob), ctrl, WIPState(rho=float(rho0)), reference=(0.0, 0.0),
+                    config=cfg, meta=meta, engine=default_engine())
 
 
 def feature_measures(track: FeatureTrack, first_order: FeatureTrack | None = None

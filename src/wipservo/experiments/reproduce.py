@@ -47,7 +47,7 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         The content of ``metrics.json``.
     """
     from ..viz.annulus_plots import plot_annulus_overlay, plot_annulus_run
-    from .balance import balance_claims
+    from .balance import balance_claims, region_of_attraction
     from .vision_scenarios import vision_claims
 
     out = Path(out_dir)
@@ -59,6 +59,7 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
     say("balance and constant-velocity scenarios (Figs. 2, 3; claims C1-C6)")
     t = time.perf_counter()
     claims = list(balance_claims(quick, out_dir=out))
+    roa = {k: region_of_attraction(k) for k in ("lqr", "pfl")}
     timings["balance"] = time.perf_counter() - t
 
     say("camera scenarios (Figs. 4, 5; claims C7, C8)")
@@ -86,6 +87,7 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         "claims": claims,
         "task_metrics": {k: r.meta["metrics"] for k, r in results.items()},
         "lqr_sensitivity": sensitivity,
+        "region_of_attraction": roa,
         "timings_s": timings,
         "wall_time_s": time.perf_counter() - t0,
         "figures": [f for f in FIGURES if (out / f).exists()],
@@ -205,6 +207,13 @@ def render_report(metrics: Mapping[str, Any]) -> str:
     for name, s in metrics["lqr_sensitivity"].items():
         lines.append(f"| {name} | {s['status']} | {_fmt(s['completion_time'])} | "
                      f"{_fmt(s['ratio_to_kinematic'])} | {_fmt(s['max_abs_beta'])} |")
+    roa = metrics.get("region_of_attraction")
+    if roa:
+        lines += ["", "## Region of attraction (balance, from rest, saturation on)", "",
+                  "| controller | largest recoverable rho0 [rad] | first failure [rad] | "
+                  "grid [rad] | horizon [s] |", "|---|---|---|---|---|"]
+        lines += [f"| {k} | {v['roa']} | {v['first_failure']} | {v['grid']} | {v['horizon']} |"
+                  for k, v in roa.items()]
     lines += ["", "## Claim details", ""]
     for c in claims:
         lines += [f"### {c['id']}: {c['status']}", "", f"*Paper:* {c['claim']}", "",

@@ -1,0 +1,52 @@
+"""Gymnasium environments on the steppable simulator (SPEC.md 7, "Interfaces").
+
+Importing this package registers
+
+``wipservo/WIPBalance-v0``
+    :class:`WIPBalanceEnv`: wheel torques in, pitch and velocity errors out.
+``wipservo/WIPServo-v0``
+    :class:`WIPServoEnv`: velocity command (v_d, omega_d) in, landmark image features and
+    range out; a built-in balance controller (PFL or LQR) turns the command into torques.
+
+so that ``gymnasium.make("wipservo/WIPBalance-v0")`` works after ``import wipservo.envs``
+(or, without the import, ``gymnasium.make("wipservo.envs:wipservo/WIPBalance-v0")``).
+
+Needs the optional dependency gymnasium: ``pip install "wipservo[gym]"``.
+"""
+
+from __future__ import annotations
+
+try:
+    import gymnasium as _gym
+except ImportError as _exc:  # pragma: no cover - depends on the environment
+    raise ImportError(
+        "wipservo.envs needs gymnasium (>= 1.0), an optional dependency: "
+        "pip install 'wipservo[gym]'"
+    ) from _exc
+
+from .wip_env import (
+    BALANCE_OBS_NAMES,
+    WIPBalanceEnv,
+    WIPServoEnv,
+    servo_obs_names,
+    state_from_observation,
+)
+
+__all__ = ["WIPBalanceEnv", "WIPServoEnv", "BALANCE_OBS_NAMES", "servo_obs_names",
+           "state_from_observation", "register_envs", "ENV_IDS"]
+
+#: The registered environment ids.
+ENV_IDS = ("wipservo/WIPBalance-v0", "wipservo/WIPServo-v0")
+
+
+def register_envs() -> None:
+    """Register the environments with gymnasium (idempotent; done on import)."""
+    entry = {"wipservo/WIPBalance-v0": "wipservo.envs.wip_env:WIPBalanceEnv",
+             "wipservo/WIPServo-v0": "wipservo.envs.wip_env:WIPServoEnv"}
+    for env_id, entry_point in entry.items():
+        if env_id not in _gym.registry:
+            # episodes are truncated by the environments themselves (max_episode_steps)
+            _gym.register(id=env_id, entry_point=entry_point)
+
+
+register_envs()

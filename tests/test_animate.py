@@ -1,0 +1,106 @@
+"""Animations: frame timing, GIF frame count and size, npz entry point, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from wipservo import WIPParams
+from wipservo.control import PFLController
+from wipservo.dynamics.state import WIPState
+from wipservo.experiments.annulus import AnnulusTask, run_annulus
+from wipservo.sim import SimConfig, WIPPlant, simulate
+from wipservo.viz import animate as anim
+
+
+@pytest.fixture(scope="module")
+def balance_run():
+    p = WIPParams.segway_rmp200()
+    return simulate(WIPPlant(p), PFLController(p), WIPState(rho=0.1), reference=(0.3, 0.2),
+                    config=SimConfig(duration=2.0, record_every=5),
+                    meta={"scenario": "balance"})
+
+
+def test_frame_times_and_indices():
+    ft = anim.frame_times(0.0, 2.0, 25, 1.0)
+    assert len(ft) == 51 and ft[-1] == pytest.approx(2.0)
+    assert len(anim.frame_times(0.0, 2.0, 10, 4.0)) == 6         # 0, 0.4, ..., 2.0
+    assert len(anim.frame_times(1.0, 1.0, 25, 1.0)) == 1
+    t = np.arange(0, 2.0005, 0.005)
+    idx = anim.frame_indices(t, 25, 1.0)
+    np.testing.assert_allclose(t[idx], ft, atol=1e-12)
+    t_irregular = np.array([0.0, 0.03, 0.05, 0.2])
+    np.testing.assert_array_equal(anim.frame_indices(t_irregular, 10, 1.0), [0, 2, 3])
+    with pytest.raises(ValueError):
+        anim.frame_times(0, 1, 0, 1)
+    with pytest.raises(ValueError):
+        anim.frame_times(0, 1, 25, -1)
+
+
+def test_gif_frame_count_and_size(balance_run, tmp_path):
+    path = anim.animate_run(balance_run, tmp_path / "sub" / "run.gif", fps=10, dpi=50,
+                         figsize=(8.0, 4.0))
+    n = len(anim.frame_times(balance_run.t[0], balance_run.t[-1], 10, 1.0))
+    assert n == 21
+    with Image.open(path) as im:
+        assert im.n_frames == n
+        assert im.size == (400, 200)
+        assert im.info["duration"] == 100
+        im.seek(0)
+        first = np.asarray(im.convert("RGB"))
+        im.seek(n - 1)
+        last = np.asarray(im.convert("RGB"))
+    assert not np.array_equal(first, last)
+
+
+def test_gif_speed_decimates(balance_run, tmp_path):
+    path = anim.animate_run(balance_run, tmp_path / "fast.gif", fps=5, speed=2.0, dpi=40)
+    with Image.open(path) as im:
+        assert im.n_frames == 6
+
+
+def test_annulus_run_draws_scene(tmp_path):
+    res = run_annulus("kinematic", task=AnnulusTask(duration=4.0))
+    assert res.status == "timeout" and "task" in res.meta
+    path = anim.animate_run(res, tmp_path / "annulus.gif", fps=5, dpi=40)
+    with Image.open(path) as im:
+        assert im.n_frames == len(anim.frame_times(res.t[0], res.t[-1], 5, 1.0))
+
+
+def test_auto_speed_caps_long_runs():
+    assert anim._auto_speed(10.0) == 1.0
+    assert anim._auto_speed(60.0) == pytest.approx(3.0)
+
+
+def test_errors(balance_run, tmp_path):
+    with pytest.raises(ValueError, match="suffix"):
+        anim.animate_run(balance_run, tmp_path / "x.avi")
+    with pytest.raises(ValueError, match="max_frames"):
+        anim.animate_run(balance_run, tmp_path / "x.gif", fps=25, max_frames=10)
+    if anim.ffmpeg_available():
+        path = anim.animate_run(balance_run, tmp_path / "x.mp4", fps=5, dpi=40)
+        assert path.stat().st_size > 0
+    else:
+        with pytest.raises(RuntimeError, match="ffmpeg"):
+            anim.animate_run(balance_run, tmp_path / "x.mp4")
+
+
+def test_animate_from_npz(balance_run, tmp_path):
+    npz = balance_run.save(tmp_path / "run.npz")
+    out = anim.animate_from_npz(npz, fps=5)
+    assert out == tmp_path / "run.gif"
+    with Image.open(out) as im:
+        assert im.n_frames == 11
+    out2 = anim.animate_from_npz(npz, tmp_path / "other.gif", fps=4, speed=2.0)
+    with Image.open(out2) as im:
+        assert im.n_frames == 5
+    with pytest.raises(FileNotFoundError):
+        anim.animate_from_npz(tmp_path / "missing.npz")
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a run")
+    with pytest.raises(ValueError, match="not a saved wipservo run"):
+        anim.animate_from_npz(bad)
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(ValueError, match="not a saved wipservo run"):
+        anim.animate_from_npz(tmp_path / "other.npz")

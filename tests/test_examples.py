@@ -1,0 +1,40 @@
+"""Every example runs as a script and writes its files into the given folder."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+CASES = {
+    "01_balance_lqr_vs_pfl.py": ["balance_rho.png", "balance_lqr.npz", "balance_pfl.npz"],
+    "02_custom_controller.py": ["custom_controller.png"],
+    "03_annulus_task.py": ["annulus_overlay.png", "annulus_pfl.gif"],
+    "04_custom_robot_and_camera.py": ["my_robot.toml", "custom_robot_annulus.png"],
+    "05_gym_env.py": ["gym_balance_episode.png", "gym_balance_frame.png", "gym_servo.gif"],
+}
+
+
+def test_every_example_is_covered():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(CASES)
+    readme = (EXAMPLES / "README.md").read_text()
+    assert all(name in readme for name in CASES)
+
+
+@pytest.mark.parametrize("script", sorted(CASES))
+def test_example_runs(script, tmp_path):
+    out = tmp_path / "out"
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, str(EXAMPLES / script), str(out)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    for name in CASES[script]:
+        f = out / name
+        assert f.is_file() and f.stat().st_size > 0, f"{script} did not write {name}"
+    assert not (tmp_path / "example_output").exists()
+    assert proc.stdout.strip()

@@ -105,3 +105,17 @@ def test_reproduce_quick_writes_every_file(tmp_path):
     for i in range(1, 14):
         assert f"| C{i} |" in report
     assert "![fig8.png](fig8.png)" in report
+
+
+def test_animate_a_saved_run(tmp_path):
+    out = tmp_path / "run"
+    assert invoke("run", "--scenario", "balance", "--plant", "pfl", "--set",
+                  "options.duration=1.0", "--out", str(out)).exit_code == 0
+    res = invoke("animate", str(out / "balance_pfl.npz"), "--out", str(tmp_path / "a.gif"),
+                 "--fps", "10")
+    assert res.exit_code == 0, res.output
+    from PIL import Image
+
+    with Image.open(tmp_path / "a.gif") as im:
+        assert im.n_frames == 11          # 1 s at 10 fps, both ends included
+    assert invoke("animate", str(tmp_path / "none.npz")).exit_code == 2

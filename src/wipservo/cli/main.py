@@ -155,6 +155,26 @@ def reproduce(out_dir: str, quick: bool) -> None:
                f"{out_dir}/ in {metrics['wall_time_s']:.1f} s")
 
 
+@cli.command()
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False),
+              help="Output .gif (or .mp4 with ffmpeg); default: RUN_FILE with .gif.")
+@click.option("--fps", default=25, show_default=True, type=click.IntRange(1, 120),
+              help="Frames per second.")
+@click.option("--speed", type=click.FloatRange(min=0.0, min_open=True),
+              help="Playback speed factor (default: real time up to 20 s of video).")
+@_user_errors
+def animate(run_file: str, out_path: str | None, fps: int, speed: float | None) -> None:
+    """Animate a saved run (.npz from --out): top view and side view of the body."""
+    from ..viz.animate import animate_from_npz
+
+    try:
+        path = animate_from_npz(run_file, out_path, fps=fps, speed=speed)
+    except RuntimeError as exc:  # e.g. no ffmpeg for .mp4
+        raise ValueError(str(exc)) from None
+    click.echo(f"wrote {path}")
+
+
 def load_robot_toml(path: Path, base: WIPParams | None = None) -> WIPParams:
     """Robot parameters from a TOML file: its ``[robot]`` table, else its top level."""
     import tomllib
@@ -165,6 +185,9 @@ def load_robot_toml(path: Path, base: WIPParams | None = None) -> WIPParams:
     if base is not None and "preset" not in data:
         return base.replace(**data)
     return WIPParams.from_dict(data)
+
+
+
 
 
 def main() -> None:

@@ -616,7 +616,7 @@ class WIPServoEnv(_SimEnv):
         tr, tt, tb = self.goal_tolerance
         if status is None and abs(e_r) < tr and abs(e_th) < tt and abs(beta) < tb:
             # end the run as the simulator would (final record, status, message)
-            status = self._sim._finish("done", f"goal reached at t = {self.t:.2f} s")
+            status = self._sim.end("done", f"goal reached at t = {self.t:.2f} s")
             info["status"], info["message"] = self._sim.status, self._sim.message
         terminated = status in ("done",) + _END_FAIL
         truncated = not terminated and (self._steps >= self.max_episode_steps

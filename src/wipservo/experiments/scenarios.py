@@ -40,7 +40,7 @@ __all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario"]
 SCENARIO_NAMES = ("balance", "constant_velocity", "pitch_correction", "feature_errors",
                   "annulus")
 _TABLES = {"scenario", "plant", "robot", "camera", "landmark", "task", "servo", "noise", "sim",
-           "controller", "options", "description"}
+           "controller", "options", "description", "study"}
 _BALANCE_PLANTS = ("lqr", "pfl", "both")
 
 
@@ -67,7 +67,8 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
     check_unknown_keys(str(path), data, _TABLES)
     if "scenario" not in data:
         raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(SCENARIO_NAMES)})")
-    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    # a study file is a scenario file plus [study] (wipservo study); a single run ignores it
+    tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
     return ScenarioSpec(str(data["scenario"]), data.get("plant"), tables, str(path))
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..dynamics.state import N_STATE, STATE_NAMES, WIPState
 from .config import SimConfig
-from .result import SimResult
+from .result import STATUSES, SimResult
 
 __all__ = ["Simulator", "ReferenceSource", "ReferenceUpdate", "ConstantReference",
            "IdealSensors", "simulate"]
@@ -270,6 +270,15 @@ class Simulator:
         for col in fr.values():
             if len(col) < n + 1:
                 col.append(math.nan)
+
+    def end(self, status: str, message: str) -> str:
+        """End the run now with ``status`` (e.g. an environment's own goal test), recording
+        the current state; later :meth:`step` calls return this status."""
+        if status not in STATUSES:
+            raise ValueError(f"status = {status!r}: allowed {', '.join(STATUSES)}")
+        if self.status is None:
+            self._finish(status, message)
+        return self.status
 
     def _finish(self, status: str, message: str, record: bool = True) -> str:
         if record:

@@ -35,7 +35,7 @@ from matplotlib.patches import Circle, Polygon
 from ..control.servo import MODE_NAMES
 from ..dynamics.state import S_PSI, S_RHO, S_THL, S_THR, S_V, S_X, S_Y
 from ..sim.result import SimResult
-from .annulus_plots import PLANT_STYLE, _draw_scene
+from .annulus_plots import PLANT_STYLE, draw_scene
 
 __all__ = ["animate_run", "animate_from_npz", "frame_times", "frame_indices",
            "RobotSideView", "ffmpeg_available", "AUTO_VIDEO_SECONDS"]
@@ -242,7 +242,7 @@ class _RunFigure:
         ax, bx = self.fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1.0]})
         self.ax = ax
         if task is not None:
-            _draw_scene(ax, task, s[0])
+            draw_scene(ax, task, s[0])
         else:
             ax.plot(s[0, S_X], s[0, S_Y], "gs", ms=7, label="start")
         # the path drawn through at most ~2000 records (drawing cost, not accuracy)

@@ -5,23 +5,22 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+from ..sim.result import SimResult
 
-from ..sim.result import SimResult  # noqa: E402
-
-__all__ = ["plot_annulus_run", "plot_annulus_overlay", "PLANT_STYLE"]
+__all__ = ["plot_annulus_run", "plot_annulus_overlay", "draw_scene", "PLANT_STYLE"]
 
 PLANT_STYLE = {"kinematic": ("tab:gray", "kinematic unicycle"),
                "lqr": ("tab:blue", "LQR-balanced WIP"),
                "pfl": ("tab:red", "PFL-balanced WIP")}
 
 
-def _draw_scene(ax: plt.Axes, task: Mapping, start: np.ndarray) -> None:
+def draw_scene(ax: Axes, task: Mapping, start: np.ndarray) -> None:
+    """Annulus radii, r* circle, landmark, start and goal of a task (``meta["task"]``)."""
     sp = task["servo"]
     lm = task["landmark"]
     lx, ly = lm["position_xy"]
@@ -52,8 +51,10 @@ def plot_annulus_run(res: SimResult, title: str | None = None) -> Figure:
     task = res.meta["task"]
     kind = res.meta.get("plant_kind", "")
     color, label = PLANT_STYLE.get(kind, ("k", kind))
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.8), width_ratios=[1.05, 1])
-    _draw_scene(ax, task, res.states[0])
+    fig = Figure(figsize=(11, 4.8))
+    FigureCanvasAgg(fig)  # Agg canvas, independent of the pyplot backend
+    ax, bx = fig.subplots(1, 2, width_ratios=[1.05, 1])
+    draw_scene(ax, task, res.states[0])
     ax.plot(res["x"], res["y"], color=color, lw=1.4, label=label)
     step = max(1, len(res.t) // 40)
     ax.quiver(res["x"][::step], res["y"][::step], np.cos(res["psi"][::step]),
@@ -80,8 +81,10 @@ def plot_annulus_overlay(results: Mapping[str, SimResult]) -> Figure:
     """All plants on one top view, and their e_r, e_theta on shared axes."""
     first = next(iter(results.values()))
     task = first.meta["task"]
-    fig, (ax, bx, cx) = plt.subplots(1, 3, figsize=(15, 4.6))
-    _draw_scene(ax, task, first.states[0])
+    fig = Figure(figsize=(15, 4.6))
+    FigureCanvasAgg(fig)
+    ax, bx, cx = fig.subplots(1, 3)
+    draw_scene(ax, task, first.states[0])
     for kind, res in results.items():
         color, label = PLANT_STYLE.get(kind, ("k", kind))
         ax.plot(res["x"], res["y"], color=color, lw=1.2, label=f"{label} ({res.status})")

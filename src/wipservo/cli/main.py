@@ -187,7 +187,9 @@ def load_robot_toml(path: Path, base: WIPParams | None = None) -> WIPParams:
     return WIPParams.from_dict(data)
 
 
+from .study_cmd import study as _study_cmd  # noqa: E402
 
+cli.add_command(_study_cmd)
 
 
 def main() -> None:

@@ -1,9 +1,11 @@
 """The multi-rate closed-loop simulator, plants and run records (SPEC.md 2, 4)."""
 
 from ..dynamics.state import STATE_NAMES, WIPState
+from .actuators import ActuatedWIPPlant, MotorLag, Push
 from .config import SimConfig
 from .plants import UnicyclePlant, WIPPlant
 from .result import FAILURE_STATUSES, STATUSES, SimResult
+from .sensors import NoisySensors, SensorNoise
 from .simulator import (
     ConstantReference,
     IdealSensors,
@@ -17,4 +19,5 @@ from .visual import FEATURE_METHODS, VisionNoise, VisualServoSource
 __all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
            "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",
            "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES", "VisualServoSource",
-           "VisionNoise", "FEATURE_METHODS"]
+           "VisionNoise", "FEATURE_METHODS", "NoisySensors", "SensorNoise",
+           "ActuatedWIPPlant", "MotorLag", "Push"]

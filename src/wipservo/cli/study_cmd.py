@@ -1,0 +1,115 @@
+"""``wipservo study``: many seeded runs of a scenario under perturbations (SPEC.md 7).
+
+Exit codes: 0 when the study ran (whatever its success rate), 2 on bad input (one line
+naming the field).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import click
+
+__all__ = ["study", "parse_perturb_flags"]
+
+
+def _errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """``cli.main._user_errors`` looked up at call time (no import cycle with main)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from .main import _user_errors
+
+        return _user_errors(fn)(*args, **kwargs)
+
+    return wrapper
+
+
+def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
+    """``--perturb KEY=VALUE`` flags; values are TOML (``0.5``, ``[0, 2]``, ``{dist=...}``)."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--perturb {item!r}: expected KEY=VALUE, e.g. pixel_std=0.5")
+        key, raw = (s.strip() for s in item.split("=", 1))
+        try:
+            out[key] = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise ValueError(f"--perturb {item!r}: {raw!r} is not a TOML value (a number, "
+                             "true/false, [low, high] or {dist = ...})") from None
+    return out
+
+
+@click.command("study")
+@click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
+@click.option("--scenario", "name", help="Scenario name: annulus, balance, constant_velocity.")
+@click.option("--plant", type=click.Choice(["kinematic", "lqr", "pfl"]),
+              help="Plant (default pfl; kinematic for the annulus only).")
+@click.option("--runs", "n_runs", type=int, help="Number of runs (default 20).")
+@click.option("--seed", type=int, help="Study seed (default 0).")
+@click.option("--perturb", "perturbs", multiple=True, metavar="KEY=VALUE",
+              help="Perturbation, e.g. pixel_std=0.5, latency_frames=[0,2], "
+              "gyro_bias='{dist=\"normal\",mean=0,std=0.01}' (repeatable).")
+@click.option("--set", "sets", multiple=True, metavar="TABLE.KEY=VALUE",
+              help="Override a scenario value, e.g. --set sim.dt=0.002 (repeatable).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="Write study.json, runs.csv, study.png and the worst runs here.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@click.option("--jobs", "n_jobs", type=int, help="Worker processes (default 1).")
+@click.option("--engine", type=click.Choice(["python", "compiled", "auto"]),
+              help="Simulation engine (default python).")
+@click.option("--worst", "n_worst", type=int, help="Worst runs to save (default 3).")
+@click.option("--theta-tol", type=float, help="Annulus success: |final e_theta| bound "
+              "[rad] (default 0.1).")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@_errors
+def study(scenario_file: str | None, name: str | None, plant: str | None,
+          n_runs: int | None, seed: int | None, perturbs: tuple[str, ...],
+          sets: tuple[str, ...], out_dir: str | None, as_json: bool, n_jobs: int | None,
+          engine: str | None, n_worst: int | None, theta_tol: float | None,
+          no_progress: bool) -> None:
+    """Run many seeded runs of a scenario under noise, latency, torque limits and
+    parameter mismatch; report the success rate with a Clopper-Pearson 95 % interval.
+
+    SCENARIO_FILE is a scenario TOML file with a [study] table (n_runs, seed, jobs,
+    engine, worst, theta_tol and a [study.perturbations] table); flags override it.
+    Exit code 0 whenever the study ran, whatever its success rate.
+    """
+    from ..experiments.study import StudySpec, load_study_file, run_study
+    from .main import _parse_set
+
+    if (scenario_file is None) == (name is None):
+        raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
+    spec = load_study_file(scenario_file) if scenario_file else StudySpec(name or "")
+    for table, values in _parse_set(sets).items():
+        spec.tables.setdefault(table, {}).update(values)
+    pert = dict(spec.perturbations)
+    pert.update(parse_perturb_flags(perturbs))
+    res = run_study(
+        spec.scenario, plant or spec.plant or "pfl",
+        n_runs=n_runs if n_runs is not None else (spec.n_runs or 20),
+        seed=seed if seed is not None else (spec.seed or 0),
+        perturbations=pert, base=spec.tables, out_dir=out_dir,
+        n_worst=n_worst if n_worst is not None else (
+            spec.n_worst if spec.n_worst is not None else 3),
+        n_jobs=n_jobs if n_jobs is not None else (spec.n_jobs or 1),
+        engine=engine or spec.engine or "python",
+        theta_tol=theta_tol if theta_tol is not None else (
+            spec.theta_tol if spec.theta_tol is not None else 0.1),
+        progress=not no_progress,
+    )
+    if as_json:
+        click.echo(json.dumps(res.summary(), indent=2))
+    else:
+        click.echo(res.text())
+        if out_dir:
+            click.echo(f"  files in {out_dir}/: " + ", ".join(
+                [res.files.get("study_json", ""), res.files.get("runs_csv", ""),
+                 res.files.get("figure", "")] + list(res.files.get("worst_runs", []))))
+    sys.stdout.flush()

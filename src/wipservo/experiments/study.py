@@ -1,0 +1,1005 @@
+"""Monte Carlo studies: N seeded runs of a scenario under a perturbation set (SPEC.md 7).
+
+A study runs one scenario (``annulus``, ``balance`` or ``constant_velocity``) on one
+plant ``n_runs`` times. Run ``i`` takes its randomness from the child ``i`` of
+``numpy.random.SeedSequence(seed).spawn(n_runs)``: every sampled perturbation, every
+mismatch factor and initial offset has its own stream below that child (keyed by its
+name, so adding a perturbation does not change the values drawn for the others), and
+the simulation's own seed (camera and sensor noise) is one more stream. The per-run
+values are recorded exactly (``study.json``), so that :func:`replay_run` rebuilds any run
+bit for bit.
+
+Perturbations
+-------------
+A perturbation maps a key of :data:`PERTURBATIONS` to a value specification:
+
+* a number or boolean: the same value in every run;
+* ``[low, high]``: uniform on the interval (integers inclusive for integer keys);
+* ``{dist = "uniform", low = .., high = ..}``, ``{dist = "normal", mean = .., std = ..}``
+  (samples clipped into the key's allowed range, rounded for integer keys) or
+  ``{dist = "choice", values = [..]}``.
+
+The ``*_rel_std`` (parameter mismatch) and ``*0_std`` (initial spread) keys are spreads:
+each run draws ``factor = 1 + std * N(0, 1)`` (clipped to [0.5, 1.5]) per affected
+plant parameter, while the controllers keep the nominal model, and ``offset = std *
+N(0, 1)`` per start coordinate. The concrete factors and offsets are recorded per run
+(``<field>_factor``, ``<coordinate>_offset``).
+
+Success is status ``done`` with the final angular position error within ``theta_tol``
+(default 0.1 rad) for the annulus task, and ``completed`` (ran its duration without
+falling or diverging) for the balance scenarios. The switched controller declares
+``done`` from the range and the bearing alone, so a run whose theta estimate went wrong
+(image triangulation, equations.md 5.2) can end ``done`` at the wrong place on the
+circle r = r*; such a run's outcome is ``done_wrong_pose``. Each run has a ``status``
+(the simulator's) and an ``outcome`` (``success`` or the reason it is not); both
+breakdowns sum to ``n_runs``. The success rate comes with a Clopper-Pearson interval
+(:func:`clopper_pearson`).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import sys
+import time
+import tomllib
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from ..dynamics.state import S_PSI, S_RHO, S_X, S_Y, WIPState
+from ..params import WIPParams
+from ..params._validate import check_int, check_real, check_unknown_keys
+from ..sim import STATUSES, SimConfig, SimResult, UnicyclePlant, VisionNoise, WIPPlant, simulate
+from ..sim.actuators import ActuatedWIPPlant, MotorLag, Push
+from ..sim.sensors import NoisySensors, SensorNoise
+from .claims import jsonable
+
+__all__ = ["STUDY_SCENARIOS", "PERTURBATIONS", "SUCCESS_STATUS", "StudySpec", "StudyResult",
+           "clopper_pearson", "run_study", "run_one", "sample_run_values", "replay_run",
+           "load_study", "load_study_file", "parse_perturbations"]
+
+STUDY_SCENARIOS = ("annulus", "balance", "constant_velocity")
+SUCCESS_STATUS = {"annulus": "done", "balance": "completed", "constant_velocity": "completed"}
+_PLANTS = {"annulus": ("kinematic", "lqr", "pfl"), "balance": ("lqr", "pfl"),
+           "constant_velocity": ("lqr", "pfl")}
+_BASE_TABLES = {"annulus": {"robot", "camera", "landmark", "task", "servo", "noise", "sim",
+                            "controller"},
+                "balance": {"robot", "options", "controller"},
+                "constant_velocity": {"robot", "options", "controller"}}
+ENGINES = ("python", "compiled", "auto")
+_INF = math.inf
+
+
+@dataclass(frozen=True)
+class _Key:
+    group: str
+    kind: str  # "real", "int", "bool"
+    low: float = -_INF
+    high: float = _INF
+    low_inclusive: bool = True
+    high_inclusive: bool = True
+    doc: str = ""
+
+
+#: Perturbation keys: group, type, allowed range and meaning.
+PERTURBATIONS: dict[str, _Key] = {
+    # camera pipeline (VisionNoise; annulus only)
+    "pixel_std": _Key("vision", "real", 0.0, doc="pixel noise on h, n [px]"),
+    "range_std": _Key("vision", "real", 0.0, doc="range noise [m]"),
+    "camera_pitch_std": _Key("vision", "real", 0.0, doc="noise of the pitch used for the "
+                             "feature correction [rad]"),
+    "dropout": _Key("vision", "real", 0.0, 1.0, high_inclusive=False,
+                    doc="probability that a dot is missed in a frame"),
+    "latency_frames": _Key("vision", "int", 0, 1000, doc="camera latency [frames]"),
+    # balance sensors (SensorNoise)
+    "imu_pitch_std": _Key("sensors", "real", 0.0, 10.0, doc="tilt-estimate noise [rad]"),
+    "gyro_std": _Key("sensors", "real", 0.0, 10.0, doc="gyro white noise [rad/s]"),
+    "gyro_bias": _Key("sensors", "real", -10.0, 10.0, doc="gyro bias [rad/s]"),
+    "pitch_from_gyro": _Key("sensors", "bool", doc="pitch from the integrated gyro"),
+    "tilt_filter_tau": _Key("sensors", "real", 0.0, 1e6,
+                            doc="complementary-filter time constant [s] (0: pure integral)"),
+    "encoder_counts_per_rev": _Key("sensors", "int", 0, 10**9,
+                                   doc="encoder resolution [counts/rev] (0: ideal)"),
+    "rates_from_encoders": _Key("sensors", "bool", doc="wheel rates from encoder differences"),
+    "odometry_std": _Key("sensors", "real", 0.0, 10.0, doc="wheel-rate noise [rad/s]"),
+    # actuators
+    "torque_limit": _Key("actuators", "real", 0.0, 1e6, low_inclusive=False,
+                         doc="plant torque limit [N m] (the controller keeps its own)"),
+    "motor_tau": _Key("actuators", "real", 0.0, 10.0, doc="motor time constant [s]"),
+    # disturbances
+    "push_force": _Key("disturbance", "real", -1e5, 1e5,
+                       doc="push along the heading on the body [N]"),
+    "push_time": _Key("disturbance", "real", 0.0, doc="push start [s] (default 1)"),
+    "push_duration": _Key("disturbance", "real", 0.0, 1e3, low_inclusive=False,
+                          doc="push length [s] (default 0.1)"),
+    "push_height": _Key("disturbance", "real", 0.0, 100.0,
+                        doc="push height above the axle [m] (default com_height)"),
+    "slope": _Key("disturbance", "real", -0.5, 0.5, high_inclusive=False,
+                  doc="ground incline [rad]"),
+    "slope_heading": _Key("disturbance", "real", doc="azimuth of the uphill direction [rad]"),
+    # parameter mismatch (spreads)
+    "mass_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of body and "
+                         "wheel masses (plant only)"),
+    "inertia_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of the body "
+                            "and wheel inertias (plant only)"),
+    "com_height_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of the "
+                               "centre-of-mass height (plant only)"),
+    # initial spread
+    "x0_std": _Key("initial", "real", 0.0, 100.0, doc="start x spread [m]"),
+    "y0_std": _Key("initial", "real", 0.0, 100.0, doc="start y spread [m]"),
+    "psi0_std": _Key("initial", "real", 0.0, 10.0, doc="start heading spread [rad]"),
+    "rho0_std": _Key("initial", "real", 0.0, 1.0, doc="start pitch spread [rad]"),
+}
+
+_MISMATCH_FIELDS = {
+    "mass_rel_std": ("body_mass", "wheel_mass"),
+    "inertia_rel_std": ("inertia_roll", "inertia_pitch", "inertia_yaw", "wheel_inertia_axle",
+                        "wheel_inertia_diameter"),
+    "com_height_rel_std": ("com_height",),
+}
+_INITIAL = {"x0_std": ("x0_offset", S_X), "y0_std": ("y0_offset", S_Y),
+            "psi0_std": ("psi0_offset", S_PSI), "rho0_std": ("rho0_offset", S_RHO)}
+_VISION_FIELD = {"pixel_std": "pixel_std", "range_std": "range_std",
+                 "camera_pitch_std": "pitch_std", "dropout": "dropout",
+                 "latency_frames": "latency_frames"}
+_SENSOR_FIELD = {"imu_pitch_std": "pitch_std", "gyro_std": "gyro_std",
+                 "gyro_bias": "gyro_bias", "pitch_from_gyro": "pitch_from_gyro",
+                 "tilt_filter_tau": "tilt_filter_tau",
+                 "encoder_counts_per_rev": "encoder_counts_per_rev",
+                 "rates_from_encoders": "rates_from_encoders", "odometry_std": "odometry_std"}
+_FACTOR_CLIP = (0.5, 1.5)
+_ROW_METRICS = ("t_end", "completion_time", "max_abs_beta", "max_abs_rho", "rms_rho",
+                "switches", "final_e_r", "final_e_theta")
+WRONG_POSE = "done_wrong_pose"
+THETA_TOL = 0.1
+_STAT_METRICS = ("completion_time", "max_abs_beta", "max_abs_rho", "rms_rho", "t_end")
+
+
+# --------------------------------------------------------------------------- statistics
+def clopper_pearson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) confidence interval of a binomial proportion.
+
+    Parameters
+    ----------
+    successes : int
+        Number of successes k, ``0 <= k <= n``.
+    n : int
+        Number of trials, ``n >= 1``.
+    confidence : float
+        Two-sided confidence level in (0, 1).
+
+    Returns
+    -------
+    (float, float)
+        ``(lower, upper)``: ``Beta(a/2; k, n-k+1)`` and ``Beta(1-a/2; k+1, n-k)``
+        quantiles (``a = 1 - confidence``), 0 and 1 at the ends.
+
+    Examples
+    --------
+    >>> [round(x, 4) for x in clopper_pearson(5, 10)]
+    [0.1871, 0.8129]
+    """
+    n = check_int("clopper_pearson", "n", n, low=1)
+    k = check_int("clopper_pearson", "successes", successes, low=0)
+    if k > n:
+        raise ValueError(f"clopper_pearson.successes = {k}: out of range, allowed [0, {n}]")
+    conf = check_real("clopper_pearson", "confidence", confidence, low=0.0, high=1.0,
+                      high_inclusive=False)
+    a = 1.0 - conf
+    lo = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+def _describe(x: Sequence[float]) -> dict[str, Any]:
+    arr = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=float)
+    if len(arr) == 0:
+        return {"n": 0}
+    return {"n": int(len(arr)), "mean": float(np.mean(arr)), "std": float(np.std(arr)),
+            "min": float(np.min(arr)), "median": float(np.median(arr)),
+            "p95": float(np.percentile(arr, 95)), "max": float(np.max(arr))}
+
+
+# --------------------------------------------------------------------------- perturbations
+@dataclass(frozen=True)
+class _Dist:
+    key: str
+    kind: str  # fixed | uniform | normal | choice
+    args: tuple[Any, ...]
+
+    def sample(self, rng_factory: Callable[[], np.random.Generator]) -> Any:
+        spec = PERTURBATIONS[self.key]
+        if self.kind == "fixed":
+            return self.args[0]
+        rng = rng_factory()
+        if self.kind == "choice":
+            return self.args[int(rng.integers(len(self.args)))]
+        if self.kind == "uniform":
+            lo, hi = self.args
+            if spec.kind == "int":
+                return int(rng.integers(int(lo), int(hi) + 1))
+            return float(rng.uniform(lo, hi))
+        mean, std = self.args
+        x = float(mean + std * rng.standard_normal())
+        x = min(max(x, spec.low), spec.high)
+        if spec.kind == "int":
+            return int(round(x))
+        if not spec.low_inclusive and x <= spec.low:
+            x = float(np.nextafter(spec.low, _INF))
+        if not spec.high_inclusive and x >= spec.high:
+            x = float(np.nextafter(spec.high, -_INF))
+        return x
+
+    def describe(self) -> Any:
+        if self.kind == "fixed":
+            return self.args[0]
+        if self.kind == "choice":
+            return {"dist": "choice", "values": list(self.args)}
+        if self.kind == "uniform":
+            return {"dist": "uniform", "low": self.args[0], "high": self.args[1]}
+        return {"dist": "normal", "mean": self.args[0], "std": self.args[1]}
+
+
+def _check_value(key: str, value: Any) -> Any:
+    spec = PERTURBATIONS[key]
+    owner = "perturbations"
+    if spec.kind == "bool":
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{owner}.{key} = {value!r}: expected true or false")
+        return bool(value)
+    low = None if spec.low == -_INF else spec.low
+    high = None if spec.high == _INF else spec.high
+    if spec.kind == "int":
+        v = check_int(owner, key, value, low=int(spec.low))
+        if high is not None and v > high:
+            raise ValueError(f"{owner}.{key} = {value!r}: out of range, allowed integer in "
+                             f"[{int(spec.low)}, {int(high)}]")
+        return v
+    return check_real(owner, key, value, low=low, high=high, low_inclusive=spec.low_inclusive,
+                      high_inclusive=spec.high_inclusive)
+
+
+def _parse_one(key: str, spec: Any) -> _Dist:
+    kind = PERTURBATIONS[key].kind
+    if isinstance(spec, Mapping):
+        spec = dict(spec)
+        dist = spec.pop("dist", None)
+        allowed = {"uniform": {"low", "high"}, "normal": {"mean", "std"},
+                   "choice": {"values"}}
+        if dist not in allowed:
+            raise ValueError(f"perturbations.{key}.dist = {dist!r}: allowed "
+                             f"{', '.join(allowed)}")
+        check_unknown_keys(f"perturbations.{key}", spec, allowed[dist])
+        missing = sorted(allowed[dist] - set(spec))
+        if missing:
+            raise ValueError(f"perturbations.{key}: {dist} needs {', '.join(missing)}")
+        if dist == "choice":
+            vals = spec["values"]
+            if not isinstance(vals, (list, tuple)) or not vals:
+                raise ValueError(f"perturbations.{key}.values = {vals!r}: expected a "
+                                 "non-empty list")
+            return _Dist(key, "choice", tuple(_check_value(key, v) for v in vals))
+        if kind == "bool":
+            raise ValueError(f"perturbations.{key}: a boolean takes a value or a choice, "
+                             f"not {dist}")
+        if dist == "uniform":
+            return _uniform(key, spec["low"], spec["high"])
+        mean = check_real(f"perturbations.{key}", "mean", spec["mean"])
+        std = check_real(f"perturbations.{key}", "std", spec["std"], low=0.0,
+                         low_inclusive=True)
+        return _Dist(key, "normal", (mean, std))
+    if isinstance(spec, (list, tuple)):
+        if len(spec) != 2 or kind == "bool":
+            raise ValueError(f"perturbations.{key} = {list(spec)!r}: expected [low, high] "
+                             "(uniform) or a table {dist = ...}")
+        return _uniform(key, spec[0], spec[1])
+    return _Dist(key, "fixed", (_check_value(key, spec),))
+
+
+def _uniform(key: str, low: Any, high: Any) -> _Dist:
+    lo, hi = _check_value(key, low), _check_value(key, high)
+    if hi < lo:
+        raise ValueError(f"perturbations.{key}: low = {lo!r} exceeds high = {hi!r}")
+    return _Dist(key, "uniform", (lo, hi))
+
+
+def parse_perturbations(perturbations: Mapping[str, Any] | None) -> dict[str, _Dist]:
+    """Validate a perturbation mapping (module docstring); unknown keys raise ``ValueError``."""
+    p = dict(perturbations or {})
+    check_unknown_keys("perturbations", p, set(PERTURBATIONS))
+    return {k: _parse_one(k, p[k]) for k in sorted(p)}
+
+
+def _check_applicable(scenario: str, plant: str, keys: Sequence[str]) -> None:
+    for k in keys:
+        g = PERTURBATIONS[k].group
+        if g == "vision" and scenario != "annulus":
+            raise ValueError(f"perturbations.{k}: camera perturbations apply to the annulus "
+                             f"scenario only, not {scenario!r}")
+        if plant == "kinematic" and (g != "vision" and k not in ("x0_std", "y0_std",
+                                                                  "psi0_std")):
+            raise ValueError(f"perturbations.{k}: does not apply to the kinematic plant "
+                             "(no balance loop)")
+
+
+def _stream(child: np.random.SeedSequence, name: str) -> np.random.SeedSequence:
+    """The named sub-stream of run ``child`` (independent of the other names)."""
+    return np.random.SeedSequence(child.entropy,
+                                  spawn_key=tuple(child.spawn_key) + (zlib.crc32(name.encode()),))
+
+
+def sample_run_values(dists: Mapping[str, _Dist], child: np.random.SeedSequence
+                      ) -> tuple[dict[str, Any], int]:
+    """Concrete perturbation values and the simulation seed of one run.
+
+    Parameters
+    ----------
+    dists : mapping
+        Parsed perturbations (:func:`parse_perturbations`).
+    child : numpy.random.SeedSequence
+        The run's seed sequence (a child of ``SeedSequence(seed)``).
+
+    Returns
+    -------
+    values : dict
+        Sampled values by key, plus ``<field>_factor`` for mismatch spreads and
+        ``<coordinate>_offset`` for initial spreads.
+    sim_seed : int
+        Seed of the run's simulator generator (``SimConfig.seed``).
+    """
+    values: dict[str, Any] = {}
+    for key, d in dists.items():
+        values[key] = d.sample(lambda k=key: np.random.default_rng(_stream(child, k)))
+    for key, fields in _MISMATCH_FIELDS.items():
+        if key in values:
+            std = values[key]
+            for f in fields:
+                z = np.random.default_rng(_stream(child, f"mismatch:{f}")).standard_normal()
+                values[f"{f}_factor"] = float(min(max(1.0 + std * z, _FACTOR_CLIP[0]),
+                                                  _FACTOR_CLIP[1]))
+    for key, (name, _) in _INITIAL.items():
+        if key in values:
+            z = np.random.default_rng(_stream(child, f"initial:{name}")).standard_normal()
+            values[name] = float(values[key] * z)
+    # 63 bits: SimConfig.seed travels through int64 arrays in the compiled engine
+    sim_seed = int(_stream(child, "simulation").generate_state(1, np.uint64)[0] >> np.uint64(1))
+    return values, sim_seed
+
+
+# --------------------------------------------------------------------------- one run
+def _plant_params(nominal: WIPParams, values: Mapping[str, Any]) -> WIPParams:
+    changes: dict[str, float] = {}
+    for fields in _MISMATCH_FIELDS.values():
+        for f in fields:
+            if f"{f}_factor" in values:
+                changes[f] = getattr(nominal, f) * values[f"{f}_factor"]
+    if "com_height" in changes:
+        changes["com_height"] = min(changes["com_height"], 0.95 * nominal.body_height)
+    if "torque_limit" in values:
+        changes["torque_limit"] = values["torque_limit"]
+    return nominal.replace(**changes) if changes else nominal
+
+
+def _make_plant(nominal: WIPParams, values: Mapping[str, Any]) -> Any:
+    p = _plant_params(nominal, values)
+    keys = ("motor_tau", "push_force", "slope")
+    if not any(k in values for k in keys):
+        return WIPPlant(p)
+    pushes = []
+    if values.get("push_force"):
+        pushes.append(Push(t=values.get("push_time", 1.0), force=values["push_force"],
+                           duration=values.get("push_duration", 0.1),
+                           height=values.get("push_height")))
+    return ActuatedWIPPlant(p, motor=MotorLag(tau=values.get("motor_tau", 0.0)),
+                            pushes=pushes, slope=values.get("slope", 0.0),
+                            slope_heading=values.get("slope_heading", 0.0))
+
+
+def _make_sensors(nominal: WIPParams, values: Mapping[str, Any]) -> NoisySensors | None:
+    fields = {f: values[k] for k, f in _SENSOR_FIELD.items() if k in values}
+    if not fields:
+        return None
+    return NoisySensors.for_robot(nominal, SensorNoise(**fields))
+
+
+def _offset_state(s0: np.ndarray, values: Mapping[str, Any]) -> np.ndarray:
+    s = np.array(s0, dtype=float)
+    for name, idx in _INITIAL.values():
+        if name in values:
+            s[idx] += values[name]
+    return s
+
+
+def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[str, Any],
+           sim_seed: int) -> dict[str, Any]:
+    """The components of one run (validates everything; runs nothing)."""
+    from .scenarios import ScenarioSpec, _build_annulus
+
+    if scenario not in STUDY_SCENARIOS:
+        raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(STUDY_SCENARIOS)}")
+    if plant not in _PLANTS[scenario]:
+        raise ValueError(f"plant = {plant!r}: allowed {', '.join(_PLANTS[scenario])} for "
+                         f"{scenario}")
+    tables = {k: dict(v) for k, v in base.items()}
+    extra = set(tables) - _BASE_TABLES[scenario]
+    if extra:
+        raise ValueError(f"{scenario} study: tables {sorted(extra)} do not apply "
+                         f"(allowed {', '.join(sorted(_BASE_TABLES[scenario]))})")
+    if scenario == "annulus":
+        from ..control.servo import SwitchedServoController
+        from ..sim import VisualServoSource
+        from .annulus import goal_image, start_state
+        from .controllers import make_controller
+
+        b = _build_annulus(ScenarioSpec("annulus", plant, tables))
+        robot, camera, task = b["robot"], b["camera"], b["task"]
+        vis = {f: values[k] for k, f in _VISION_FIELD.items() if k in values}
+        if vis:
+            task = task.replace(noise=VisionNoise(**{**task.noise.to_dict(), **vis}))
+        if task.servo.beta_s >= camera.half_fov_h:
+            raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below "
+                             f"the camera's half field of view {camera.half_fov_h:.4f} rad")
+        config = b["config"].replace(duration=task.duration, seed=sim_seed)
+        ctrl = make_controller(plant, robot, b["controller_options"], config.control_dt)
+        h_goal, z_goal = goal_image(task, camera, robot)
+        servo = SwitchedServoController(task.servo, h_goal=h_goal[[1, 2]],
+                                        goal_depths=z_goal[[1, 2]], focal_px=camera.focal_px)
+        source = VisualServoSource(servo, camera, task.landmark, robot, method=task.method,
+                                   theta_source=task.theta_source, noise=task.noise,
+                                   lost_timeout=task.lost_timeout)
+        if plant == "kinematic":
+            plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
+            sensors = None
+        else:
+            plant_obj = _make_plant(robot, values)
+            sensors = _make_sensors(robot, values)
+        state0 = _offset_state(start_state(task).to_array(), values)
+        meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
+                "camera": camera.to_dict(),
+                "controller_options": jsonable(b["controller_options"])}
+        return {"plant": plant_obj, "controller": ctrl, "reference": source, "config": config,
+                "sensors": sensors, "state0": state0, "meta": meta, "task": task,
+                "camera": camera}
+    from . import balance
+    from .controllers import split_options
+
+    opts = dict(tables.get("options", {}))
+    lqr_opts, pfl_opts = split_options(tables.get("controller"))  # as ``wipservo run``
+    opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
+    opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})
+    friction = bool(opts.pop("friction", False))
+    if "robot" in tables:
+        opts["params"] = WIPParams.from_dict(tables["robot"])
+    o = balance._options(scenario, friction, opts)
+    nominal_plant, ctrl_p = balance._params_for(o)
+    ctrl = balance.make_controller(plant, ctrl_p, o)
+    config = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
+                       fall_limit=o["fall_limit"], seed=sim_seed)
+    plant_obj = _make_plant(nominal_plant, values)
+    sensors = _make_sensors(ctrl_p, values)
+    state0 = _offset_state(WIPState(rho=float(o["rho0"])).to_array(), values)
+    meta = {"scenario": scenario, "controller": repr(ctrl),
+            "options": jsonable({k: v for k, v in o.items() if k != "params"})}
+    return {"plant": plant_obj, "controller": ctrl, "reference": (o["v_d"], o["omega_d"]),
+            "config": config, "sensors": sensors, "state0": state0, "meta": meta,
+            "options": o}
+
+
+def run_one(scenario: str, plant: str, values: Mapping[str, Any] | None = None,
+            seed: int = 0, *, base: Mapping[str, Any] | None = None,
+            engine: str = "python") -> SimResult:
+    """One run of a study with concrete perturbation values.
+
+    Parameters
+    ----------
+    scenario : {"annulus", "balance", "constant_velocity"}
+    plant : str
+        ``kinematic``, ``lqr`` or ``pfl`` for the annulus; ``lqr`` or ``pfl`` otherwise.
+    values : mapping, optional
+        Concrete values as :func:`sample_run_values` returns them.
+    seed : int
+        Simulation seed (``SimConfig.seed``).
+    base : mapping, optional
+        Scenario tables as in a scenario TOML file (``robot``, ``task``, ``sim``, ...).
+    engine : {"python", "compiled", "auto"}
+        Simulation engine (:func:`wipservo.sim.simulate`).
+
+    Returns
+    -------
+    SimResult
+        With ``meta["metrics"]`` (annulus: :func:`~wipservo.experiments.annulus.
+        annulus_metrics`; balance: :func:`~wipservo.experiments.balance.scenario_metrics`)
+        and ``meta["study_values"]``.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+    values = dict(values or {})
+    b = _build(scenario, plant, base or {}, values, seed)
+    meta = dict(b["meta"])
+    meta["study_values"] = jsonable(values)
+    if isinstance(b["plant"], ActuatedWIPPlant):
+        meta["actuators"] = b["plant"].describe()
+    if b["sensors"] is not None:
+        meta["sensors"] = b["sensors"].noise.to_dict()
+    kwargs: dict[str, Any] = {"meta": meta}
+    if b["sensors"] is not None:
+        kwargs["sensors"] = b["sensors"]
+    res = simulate(b["plant"], b["controller"], b["state0"], b["reference"], b["config"],
+                   engine=engine, **kwargs)
+    res.meta.setdefault("engine", "python")
+    if scenario == "annulus":
+        from .annulus import annulus_metrics
+
+        res.meta["metrics"] = jsonable(annulus_metrics(res, b["task"], b["camera"]))
+    else:
+        from .balance import scenario_metrics
+
+        o = b["options"]
+        try:
+            m = scenario_metrics(res, v_d=o["v_d"], omega_d=o["omega_d"], rho0=o["rho0"])
+        except (ValueError, IndexError):  # a run too short for the windows
+            m = {"max_abs_rho": float(np.max(np.abs(res["rho"]))) if len(res.t) else None}
+        m = dict(m)
+        m["rms_rho"] = m.get("rho_rms_all")
+        m["completion_time"] = None  # a fixed-duration scenario has no completion time
+        res.meta["metrics"] = jsonable(m)
+    return res
+
+
+def _outcome(scenario: str, status: str, metrics: Mapping[str, Any], theta_tol: float) -> str:
+    if status != SUCCESS_STATUS[scenario]:
+        return status
+    if scenario == "annulus":
+        e = metrics.get("final_e_theta")
+        if e is None or not abs(e) <= theta_tol:
+            return WRONG_POSE
+    return "success"
+
+
+def _row(scenario: str, index: int, sim_seed: int, res: SimResult,
+         values: Mapping[str, Any], theta_tol: float = THETA_TOL) -> dict[str, Any]:
+    m = res.meta.get("metrics", {})
+    outcome = _outcome(scenario, res.status, m, theta_tol)
+    row: dict[str, Any] = {"index": index, "seed": sim_seed, "status": res.status,
+                           "outcome": outcome, "success": outcome == "success"}
+    row["t_end"] = res.t_end
+    for k in _ROW_METRICS[1:]:
+        row[k] = m.get(k)
+    row["engine"] = res.meta.get("engine", "python")
+    row["message"] = res.message
+    row["values"] = dict(values)
+    return jsonable(row)
+
+
+def _run_job(job: Mapping[str, Any]) -> dict[str, Any]:
+    """Worker: one run from its job description; returns its table row."""
+    res = run_one(job["scenario"], job["plant"], job["values"], job["seed"],
+                  base=job["base"], engine=job["engine"])
+    return _row(job["scenario"], job["index"], job["seed"], res, job["values"],
+                job["theta_tol"])
+
+
+# --------------------------------------------------------------------------- results
+@dataclass
+class StudyResult:
+    """Outcome of a study.
+
+    Attributes
+    ----------
+    scenario, plant : str
+    n_runs, seed : int
+    perturbations : dict
+        The perturbation specification as given (normalised).
+    base : dict
+        Scenario tables the runs started from.
+    engine : str
+    runs : list of dict
+        Per-run rows: ``index``, ``seed`` (simulation seed), ``status``, ``outcome``,
+        ``success``, ``t_end``, ``completion_time``, ``max_abs_beta``, ``max_abs_rho``,
+        ``rms_rho``, ``switches``, ``final_e_r``, ``final_e_theta``, ``engine``,
+        ``message`` and ``values`` (the concrete perturbation values of the run).
+    worst : list of int
+        Indices of the worst runs (failures first, then the longest completions or the
+        largest max |rho|).
+    files : dict
+        Paths written by :meth:`save` (and the worst-run ``.npz`` files).
+    wall_time_s : float
+    """
+
+    scenario: str
+    plant: str
+    n_runs: int
+    seed: int
+    perturbations: dict[str, Any]
+    base: dict[str, Any]
+    engine: str
+    runs: list[dict[str, Any]]
+    worst: list[int] = field(default_factory=list)
+    files: dict[str, Any] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+    replay_checks: dict[str, bool] = field(default_factory=dict)
+    theta_tol: float = THETA_TOL
+
+    @property
+    def successes(self) -> int:
+        """Number of successful runs."""
+        return sum(1 for r in self.runs if r["success"])
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of successful runs."""
+        return self.successes / self.n_runs
+
+    @property
+    def ci(self) -> tuple[float, float]:
+        """Clopper-Pearson 95 % interval of the success rate."""
+        return clopper_pearson(self.successes, self.n_runs)
+
+    @property
+    def breakdown(self) -> dict[str, int]:
+        """Run count per end status (every status listed; sums to ``n_runs``)."""
+        out = {s: 0 for s in STATUSES}
+        for r in self.runs:
+            out[r["status"]] = out.get(r["status"], 0) + 1
+        return out
+
+    @property
+    def outcomes(self) -> dict[str, int]:
+        """Run count per outcome (``success``, ``done_wrong_pose`` or a failure status)."""
+        out: dict[str, int] = {}
+        for r in self.runs:
+            out[r["outcome"]] = out.get(r["outcome"], 0) + 1
+        return dict(sorted(out.items(), key=lambda kv: (kv[0] != "success", kv[0])))
+
+    @property
+    def failures(self) -> dict[str, int]:
+        """Counts of the outcomes other than success (the failure breakdown)."""
+        return {k: v for k, v in self.outcomes.items() if k != "success"}
+
+    def statistics(self) -> dict[str, dict[str, Any]]:
+        """Summary statistics (n, mean, std, min, median, p95, max) of the run metrics.
+
+        ``completion_time`` is over the successful runs only.
+        """
+        out = {}
+        for k in _STAT_METRICS:
+            rows = [r for r in self.runs if r["success"]] if k == "completion_time" else self.runs
+            out[k] = _describe([r.get(k) for r in rows])
+        return out
+
+    def table(self) -> list[dict[str, Any]]:
+        """Flat per-run rows (values as columns), as written to ``runs.csv``."""
+        out = []
+        for r in self.runs:
+            flat = {k: v for k, v in r.items() if k != "values"}
+            flat.update(r["values"])
+            out.append(flat)
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able summary without the per-run rows."""
+        lo, hi = self.ci
+        return jsonable({
+            "scenario": self.scenario, "plant": self.plant, "n_runs": self.n_runs,
+            "seed": self.seed, "engine": self.engine, "perturbations": self.perturbations,
+            "success_status": SUCCESS_STATUS[self.scenario],
+            "theta_tol": self.theta_tol if self.scenario == "annulus" else None,
+            "successes": self.successes,
+            "success_rate": self.success_rate,
+            "ci95": {"method": "clopper-pearson", "low": lo, "high": hi},
+            "breakdown": self.breakdown, "outcomes": self.outcomes,
+            "failures": self.failures,
+            "statistics": self.statistics(), "worst": self.worst,
+            "replay_checks": self.replay_checks, "files": self.files,
+            "wall_time_s": self.wall_time_s,
+        })
+
+    def to_dict(self) -> dict[str, Any]:
+        """Everything, JSON-able (the content of ``study.json``)."""
+        d = self.summary()
+        d["format"] = "wipservo-study-1"
+        d["base"] = jsonable(self.base)
+        d["runs"] = jsonable(self.runs)
+        return d
+
+    def save(self, out_dir: str | Path, figure: bool = True) -> dict[str, str]:
+        """Write ``study.json``, ``runs.csv`` and (``figure``) ``study.png`` to ``out_dir``."""
+        d = Path(out_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        self.files["runs_csv"] = "runs.csv"
+        _write_csv(d / "runs.csv", self.table())
+        if figure:
+            plot_study(self, d / "study.png")
+            self.files["figure"] = "study.png"
+        self.files["study_json"] = "study.json"
+        (d / "study.json").write_text(json.dumps(self.to_dict(), indent=2))
+        return dict(self.files)
+
+    def _criterion(self) -> str:
+        ok = SUCCESS_STATUS[self.scenario]
+        return f"{ok}, |e_theta| <= {self.theta_tol:g} rad" if self.scenario == "annulus" else ok
+
+    def text(self) -> str:
+        """A few human-readable lines."""
+        lo, hi = self.ci
+        pert = ", ".join(f"{k}={_short(v)}" for k, v in self.perturbations.items()) or "none"
+        lines = [f"study {self.scenario} [{self.plant}]: {self.n_runs} runs, seed "
+                 f"{self.seed}, perturbations: {pert}",
+                 f"  success ({self._criterion()}) {self.successes}/{self.n_runs}"
+                 f" = {100 * self.success_rate:.1f} %  (Clopper-Pearson 95 %: "
+                 f"{100 * lo:.1f} - {100 * hi:.1f} %)"]
+        fails = self.failures
+        lines.append("  failures: " + (", ".join(f"{k} {v}" for k, v in fails.items())
+                                       if fails else "none"))
+        for k, s in self.statistics().items():
+            if s.get("n"):
+                lines.append(f"  {k:<16s} median {s['median']:.4g}  mean {s['mean']:.4g}  "
+                             f"min {s['min']:.4g}  p95 {s['p95']:.4g}  max {s['max']:.4g}"
+                             f"  (n = {s['n']})")
+        if self.worst:
+            by = {r["index"]: r for r in self.runs}
+            lines.append("  worst runs: " + ", ".join(f"{i} ({by[i]['outcome']})"
+                                                      for i in self.worst))
+        lines.append(f"  wall time {self.wall_time_s:.1f} s")
+        return "\n".join(lines)
+
+
+def _short(v: Any) -> str:
+    return json.dumps(v, separators=(",", ":")) if isinstance(v, (dict, list)) else str(v)
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    first = ["index", "seed", "status", "outcome", "success", *_ROW_METRICS, "engine"]
+    extra = sorted({k for r in rows for k in r} - set(first) - {"message"})
+    cols = first + extra + ["message"]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+
+
+def plot_study(study: StudyResult, path: str | Path) -> Path:
+    """Bar chart of the run outcomes and histogram of a run metric (Agg, no pyplot)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4))
+    FigureCanvasAgg(fig)
+    ax1, ax2 = fig.subplots(1, 2)
+    oc = {"success": 0, **study.outcomes}
+    ax1.bar(list(oc), list(oc.values()),
+            color=["tab:green" if k == "success" else "tab:red" for k in oc])
+    ax1.set_ylabel("runs")
+    ax1.tick_params(axis="x", labelsize=8)
+    lo, hi = study.ci
+    ax1.set_title(f"{study.successes}/{study.n_runs} success (95 % CI "
+                  f"{100 * lo:.0f}-{100 * hi:.0f} %)")
+    metric = "completion_time" if study.scenario == "annulus" else "max_abs_rho"
+    groups = {"success": [r[metric] for r in study.runs
+                          if r["success"] and r.get(metric) is not None],
+              "not success": [r[metric] for r in study.runs
+                        if not r["success"] and r.get(metric) is not None]}
+    groups = {k: v for k, v in groups.items() if v}
+    if groups:
+        ax2.hist(list(groups.values()), bins=min(30, max(5, study.n_runs // 3)),
+                 color=["tab:blue", "tab:orange"][:len(groups)] if "success" in groups
+                 else ["tab:orange"], label=list(groups), stacked=True)
+        ax2.legend(fontsize=8)
+    ax2.set_xlabel({"completion_time": "completion time [s]",
+                    "max_abs_rho": "max |rho| [rad]"}[metric])
+    ax2.set_ylabel("runs")
+    ax2.set_title(f"{study.scenario} [{study.plant}], seed {study.seed}")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _worst(scenario: str, runs: list[dict[str, Any]], k: int) -> list[int]:
+    metric = "completion_time" if scenario == "annulus" else "max_abs_rho"
+
+    def key(r: dict[str, Any]) -> tuple[int, float, int]:
+        v = r.get(metric)
+        return (1 if r["success"] else 0, -(v if v is not None else _INF), r["index"])
+
+    return [r["index"] for r in sorted(runs, key=key)[:k]]
+
+
+# --------------------------------------------------------------------------- the study
+def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
+              seed: int = 0, perturbations: Mapping[str, Any] | None = None, *,
+              base: Mapping[str, Any] | None = None, out_dir: str | Path | None = None,
+              n_worst: int = 3, n_jobs: int = 1, engine: str = "python",
+              theta_tol: float = THETA_TOL, progress: bool = False,
+              figure: bool = True) -> StudyResult:
+    """Run ``n_runs`` seeded runs of a scenario under perturbations.
+
+    Parameters
+    ----------
+    scenario : {"annulus", "balance", "constant_velocity"}
+    plant : str
+        ``kinematic``, ``lqr`` or ``pfl`` (annulus); ``lqr`` or ``pfl`` (balance).
+    n_runs : int
+        Number of runs (>= 1).
+    seed : int
+        Study seed; run ``i`` uses ``SeedSequence(seed).spawn(n_runs)[i]``.
+    perturbations : mapping, optional
+        Key -> value specification (module docstring, :data:`PERTURBATIONS`).
+    base : mapping, optional
+        Scenario tables (as in a scenario TOML file) the runs start from.
+    out_dir : path, optional
+        Write ``study.json``, ``runs.csv``, ``study.png`` and the worst runs
+        (``run_<index>.npz``) there.
+    n_worst : int
+        How many worst runs to save (re-run in this process, checked against their rows).
+    n_jobs : int
+        Worker processes (1: in this process). Results do not depend on it.
+    engine : {"python", "compiled", "auto"}
+        Simulation engine of every run (``auto``: compiled where the components allow;
+        the compiled engine draws its noise from numba's generator, so its runs differ
+        from the Python engine's, reproducibly).
+    theta_tol : float
+        Annulus success needs ``|final e_theta| <= theta_tol`` [rad] besides ``done``.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    figure : bool
+        Write ``study.png`` with the outputs.
+
+    Returns
+    -------
+    StudyResult
+    """
+    t0 = time.perf_counter()
+    n_runs = check_int("study", "n_runs", n_runs, low=1)
+    seed = check_int("study", "seed", seed, low=0)
+    n_worst = check_int("study", "n_worst", n_worst, low=0)
+    n_jobs = check_int("study", "n_jobs", n_jobs, low=1)
+    theta_tol = check_real("study", "theta_tol", theta_tol, low=0.0, high=math.pi)
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+    base = {k: dict(v) for k, v in (base or {}).items()}
+    dists = parse_perturbations(perturbations)
+    _check_applicable(scenario, plant, list(dists))
+    children = np.random.SeedSequence(seed).spawn(n_runs)
+    jobs = []
+    for i, child in enumerate(children):
+        values, sim_seed = sample_run_values(dists, child)
+        jobs.append({"scenario": scenario, "plant": plant, "base": base, "values": values,
+                     "seed": sim_seed, "index": i, "engine": engine, "theta_tol": theta_tol})
+    _build(scenario, plant, base, jobs[0]["values"], jobs[0]["seed"])  # bad input: fail fast
+    rows: list[dict[str, Any] | None] = [None] * n_runs
+    from tqdm import tqdm
+
+    with tqdm(total=n_runs, desc=f"study {scenario} [{plant}]", unit="run",
+              disable=not progress, file=sys.stderr) as bar:
+        if n_jobs == 1:
+            for job in jobs:
+                rows[job["index"]] = _run_job(job)
+                bar.update(1)
+        else:
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(max_workers=min(n_jobs, n_runs)) as ex:
+                futs = {ex.submit(_run_job, job): job["index"] for job in jobs}
+                for fut in as_completed(futs):
+                    rows[futs[fut]] = fut.result()
+                    bar.update(1)
+    runs = [r for r in rows if r is not None]
+    study = StudyResult(scenario=scenario, plant=plant, n_runs=n_runs, seed=seed,
+                        perturbations={k: d.describe() for k, d in dists.items()},
+                        base=base, engine=engine, runs=runs,
+                        worst=_worst(scenario, runs, n_worst), theta_tol=theta_tol)
+    if out_dir is not None:
+        d = Path(out_dir)
+        d.mkdir(parents=True, exist_ok=True)
+        saved = []
+        for idx in study.worst:
+            res = run_one(scenario, plant, jobs[idx]["values"], jobs[idx]["seed"], base=base,
+                          engine=engine)
+            row = _row(scenario, idx, jobs[idx]["seed"], res, jobs[idx]["values"], theta_tol)
+            study.replay_checks[str(idx)] = bool(row == runs[idx])
+            name = f"run_{idx:04d}.npz"
+            res.save(d / name)
+            saved.append(name)
+        study.files["worst_runs"] = saved
+        study.wall_time_s = time.perf_counter() - t0
+        study.save(d, figure=figure)
+    study.wall_time_s = time.perf_counter() - t0
+    return study
+
+
+# --------------------------------------------------------------------------- files
+def load_study(study_dir: str | Path) -> dict[str, Any]:
+    """The content of ``study_dir/study.json``."""
+    p = Path(study_dir) / "study.json"
+    if not p.is_file():
+        raise FileNotFoundError(f"{str(p)!r} not found (not a study folder)")
+    data = json.loads(p.read_text())
+    if data.get("format") != "wipservo-study-1":
+        raise ValueError(f"{p}: not a wipservo study file (format {data.get('format')!r})")
+    return data
+
+
+def replay_run(study_dir: str | Path, index: int, engine: str | None = None) -> SimResult:
+    """Re-run run ``index`` of a saved study bit for bit from its recorded values.
+
+    Parameters
+    ----------
+    study_dir : path
+        A folder written by :func:`run_study` (``study.json``).
+    index : int
+        Run index (0-based, the ``index`` column of ``runs.csv``).
+    engine : str, optional
+        Override the engine the run used (then the result may differ).
+    """
+    data = load_study(study_dir)
+    rows = {r["index"]: r for r in data["runs"]}
+    if index not in rows:
+        raise ValueError(f"index = {index!r}: out of range, allowed 0 .. {len(rows) - 1}")
+    row = rows[index]
+    return run_one(data["scenario"], data["plant"], row["values"], row["seed"],
+                   base=data["base"], engine=engine or row.get("engine", "python"))
+
+
+@dataclass
+class StudySpec:
+    """A study read from a TOML file (:func:`load_study_file`)."""
+
+    scenario: str
+    plant: str | None = None
+    tables: dict[str, dict[str, Any]] = field(default_factory=dict)
+    n_runs: int | None = None
+    seed: int | None = None
+    perturbations: dict[str, Any] = field(default_factory=dict)
+    n_jobs: int | None = None
+    engine: str | None = None
+    n_worst: int | None = None
+    theta_tol: float | None = None
+    source: str = "<flags>"
+
+    def replace(self, **changes: Any) -> StudySpec:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+_STUDY_KEYS = {"n_runs", "seed", "perturbations", "jobs", "engine", "worst", "theta_tol"}
+
+
+def load_study_file(path: str | Path) -> StudySpec:
+    """Parse a scenario TOML file with a ``[study]`` table.
+
+    ``[study]`` holds ``n_runs``, ``seed``, ``jobs``, ``engine``, ``worst``, ``theta_tol`` and a
+    ``[study.perturbations]`` table; the other tables are the scenario's (as for
+    ``wipservo run``). Unknown keys raise ``ValueError`` naming them.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"study file {str(path)!r} not found")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+    allowed = {"scenario", "plant", "description", "study"} | set().union(*_BASE_TABLES.values())
+    check_unknown_keys(str(path), data, allowed)
+    if "scenario" not in data:
+        raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(STUDY_SCENARIOS)})")
+    st = dict(data.get("study", {}))
+    check_unknown_keys(f"{path} [study]", st, _STUDY_KEYS)
+    pert = st.get("perturbations", {})
+    if not isinstance(pert, dict):
+        raise ValueError(f"{path} [study].perturbations: expected a table")
+    tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
+    return StudySpec(scenario=str(data["scenario"]), plant=data.get("plant"), tables=tables,
+                     n_runs=st.get("n_runs"), seed=st.get("seed"), perturbations=dict(pert),
+                     n_jobs=st.get("jobs"), engine=st.get("engine"), n_worst=st.get("worst"),
+                     theta_tol=st.get("theta_tol"), source=str(path))

@@ -1,0 +1,276 @@
+"""Actuator imperfections and external disturbances on the WIP (SPEC.md 7).
+
+:class:`ActuatedWIPPlant` keeps the plant interface of :class:`~wipservo.sim.WIPPlant`
+(``name``, ``input_names``, ``needs_controller``, ``saturate``, ``step``, ``fell``,
+``params``) and adds:
+
+* **Motor lag** (:class:`MotorLag`): each applied wheel torque follows its (saturated)
+  command through a first-order lag ``tau_m dtau/dt = tau_cmd - tau``, starting from
+  zero torque. The lag is solved exactly over each plant step with the command held, and
+  the plant is integrated with the step's mean torque held (zero-order hold of the
+  exact average), so ``tau_m = 0`` is the unlagged plant bit for bit and the difference
+  shrinks in proportion to ``tau_m / dt`` as ``tau_m -> 0``. An optional extra torque
+  limit (weaker motors than the controller's model) clips the command first.
+* **Pushes** (:class:`Push`): a horizontal force along the heading on the body, at a
+  height along the body above the axle (default: the centre of mass), over a time
+  window. Its generalized forces are ``Q_v = F`` and ``Q_rho = F h cos(rho)`` (virtual
+  work of ``F`` at the point ``x + h sin(rho)``); over each plant step the force is
+  averaged over the step, so the impulse delivered is exactly ``F * duration``.
+* **Ground slope**: a plane rising by ``slope`` [rad] towards the world azimuth
+  ``slope_heading``; along the heading the incline is ``gamma_e`` with
+  ``tan(gamma_e) = tan(slope) cos(psi - slope_heading)``. Gravity then adds
+  ``Q_v = -(M_b + 2 M_w) g sin(gamma_e)`` and, with rho measured from the ground normal,
+  ``Q_rho = M_b g L [(cos(gamma_e) - 1) sin(rho) - sin(gamma_e) cos(rho)]`` to the
+  flat-ground model. The plane's geometry is not modelled otherwise (x, y stay ground
+  coordinates, the camera sees a flat world): a small-slope approximation.
+
+The plant keeps a clock and the lagged torques, which :meth:`ActuatedWIPPlant.reset`
+clears; use a fresh plant (or call ``reset``) for each run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..dynamics.integrate import wip_rk4_inplace
+from ..dynamics.state import N_STATE, S_RHO
+from ..dynamics.wip import xi_accel
+from ..params import WIPParams
+from ..params._validate import check_real, check_unknown_keys
+from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX, P_R, P_W
+
+__all__ = ["MotorLag", "Push", "ActuatedWIPPlant", "disturbance_forces"]
+
+
+@dataclass(frozen=True)
+class MotorLag:
+    """First-order torque lag and an optional extra torque limit of the wheel motors.
+
+    Parameters
+    ----------
+    tau : float
+        Motor time constant [s]; 0 is no lag.
+    torque_limit : float, optional
+        Extra limit on each wheel torque [N m] (``None``: the robot's ``torque_limit``).
+    """
+
+    tau: float = 0.0
+    torque_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tau", check_real("MotorLag", "tau", self.tau, low=0.0,
+                                                   high=10.0, low_inclusive=True))
+        if self.torque_limit is not None:
+            object.__setattr__(self, "torque_limit", check_real(
+                "MotorLag", "torque_limit", self.torque_limit, low=0.0))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Push:
+    """A horizontal push on the body along the robot's heading.
+
+    Parameters
+    ----------
+    t : float
+        Start time [s].
+    force : float
+        Force along the heading [N] (positive pushes forward).
+    duration : float
+        Length of the push [s]; the impulse is ``force * duration`` [N s].
+    height : float, optional
+        Application point along the body above the axle [m] (default: ``com_height``).
+    """
+
+    t: float
+    force: float
+    duration: float = 0.1
+    height: float | None = None
+
+    def __post_init__(self) -> None:
+        o = "Push"
+        object.__setattr__(self, "t", check_real(o, "t", self.t, low=0.0, low_inclusive=True))
+        object.__setattr__(self, "force", check_real(o, "force", self.force, low=-1e5,
+                                                     high=1e5, low_inclusive=True))
+        object.__setattr__(self, "duration", check_real(o, "duration", self.duration,
+                                                        low=0.0, high=1e3))
+        if self.height is not None:
+            object.__setattr__(self, "height", check_real(o, "height", self.height, low=0.0,
+                                                          high=100.0, low_inclusive=True))
+
+    def mean_force(self, t0: float, dt: float) -> float:
+        """The push force averaged over the step [t0, t0 + dt] [N]."""
+        overlap = min(t0 + dt, self.t + self.duration) - max(t0, self.t)
+        return self.force * overlap / dt if overlap > 0.0 else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Push:
+        """Build from a dict; unknown keys raise ``ValueError`` naming them."""
+        check_unknown_keys("Push", data, {f.name for f in dataclasses.fields(cls)})
+        return cls(**data)
+
+
+def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float,
+                       push_height: float, slope: float, slope_heading: float
+                       ) -> tuple[float, float]:
+    """Extra generalized forces (Q_v [N], Q_rho [N m]) of a push and a ground slope.
+
+    See the module docstring for the model.
+    """
+    s, c = math.sin(rho), math.cos(rho)
+    q_v = push_force
+    q_rho = push_force * push_height * c
+    if slope:
+        ge = math.atan(math.tan(slope) * math.cos(psi - slope_heading))
+        g = pa[P_G]
+        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * math.sin(ge)
+        q_rho += pa[P_MB] * g * pa[P_L] * ((math.cos(ge) - 1.0) * s - math.sin(ge) * c)
+    return q_v, q_rho
+
+
+def _deriv_ext(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, f_push: float,
+               h_push: float, slope: float, slope_heading: float, out: np.ndarray) -> None:
+    psi, rho, v, omega, rhodot = s[2], s[3], s[4], s[5], s[6]
+    vdot, wdot, rhoddot = xi_accel(pa, rho, v, omega, rhodot, tau_l, tau_r)
+    q_v, q_rho = disturbance_forces(pa, rho, psi, f_push, h_push, slope, slope_heading)
+    if q_v or q_rho:  # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
+        m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+        mx, ip = pa[P_MX], pa[P_IP]
+        det = mx * ip - m12 * m12
+        vdot += (ip * q_v - m12 * q_rho) / det
+        rhoddot += (mx * q_rho - m12 * q_v) / det
+    R, W = pa[P_R], pa[P_W]
+    out[0] = v * math.cos(psi)
+    out[1] = v * math.sin(psi)
+    out[2] = omega
+    out[3] = rhodot
+    out[4] = vdot
+    out[5] = wdot
+    out[6] = rhoddot
+    out[7] = (v - 0.5 * W * omega) / R
+    out[8] = (v + 0.5 * W * omega) / R
+
+
+class ActuatedWIPPlant:
+    """The nonlinear WIP with motor lag, an extra torque limit, pushes and a slope.
+
+    Parameters
+    ----------
+    params : WIPParams
+        The true robot (may differ from the controller's model).
+    motor : MotorLag, optional
+        Torque lag and extra limit (default: none).
+    pushes : sequence of Push
+        Pushes on the body.
+    slope : float
+        Ground incline [rad], in (-0.5, 0.5).
+    slope_heading : float
+        World azimuth towards which the ground rises [rad].
+
+    Attributes
+    ----------
+    applied : ndarray, shape (2,)
+        The lagged torques at the end of the last step [N m].
+    """
+
+    name = "wip"
+    input_names = ("tau_l", "tau_r")
+    needs_controller = True
+
+    def __init__(self, params: WIPParams, *, motor: MotorLag | None = None,
+                 pushes: Sequence[Push] = (), slope: float = 0.0,
+                 slope_heading: float = 0.0) -> None:
+        self.params = params
+        self.pa = params.as_array()
+        self.motor = motor or MotorLag()
+        self.pushes = tuple(pushes)
+        for p in self.pushes:
+            if not isinstance(p, Push):
+                raise ValueError(f"pushes: expected Push objects, got {p!r}")
+        self.slope = check_real("ActuatedWIPPlant", "slope", slope, low=-0.5, high=0.5,
+                                low_inclusive=True, high_inclusive=False)
+        self.slope_heading = check_real("ActuatedWIPPlant", "slope_heading", slope_heading)
+        lim = params.torque_limit
+        if self.motor.torque_limit is not None:
+            lim = min(lim, self.motor.torque_limit)
+        self.limit = lim
+        self._work = np.empty((5, N_STATE))
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the clock and the lagged torques (a new run)."""
+        self.t = 0.0
+        self._k = 0
+        self.applied = np.zeros(2)
+
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """Clip the torques to the lower of the robot's and the motors' limits."""
+        return np.clip(u, -self.limit, self.limit)
+
+    def step(self, s: np.ndarray, u: np.ndarray, dt: float) -> None:
+        """Advance ``s`` in place by ``dt`` with the command ``u`` held."""
+        ul, ur = float(u[0]), float(u[1])
+        tau_m = self.motor.tau
+        if tau_m > 0.0:
+            a = math.exp(-dt / tau_m)
+            frac = tau_m / dt * (1.0 - a)  # mean of exp(-t / tau_m) over the step
+            l0, r0 = self.applied[0], self.applied[1]
+            self.applied[0] = ul + (l0 - ul) * a
+            self.applied[1] = ur + (r0 - ur) * a
+            ul, ur = ul + (l0 - ul) * frac, ur + (r0 - ur) * frac
+        else:
+            self.applied[0], self.applied[1] = ul, ur
+        t0 = self._k * dt
+        f_push, h_push = 0.0, self.params.com_height
+        for p in self.pushes:
+            f = p.mean_force(t0, dt)
+            if f:
+                f_push += f
+                h_push = p.height if p.height is not None else self.params.com_height
+        if f_push == 0.0 and self.slope == 0.0:
+            wip_rk4_inplace(self.pa, s, ul, ur, dt, self._work)
+        else:
+            self._rk4_ext(s, ul, ur, dt, f_push, h_push)
+        self._k += 1
+        self.t = self._k * dt
+
+    def _rk4_ext(self, s: np.ndarray, ul: float, ur: float, dt: float, f_push: float,
+                 h_push: float) -> None:
+        k1, k2, k3, k4, tmp = self._work
+        args = (f_push, h_push, self.slope, self.slope_heading)
+        _deriv_ext(self.pa, s, ul, ur, *args, k1)
+        tmp[:] = s + 0.5 * dt * k1
+        _deriv_ext(self.pa, tmp, ul, ur, *args, k2)
+        tmp[:] = s + 0.5 * dt * k2
+        _deriv_ext(self.pa, tmp, ul, ur, *args, k3)
+        tmp[:] = s + dt * k3
+        _deriv_ext(self.pa, tmp, ul, ur, *args, k4)
+        s += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def fell(self, s: np.ndarray, fall_limit: float) -> bool:
+        """True when the body is past the fall limit."""
+        return abs(s[S_RHO]) > fall_limit
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able description of the imperfections."""
+        return {"motor": self.motor.to_dict(), "pushes": [p.to_dict() for p in self.pushes],
+                "slope": self.slope, "slope_heading": self.slope_heading,
+                "torque_limit_applied": self.limit}
+
+    def __repr__(self) -> str:
+        return (f"ActuatedWIPPlant(motor={self.motor!r}, pushes={self.pushes!r}, "
+                f"slope={self.slope!r})")
+

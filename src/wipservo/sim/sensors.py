@@ -1,0 +1,241 @@
+"""Imperfect on-board sensors between the plant and the balance controller (SPEC.md 7).
+
+:class:`NoisySensors` implements the simulator's sensors protocol (``reset(rng)``,
+``measure(t, state) -> measured state``) with the models below, all off by default; with
+every field of :class:`SensorNoise` at its default the measured state is the true state,
+bit for bit (the same as :class:`~wipservo.sim.IdealSensors`).
+
+Models (the 9-state layout of :mod:`wipservo.dynamics.state`):
+
+* **Gyro** (pitch rate): ``rhodot_meas = rhodot + gyro_bias + gyro_std * N(0, 1)``, a
+  fresh draw at each controller sample.
+* **Pitch**: by default an inclinometer / tilt estimate ``rho + pitch_std * N(0, 1)``.
+  With ``pitch_from_gyro=True`` the pitch is the trapezoidal integral of the measured gyro
+  rate over the controller samples, started at the true initial pitch, so that a gyro
+  bias b makes the estimate drift at b rad/s. ``tilt_filter_tau > 0`` blends the
+  integral with the inclinometer reading in a complementary filter of that time
+  constant: ``rho_hat = a (rho_hat + h * gyro) + (1 - a) * incl`` with
+  ``a = tau / (tau + h)``, which bounds the drift to about ``gyro_bias * tau``.
+* **Wheel encoders**: with ``encoder_counts_per_rev = N > 0`` the wheel angles
+  theta_lw, theta_rw are rounded to the nearest multiple of ``2 pi / N`` (error at most
+  half a count). The wheel angles are those of the state (measured from the
+  non-pitching frame), i.e. the motor encoder plus the pitch, as the LQR uses them.
+* **Odometry** (v, omega): by default the true wheel rates, plus ``odometry_std *
+  N(0, 1)`` on each wheel rate [rad/s]. With ``rates_from_encoders=True`` the wheel rates
+  are the backward differences of the (quantized) encoder angles over the controller
+  period instead (the first sample uses the true rates); v and omega follow from the
+  wheel rates through the wheel radius and the track width.
+* Position and yaw (x, y, psi) are passed through: the balance controllers do not use
+  them and the camera (:class:`~wipservo.sim.VisualServoSource`) has its own noise.
+
+The noise stream is a child generator spawned from the run's generator at ``reset``
+(``rng.spawn(1)``), so switching sensor noise on does not change the camera's noise
+realisation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_THL, S_THR, S_V
+from ..params import WIPParams
+from ..params._validate import check_int, check_real, check_unknown_keys
+
+__all__ = ["SensorNoise", "NoisySensors", "quantize_angle"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Imperfections of the balance controller's sensors (all off by default).
+
+    Parameters
+    ----------
+    pitch_std : float
+        Standard deviation of the inclinometer / tilt-estimate noise on rho [rad].
+    gyro_std : float
+        Standard deviation of the white noise on the pitch rate [rad/s].
+    gyro_bias : float
+        Constant bias of the pitch-rate gyro [rad/s] (either sign).
+    pitch_from_gyro : bool
+        Estimate rho by integrating the measured gyro rate (see the module docstring).
+    tilt_filter_tau : float
+        Complementary-filter time constant [s] when ``pitch_from_gyro``; 0 is pure
+        integration.
+    encoder_counts_per_rev : int
+        Wheel encoder resolution [counts/rev]; 0 is an ideal (unquantized) encoder.
+    rates_from_encoders : bool
+        Wheel rates (hence v, omega) from encoder differences instead of true rates.
+    odometry_std : float
+        Standard deviation of the white noise on each wheel rate [rad/s].
+    """
+
+    pitch_std: float = 0.0
+    gyro_std: float = 0.0
+    gyro_bias: float = 0.0
+    pitch_from_gyro: bool = False
+    tilt_filter_tau: float = 0.0
+    encoder_counts_per_rev: int = 0
+    rates_from_encoders: bool = False
+    odometry_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        o = "SensorNoise"
+        set_ = object.__setattr__
+        for name in ("pitch_std", "gyro_std", "odometry_std"):
+            set_(self, name, check_real(o, name, getattr(self, name), low=0.0,
+                                        high=10.0, low_inclusive=True))
+        set_(self, "gyro_bias", check_real(o, "gyro_bias", self.gyro_bias, low=-10.0,
+                                           high=10.0, low_inclusive=True))
+        set_(self, "tilt_filter_tau", check_real(o, "tilt_filter_tau", self.tilt_filter_tau,
+                                                 low=0.0, high=1e6, low_inclusive=True))
+        set_(self, "encoder_counts_per_rev",
+             check_int(o, "encoder_counts_per_rev", self.encoder_counts_per_rev, low=0))
+        for name in ("pitch_from_gyro", "rates_from_encoders"):
+            val = getattr(self, name)
+            if not isinstance(val, (bool, np.bool_)):
+                raise ValueError(f"{o}.{name} = {val!r} ({type(val).__name__}): expected "
+                                 "true or false")
+            set_(self, name, bool(val))
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when every model is off (measured state = true state)."""
+        return self == SensorNoise()
+
+    def replace(self, **changes: Any) -> SensorNoise:
+        """A validated copy with some fields changed."""
+        check_unknown_keys("SensorNoise", changes, {f.name for f in dataclasses.fields(self)})
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SensorNoise:
+        """Build from a dict; unknown keys raise ``ValueError`` naming them."""
+        check_unknown_keys("SensorNoise", data, {f.name for f in dataclasses.fields(cls)})
+        return cls(**data)
+
+
+def quantize_angle(theta: float, counts_per_rev: int) -> float:
+    """``theta`` rounded to the nearest encoder count (``counts_per_rev > 0``) [rad]."""
+    q = _TWO_PI / counts_per_rev
+    return q * round(theta / q)
+
+
+class NoisySensors:
+    """Sensors protocol with gyro, tilt, encoder and odometry errors (module docstring).
+
+    Parameters
+    ----------
+    noise : SensorNoise, optional
+        The error models; keyword arguments (``gyro_std=...``) may be given instead.
+    wheel_radius, track_width : float
+        Geometry used to turn wheel rates into (v, omega) [m] (the controller's model).
+    **fields
+        :class:`SensorNoise` fields, applied on top of ``noise``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sens = NoisySensors(gyro_bias=0.01, pitch_from_gyro=True)
+    >>> sens.reset(np.random.default_rng(0))
+    >>> s = np.zeros(9)
+    >>> _ = sens.measure(0.0, s)
+    >>> round(float(sens.measure(1.0, s)[3]), 6)   # rho estimate after 1 s of bias
+    0.01
+    """
+
+    def __init__(self, noise: SensorNoise | None = None, *, wheel_radius: float = 0.24,
+                 track_width: float = 0.545, **fields: Any) -> None:
+        base = noise or SensorNoise()
+        self.noise = base.replace(**fields) if fields else base
+        self.R = check_real("NoisySensors", "wheel_radius", wheel_radius, low=0.0)
+        self.W = check_real("NoisySensors", "track_width", track_width, low=0.0)
+        self.rng: np.random.Generator | None = None
+        self._t_prev: float | None = None
+
+    @classmethod
+    def for_robot(cls, robot: WIPParams, noise: SensorNoise | None = None,
+                  **fields: Any) -> NoisySensors:
+        """Sensors using ``robot``'s wheel radius and track width."""
+        return cls(noise, wheel_radius=robot.wheel_radius, track_width=robot.track_width,
+                   **fields)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """New run: a child noise stream of ``rng`` and fresh filter states."""
+        try:
+            self.rng = rng.spawn(1)[0]
+        except (AttributeError, TypeError, ValueError):  # a generator without a SeedSequence
+            self.rng = rng
+        self._t_prev = None
+        self._rho_hat = 0.0
+        self._gyro_prev = 0.0
+        self._th_prev = (0.0, 0.0)
+
+    def _normal(self) -> float:
+        if self.rng is None:
+            raise RuntimeError("NoisySensors.reset(rng) must be called before measure()")
+        return float(self.rng.standard_normal())
+
+    def measure(self, t: float, state: np.ndarray) -> np.ndarray:
+        """The measured state at controller time ``t`` [s] (a new array)."""
+        nz = self.noise
+        m = state.copy()
+        first = self._t_prev is None
+        h = 0.0 if first else t - self._t_prev  # type: ignore[operator]
+        # gyro
+        gyro = state[S_RHODOT] + nz.gyro_bias
+        if nz.gyro_std:
+            gyro += nz.gyro_std * self._normal()
+        if nz.gyro_bias or nz.gyro_std:
+            m[S_RHODOT] = gyro
+        # pitch
+        incl = state[S_RHO]
+        if nz.pitch_std:
+            incl += nz.pitch_std * self._normal()
+        if nz.pitch_from_gyro:
+            if first:
+                self._rho_hat = float(state[S_RHO])
+            else:
+                pred = self._rho_hat + 0.5 * h * (self._gyro_prev + gyro)
+                if nz.tilt_filter_tau > 0.0:
+                    a = nz.tilt_filter_tau / (nz.tilt_filter_tau + h)
+                    pred = a * pred + (1.0 - a) * incl
+                self._rho_hat = pred
+            m[S_RHO] = self._rho_hat
+        else:
+            m[S_RHO] = incl
+        self._gyro_prev = gyro
+        # encoders
+        if nz.encoder_counts_per_rev:
+            m[S_THL] = quantize_angle(state[S_THL], nz.encoder_counts_per_rev)
+            m[S_THR] = quantize_angle(state[S_THR], nz.encoder_counts_per_rev)
+        # odometry
+        if nz.rates_from_encoders or nz.odometry_std:
+            R, W = self.R, self.W
+            v, w = state[S_V], state[S_OMEGA]
+            if nz.rates_from_encoders and not first and h > 0.0:
+                dl = (m[S_THL] - self._th_prev[0]) / h
+                dr = (m[S_THR] - self._th_prev[1]) / h
+            else:
+                dl, dr = (v - 0.5 * W * w) / R, (v + 0.5 * W * w) / R
+            if nz.odometry_std:
+                dl += nz.odometry_std * self._normal()
+                dr += nz.odometry_std * self._normal()
+            m[S_V] = 0.5 * R * (dl + dr)
+            m[S_OMEGA] = R * (dr - dl) / W
+        self._th_prev = (float(m[S_THL]), float(m[S_THR]))
+        self._t_prev = t
+        return m
+
+    def __repr__(self) -> str:
+        return f"NoisySensors({self.noise!r}, wheel_radius={self.R}, track_width={self.W})"

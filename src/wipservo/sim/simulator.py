@@ -141,6 +141,8 @@ class Simulator:
             raise ValueError(f"state0: expected {N_STATE} finite values {STATE_NAMES}, got {s}")
         self._state = s
         self._rng = np.random.default_rng(cfg.seed)
+        if hasattr(self.plant, "reset"):  # plants with memory (motor lag, pushes)
+            self.plant.reset()
         if hasattr(self.controller, "reset"):
             self.controller.reset()
         self.reference.reset(self._rng)

@@ -105,7 +105,8 @@ class VisualServoSource:
         Feature pitch correction (5.4); ``raw`` and ``h_only`` use the uncorrected image
         (the switched controller uses only h, the pitch-invariant coordinate of 5.5).
     theta_source : {"image", "true"}
-        Angular position error from triangulation (5.2) or the simulator (flagged).
+        Angular position error from triangulation (5.2) or the simulator's true value
+        (flagged; ``"simulator"`` is accepted for ``"true"``).
     noise : VisionNoise
     lost_timeout : float
         The run ends ``lost_landmark`` once the landmark centre has been out of the image
@@ -119,8 +120,10 @@ class VisualServoSource:
                  noise: VisionNoise | None = None, lost_timeout: float = 0.0) -> None:
         if method not in FEATURE_METHODS:
             raise ValueError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
+        theta_source = {"simulator": "true"}.get(theta_source, theta_source)
         if theta_source not in ("image", "true"):
-            raise ValueError(f"theta_source = {theta_source!r}: allowed 'image' or 'true'")
+            raise ValueError(f"theta_source = {theta_source!r}: allowed 'image' or 'true' "
+                             "(the simulator's value)")
         self.servo, self.camera, self.landmark, self.robot = servo, camera, landmark, robot
         self.method, self.theta_source = method, theta_source
         self.noise = noise or VisionNoise()

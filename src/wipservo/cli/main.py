@@ -136,7 +136,7 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
 @click.option("--quick", is_flag=True, help="Skip display-only sensitivity runs (for CI).")
 @_user_errors
 def reproduce(out_dir: str, quick: bool) -> None:
-    """Regenerate Figs. 2-8, metrics.json and report.md with claims C1-C13."""
+    """Regenerate the paper figures 2-8, metrics.json and report.md (claims C1-C13)."""
     from ..experiments.reproduce import claims_table
     from ..experiments.reproduce import reproduce as run_all
 

@@ -131,3 +131,48 @@ def test_plot_rho_comparison():
     assert any("LQR" in s for s in labels) and any("PFL" in s for s in labels)
     assert "[s]" in ax.get_xlabel() and "[rad]" in ax.get_ylabel()
     assert ax.get_title() == "Fig. 2 test"
+
+
+# ------------------------------------------------------------ claim criteria both ways
+def test_criteria_c1_c2_on_constructed_inputs():
+    from wipservo.experiments.balance import criterion_c1, criterion_c2
+
+    good = {"rho_rms_1_T": 1e-4, "min_rho": 0.0}
+    lqr = {"rho_rms_1_T": 1e-3, "min_rho": -0.02}
+    assert criterion_c1(good, lqr)[0] == "reproduced"
+    assert criterion_c1({**good, "min_rho": -0.01}, lqr)[0] == "partial"
+    assert criterion_c1({"rho_rms_1_T": 2e-3, "min_rho": -0.01}, lqr)[0] == "not_reproduced"
+    smooth = {"max_abs_rhodot": 0.1, "rho_total_variation": 0.1}
+    rough = {"max_abs_rhodot": 1.0, "rho_total_variation": 0.3}
+    assert criterion_c2(smooth, rough)[0] == "reproduced"
+    assert criterion_c2({**smooth, "rho_total_variation": 0.5}, rough)[0] == "partial"
+    assert criterion_c2(rough, smooth)[0] == "not_reproduced"
+
+
+def test_criteria_c3_c4_on_constructed_inputs():
+    from wipservo.experiments.balance import criterion_c3, criterion_c4
+
+    lean, upright = {"mean_rho_last5": 0.02}, {"mean_rho_last5": 1e-6}
+    assert criterion_c3(lean, lean)[0] == "reproduced"
+    assert criterion_c3(upright, lean)[0] == "partial"
+    assert criterion_c3(upright, upright)[0] == "not_reproduced"
+    back = {"mean_rho_last5": -0.02, "std_rho_last5": 0.01}
+    steady = {"mean_rho_last5": 1e-7, "std_rho_last5": 1e-7}
+    assert criterion_c4(back, {"x": steady})[0] == "reproduced"
+    assert criterion_c4(steady, {"x": back})[0] == "partial"
+    assert criterion_c4({"mean_rho_last5": -0.02, "std_rho_last5": 0.0}, {})[0] == "partial"
+    assert criterion_c4(steady, {"x": steady})[0] == "not_reproduced"
+
+
+def test_criteria_c5_c6_on_constructed_inputs():
+    from wipservo.experiments.balance import criterion_c5, criterion_c6
+
+    small, big = {"mean_abs_rho": 0.005}, {"mean_abs_rho": 0.008}
+    assert criterion_c5(small, big, {})[0] == "reproduced"
+    assert criterion_c5(big, small, {"friction": (small, big)})[0] == "partial"
+    assert criterion_c5(big, small, {"friction": (big, small)})[0] == "not_reproduced"
+    assert criterion_c6({"pfl": 0.01, "lqr_A": 0.1, "lqr_B": 0.1, "lqr_C": 0.5})[0] == \
+        "reproduced"
+    assert criterion_c6({"pfl": 0.2, "lqr_A": 0.0, "lqr_B": 0.1, "lqr_C": 0.5})[0] == "partial"
+    assert criterion_c6({"pfl": 0.6, "lqr_A": 0.0, "lqr_B": 0.1, "lqr_C": 0.5})[0] == \
+        "not_reproduced"

@@ -35,7 +35,7 @@ from ..params import WIPParams
 from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, SimResult, WIPPlant, simulate
 from ._engine import default_engine
-from .claims import Claim, jsonable, status_all_any, status_primary_fallback
+from .claims import REPRODUCED, Claim, jsonable, status_all_any, status_primary_fallback
 from .controllers import LQR_WEIGHTS
 from .controllers import make_controller as build_controller
 
@@ -43,6 +43,7 @@ __all__ = [
     "SCENARIOS", "FRICTION_B_G", "K_RHO_KV1", "K_RHO_KV3", "ROA_RECORDED", "ROA_FALL_LIMIT",
     "make_controller", "simulate_scenario", "scenario_metrics", "run_balance",
     "run_constant_velocity", "recovers", "region_of_attraction", "balance_claims",
+    "criterion_c1", "criterion_c2", "criterion_c3", "criterion_c4", "criterion_c5", "criterion_c6",
 ]
 
 #: Ground friction used when ``friction=True`` [N m s/rad per wheel] (equations.md 1.7).
@@ -373,6 +374,62 @@ def _pick(m: Mapping[str, float], *keys: str) -> dict[str, float]:
     return {k: m[k] for k in keys}
 
 
+# --------------------------------------------------------------------------- criteria
+# Pure functions of measured numbers (scenario_metrics dicts), so that each criterion is
+# testable on constructed inputs; balance_claims documents them in words.
+def criterion_c1(pfl: Mapping[str, float], lqr: Mapping[str, float]) -> tuple[str, list[bool]]:
+    """C1: PFL rho RMS over [1, 10] s < LQR's; PFL min rho >= -1e-3 rad (no undershoot)."""
+    checks = [pfl["rho_rms_1_T"] < lqr["rho_rms_1_T"], pfl["min_rho"] >= -_SMALL]
+    return status_all_any(checks), checks
+
+
+def criterion_c2(pfl: Mapping[str, float], lqr: Mapping[str, float]) -> tuple[str, list[bool]]:
+    """C2: PFL max |rho_dot| < LQR's; PFL total variation of rho < LQR's (whole run)."""
+    checks = [pfl["max_abs_rhodot"] < lqr["max_abs_rhodot"],
+              pfl["rho_total_variation"] < lqr["rho_total_variation"]]
+    return status_all_any(checks), checks
+
+
+def criterion_c3(pfl: Mapping[str, float], pfl_friction: Mapping[str, float]
+                 ) -> tuple[str, tuple[bool, bool]]:
+    """C3: PFL mean rho over the last 5 s > +1e-3 rad; default, else with friction."""
+    default = pfl["mean_rho_last5"] > _SMALL
+    friction = pfl_friction["mean_rho_last5"] > _SMALL
+    return status_primary_fallback(default, friction), (default, friction)
+
+
+def criterion_c4(lqr: Mapping[str, float], sensitivity: Mapping[str, Mapping[str, float]]
+                 ) -> tuple[str, tuple[bool, bool], dict[str, bool]]:
+    """C4: LQR mean rho over the last 5 s < -1e-3 rad and its std > 1e-3 rad. Both in the
+    default: reproduced; both in a sensitivity run, or one in the default: partial."""
+
+    def checks(m: Mapping[str, float]) -> tuple[bool, bool]:
+        return m["mean_rho_last5"] < -_SMALL, m["std_rho_last5"] > _SMALL
+
+    default = checks(lqr)
+    both = {n: all(checks(m)) for n, m in sensitivity.items()}
+    if all(default):
+        return REPRODUCED, default, both
+    return status_primary_fallback(False, [any(default), *both.values()]), default, both
+
+
+def criterion_c5(lqr: Mapping[str, float], pfl: Mapping[str, float],
+                 pairs: Mapping[str, tuple[Mapping[str, float], Mapping[str, float]]]
+                 ) -> tuple[str, bool, dict[str, bool]]:
+    """C5: LQR mean |rho| < PFL's in the default; else in a sensitivity (LQR, PFL) pair."""
+    default = lqr["mean_abs_rho"] < pfl["mean_abs_rho"]
+    sens = {n: a["mean_abs_rho"] < b["mean_abs_rho"] for n, (a, b) in pairs.items()}
+    return status_primary_fallback(default, sens.values()), default, sens
+
+
+def criterion_c6(abs_v_error: Mapping[str, float]) -> tuple[str, bool, list[bool]]:
+    """C6: under friction PFL |v error| < LQR-(A)'s; else below LQR-(B) or LQR-(C)'s."""
+    e = abs_v_error
+    default = e["pfl"] < e["lqr_A"]
+    sens = [e["pfl"] < e["lqr_B"], e["pfl"] < e["lqr_C"]]
+    return status_primary_fallback(default, sens), default, sens
+
+
 def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
                    ) -> list[dict[str, Any]]:
     """Compute claims C1-C6 (equations.md 7) from the Fig. 2 / Fig. 3 runs.
@@ -482,8 +539,7 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
     # C1 -------------------------------------------------------------------------------
     k = ("rho_rms_1_T", "min_rho", "undershoot", "rho_at_1s", "settle_time_001",
          "max_abs_tau", "final_v")
-    c1 = [mb["pfl"]["rho_rms_1_T"] < mb["lqr"]["rho_rms_1_T"],
-          mb["pfl"]["min_rho"] >= -1e-3]
+    st1, c1 = criterion_c1(mb["pfl"], mb["lqr"])
     claims.append(Claim(
         "C1", "Zero input (Fig. 2): PFL regulates rho about 0 much better than LQR",
         "reproduced if PFL rho RMS over [1, 10] s < LQR's AND PFL min rho >= -1e-3 rad "
@@ -493,15 +549,14 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
          "sensitivity": sens("balance_lqr_mild", "balance_lqr_discrete",
                              "balance_pfl_paper_literal", "balance_lqr_friction",
                              "balance_pfl_friction", keys=k)},
-        status_all_any(c1),
+        st1,
         {**base_params, "scenario": "balance", "rho0": 0.1, "duration": 10.0,
          "pfl_mode": "zero_input"}))
 
     # C2 -------------------------------------------------------------------------------
     k = ("max_abs_rhodot", "rho_total_variation", "max_abs_rho", "max_abs_rhodot_last5",
          "rho_total_variation_last5")
-    c2 = [mc["pfl"]["max_abs_rhodot"] < mc["lqr"]["max_abs_rhodot"],
-          mc["pfl"]["rho_total_variation"] < mc["lqr"]["rho_total_variation"]]
+    st2, c2 = criterion_c2(mc["pfl"], mc["lqr"])
     claims.append(Claim(
         "C2", "Constant v = 0.5 m/s, omega = 1 rad/s (Fig. 3): PFL response much smoother",
         "reproduced if, over the whole 15 s, PFL max |rho_dot| < LQR's AND PFL total "
@@ -516,14 +571,13 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
          "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k), "lqr_mild": _pick(m_lqr_mild, *k),
                          "pfl_friction": _pick(mcf["pfl"], *k),
                          "lqr_friction": _pick(mcf["lqr"], *k)}},
-        status_all_any(c2),
+        st2,
         {**base_params, "scenario": "constant_velocity", "v_d": 0.5, "omega_d": 1.0,
          "duration": 15.0}))
 
     # C3 -------------------------------------------------------------------------------
     k = ("mean_rho_last5", "std_rho_last5", "v_mean_last5")
-    c3_default = mc["pfl"]["mean_rho_last5"] > _SMALL
-    c3_fric = mcf["pfl"]["mean_rho_last5"] > _SMALL
+    st3, (c3_default, c3_fric) = criterion_c3(mc["pfl"], mcf["pfl"])
     claims.append(Claim(
         "C3", "In Fig. 3 the PFL holds a positive (forward) steady lean",
         "reproduced if PFL mean rho over the last 5 s > +1e-3 rad in the default "
@@ -534,24 +588,15 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
          "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k),
                          **sens("cv_pfl_kv3_friction", "cv_pfl_unmodelled_friction",
                                 keys=k)}},
-        status_primary_fallback(c3_default, c3_fric),
+        st3,
         {**base_params, "scenario": "constant_velocity", "friction_b_g": FRICTION_B_G}))
 
     # C4 -------------------------------------------------------------------------------
     k = ("mean_rho_last5", "std_rho_last5", "crossings_last5", "min_rho", "v_mean_last5")
-
-    def c4_checks(m: Mapping[str, float]) -> tuple[bool, bool]:
-        return m["mean_rho_last5"] < -_SMALL, m["std_rho_last5"] > _SMALL
-
-    c4d = c4_checks(mc["lqr"])
     c4_sens = {"lqr_friction": mcf["lqr"], "lqr_mild": m_lqr_mild, "lqr_ref_B": m_lqr_b,
                "lqr_ref_C": m_lqr_c, "lqr_ref_B_friction": m_lqr_b_f,
                "lqr_ref_C_friction": m_lqr_c_f}
-    sens_both = {n: all(c4_checks(m)) for n, m in c4_sens.items()}
-    if all(c4d):
-        st4 = "reproduced"
-    else:
-        st4 = status_primary_fallback(False, [any(c4d), *sens_both.values()])
+    st4, c4d, sens_both = criterion_c4(mc["lqr"], c4_sens)
     claims.append(Claim(
         "C4", "In Fig. 3 the LQR leans backward (negative rho) with no steady state",
         "reproduced if LQR mean rho over the last 5 s < -1e-3 rad AND its std there "
@@ -566,10 +611,9 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
 
     # C5 -------------------------------------------------------------------------------
     k = ("mean_abs_rho", "mean_abs_rho_last5", "max_abs_rho")
-    c5d = mc["lqr"]["mean_abs_rho"] < mc["pfl"]["mean_abs_rho"]
-    c5s = {"friction": mcf["lqr"]["mean_abs_rho"] < mcf["pfl"]["mean_abs_rho"],
-           "pfl_kv3": mc["lqr"]["mean_abs_rho"] < m_pfl_kv3["mean_abs_rho"],
-           "lqr_mild": m_lqr_mild["mean_abs_rho"] < mc["pfl"]["mean_abs_rho"]}
+    st5, c5d, c5s = criterion_c5(mc["lqr"], mc["pfl"], {
+        "friction": (mcf["lqr"], mcf["pfl"]), "pfl_kv3": (mc["lqr"], m_pfl_kv3),
+        "lqr_mild": (m_lqr_mild, mc["pfl"])})
     claims.append(Claim(
         "C5", "In Fig. 3 the average |rho| is smaller for the LQR than for the PFL",
         "reproduced if LQR mean |rho| over 15 s < PFL's in the default run; partial if "
@@ -583,15 +627,14 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
          "sensitivity": {"pfl_kv3": _pick(m_pfl_kv3, *k), "lqr_mild": _pick(m_lqr_mild, *k),
                          "pfl_friction": _pick(mcf["pfl"], *k),
                          "lqr_friction": _pick(mcf["lqr"], *k)}},
-        status_primary_fallback(c5d, c5s.values()),
+        st5,
         {**base_params, "scenario": "constant_velocity"}))
 
     # C6 -------------------------------------------------------------------------------
     k = ("v_mean_last5", "v_error_last5", "omega_rel_error_last5", "mean_rho_last5")
     e = {"pfl": abs(mcf["pfl"]["v_error_last5"]), "lqr_A": abs(mcf["lqr"]["v_error_last5"]),
          "lqr_B": abs(m_lqr_b_f["v_error_last5"]), "lqr_C": abs(m_lqr_c_f["v_error_last5"])}
-    c6d = e["pfl"] < e["lqr_A"]
-    c6s = [e["pfl"] < e["lqr_B"], e["pfl"] < e["lqr_C"]]
+    st6, c6d, c6s = criterion_c6(e)
     claims.append(Claim(
         "C6", "PFL gives closed-loop velocity control; LQR is effectively open-loop",
         "with friction b_g = 2 known to both models: reproduced if PFL |v_d - mean v| over "
@@ -606,7 +649,7 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
                     "pfl_below_lqr_C": c6s[1]},
          "sensitivity": sens("cv_lqr_unmodelled_friction", "cv_pfl_unmodelled_friction",
                              "cv_pfl_kv3_friction", "cv_lqr_discrete", keys=k)},
-        status_primary_fallback(c6d, c6s),
+        st6,
         {**base_params, "scenario": "constant_velocity", "friction_b_g": FRICTION_B_G}))
 
     return [cl.to_dict() for cl in claims]

@@ -38,12 +38,11 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics.integrate import wip_rk4_inplace
+from ..dynamics.integrate import wip_deriv, wip_rk4_inplace
 from ..dynamics.state import N_STATE, S_RHO
-from ..dynamics.wip import xi_accel
 from ..params import WIPParams
 from ..params._validate import check_real, check_unknown_keys
-from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX, P_R, P_W
+from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX
 
 __all__ = ["MotorLag", "Push", "ActuatedWIPPlant", "disturbance_forces"]
 
@@ -143,25 +142,16 @@ def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float
 
 def _deriv_ext(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, f_push: float,
                h_push: float, slope: float, slope_heading: float, out: np.ndarray) -> None:
-    psi, rho, v, omega, rhodot = s[2], s[3], s[4], s[5], s[6]
-    vdot, wdot, rhoddot = xi_accel(pa, rho, v, omega, rhodot, tau_l, tau_r)
-    q_v, q_rho = disturbance_forces(pa, rho, psi, f_push, h_push, slope, slope_heading)
+    """ds/dt of the WIP (``wip_deriv``) plus the push and slope accelerations."""
+    wip_deriv(pa, s, tau_l, tau_r, out)
+    rho = s[3]
+    q_v, q_rho = disturbance_forces(pa, rho, s[2], f_push, h_push, slope, slope_heading)
     if q_v or q_rho:  # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
         m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
         mx, ip = pa[P_MX], pa[P_IP]
         det = mx * ip - m12 * m12
-        vdot += (ip * q_v - m12 * q_rho) / det
-        rhoddot += (mx * q_rho - m12 * q_v) / det
-    R, W = pa[P_R], pa[P_W]
-    out[0] = v * math.cos(psi)
-    out[1] = v * math.sin(psi)
-    out[2] = omega
-    out[3] = rhodot
-    out[4] = vdot
-    out[5] = wdot
-    out[6] = rhoddot
-    out[7] = (v - 0.5 * W * omega) / R
-    out[8] = (v + 0.5 * W * omega) / R
+        out[4] += (ip * q_v - m12 * q_rho) / det
+        out[6] += (mx * q_rho - m12 * q_v) / det
 
 
 class ActuatedWIPPlant:

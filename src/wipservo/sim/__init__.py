@@ -14,10 +14,10 @@ from .simulator import (
     Simulator,
     simulate,
 )
-from .visual import FEATURE_METHODS, VisionNoise, VisualServoSource
+from .visual import FEATURE_METHODS, ThetaTracking, VisionNoise, VisualServoSource
 
 __all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
            "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",
            "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES", "VisualServoSource",
-           "VisionNoise", "FEATURE_METHODS", "NoisySensors", "SensorNoise",
+           "VisionNoise", "ThetaTracking", "FEATURE_METHODS", "NoisySensors", "SensorNoise",
            "ActuatedWIPPlant", "MotorLag", "Push"]

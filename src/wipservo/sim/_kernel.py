@@ -44,7 +44,7 @@ JITABLE_FUNCTIONS = (
     _pfl.pfl_outer_loop, _servo._sat, _servo._enter, _servo.servo_law,
     _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
     _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
-    _vk.wrap_angle,
+    _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
 )
 for _fn in JITABLE_FUNCTIONS:
     register_jitable(_fn)
@@ -62,6 +62,8 @@ pitch_correct_exact_point = _vk.pitch_correct_exact_point
 pitch_correct_first_order_point = _vk.pitch_correct_first_order_point
 bearing_point = _vk.bearing_point
 triangulate_theta_error = _vk.triangulate_theta_error
+triangulate_theta_candidates = _vk.triangulate_theta_candidates
+track_theta_error = _vk.track_theta_error
 vision_wrap_angle = _vk.wrap_angle
 M_MODE, M_SWITCHES, DONE = _servo.M_MODE, _servo.M_SWITCHES, _servo.DONE
 N_MEM = _servo.N_MEM
@@ -148,7 +150,11 @@ F_G = 69                   # servo gains, 12
 F_PTS = 81                 # landmark dots (5, 3), 15
 (F_LAM, F_AXLE, F_MOUNT, F_HMIN, F_HMAX, F_NMIN, F_NMAX, F_LX, F_LY, F_FACING, F_SIZE,
  F_LOST_TIMEOUT, F_PIX_STD, F_RANGE_STD, F_PITCH_STD, F_DROPOUT) = range(96, 112)
-N_F = 112
+# theta_tilde tracker (ThetaTracking): enabled flag, assumed bearing noise sigma_b,
+# process_std, min_quality, gate, llr_lock, max_acquire_frames
+(F_TR_ON, F_TR_SIGMA_B, F_TR_PROC, F_TR_QMIN, F_TR_GATE, F_TR_LLR,
+ F_TR_MAXACQ) = range(112, 119)
+N_F = 119
 N_PA = 21
 
 # status codes: index into wipservo.sim.result.STATUSES
@@ -289,6 +295,9 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
     pix_std, range_std = fp[F_PIX_STD], fp[F_RANGE_STD]
     pitch_std, dropout = fp[F_PITCH_STD], fp[F_DROPOUT]
     c_R, c_W = cpa[3], cpa[4]
+    tr_on = fp[F_TR_ON] != 0.0
+    tr_sigma_b, tr_proc, tr_qmin = fp[F_TR_SIGMA_B], fp[F_TR_PROC], fp[F_TR_QMIN]
+    tr_gate, tr_llr, tr_maxacq = fp[F_TR_GATE], fp[F_TR_LLR], fp[F_TR_MAXACQ]
 
     s = s0.copy()
     s_pre = np.empty(9)
@@ -309,6 +318,8 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
     lost = False
     lost_since = 0.0
     theta_est = _NAN
+    tk_est = tk_var = tk_tprev = _NAN
+    tk_llr = tk_phase = tk_nacq = 0.0
     qlen = latency + 1
     q_t = np.empty(qlen)
     q_r = np.empty(qlen)
@@ -379,6 +390,19 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
                 beta = bearing_point(hc[0], lam) if vis[0] else _NAN
                 if theta_true_src:
                     theta = theta_true
+                elif tr_on:
+                    c1 = c2 = c3 = c4 = _NAN
+                    if vis[0] and vis[1] and vis[4] and vis[2] and vis[3]:
+                        b_plus = bearing_point((hc[1] + hc[4]) / 2.0, lam)
+                        b_minus = bearing_point((hc[2] + hc[3]) / 2.0, lam)
+                        c1, c2, c3, c4, _cq = triangulate_theta_candidates(
+                            beta, b_plus, b_minus, r, lm_size, mount_h * math.sin(rho_meas))
+                    (tk_est, tk_var, tk_llr, tk_phase, tk_nacq, tk_tprev,
+                     theta_est) = track_theta_error(
+                        tk_est, tk_var, tk_llr, tk_phase, tk_nacq, tk_tprev, t, s[4], beta, r,
+                        lm_size, c1, c2, c3, c4, tr_sigma_b, tr_proc, tr_qmin, tr_gate,
+                        tr_llr, tr_maxacq)
+                    theta = theta_est
                 else:
                     if vis[0] and vis[1] and vis[4] and vis[2] and vis[3]:
                         b_plus = bearing_point((hc[1] + hc[4]) / 2.0, lam)

@@ -199,6 +199,12 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
         fp[K.F_LOST_TIMEOUT] = src.lost_timeout
         fp[K.F_PIX_STD], fp[K.F_RANGE_STD] = nz.pixel_std, nz.range_std
         fp[K.F_PITCH_STD], fp[K.F_DROPOUT] = nz.pitch_std, nz.dropout
+        tr = src.theta_tracking
+        fp[K.F_TR_ON] = float(tr.enabled)
+        fp[K.F_TR_SIGMA_B] = tr.bearing_std(nz, cam.focal_px)
+        fp[K.F_TR_PROC], fp[K.F_TR_QMIN] = tr.process_std, tr.min_quality
+        fp[K.F_TR_GATE], fp[K.F_TR_LLR] = tr.gate, tr.llr_lock
+        fp[K.F_TR_MAXACQ] = float(tr.max_acquire_frames)
     else:
         raise NotCompilableError(f"reference: {type(src).__name__} is not compiled "
                             "(constants and VisualServoSource are)")

@@ -33,12 +33,14 @@ from ..vision import (
     pitch_correct_exact_point,
     pitch_correct_first_order_point,
     project_point,
+    track_theta_error,
+    triangulate_theta_candidates,
     triangulate_theta_error,
     wrap_angle,
 )
 from .simulator import ReferenceUpdate
 
-__all__ = ["VisionNoise", "VisualServoSource", "FEATURE_METHODS"]
+__all__ = ["VisionNoise", "ThetaTracking", "VisualServoSource", "FEATURE_METHODS"]
 
 FEATURE_METHODS = ("exact", "first_order", "raw", "h_only")
 
@@ -89,6 +91,90 @@ class VisionNoise:
         return dataclasses.asdict(self)
 
 
+@dataclass(frozen=True)
+class ThetaTracking:
+    """Options of the frame-to-frame tracker of theta_tilde [RECONSTRUCTED].
+
+    Not from the paper: a design choice of this package in the spirit of a real visual
+    servo system. Planar triangulation (equations.md 5.2) has two roots, theta_tilde and
+    (nearly) its mirror -theta_tilde, told apart only by a sub-pixel perspective effect,
+    and its root is ill-conditioned near the face-on view; under pixel noise the plain
+    estimate flips by up to pi. The tracker
+    (:func:`wipservo.vision.track_theta_error`) predicts theta_tilde with odometry and
+    the measured bearing (theta_dot = v sin(beta) / r, 6.2) over the frame period, takes
+    the candidate closest to the prediction, weights it by the root's conditioning (a
+    scalar Kalman filter: dead reckoning where the root is ill-conditioned), and resolves
+    the mirror with a sequential likelihood ratio before it reports anything (the servo
+    waits meanwhile). No ground truth is used.
+
+    Parameters
+    ----------
+    enabled : bool
+        False: the plain triangulation of every frame, holding the last value through
+        frames without one (the behaviour before the tracker).
+    pixel_std : float or None
+        Pixel noise the estimator assumes [px]; ``None`` takes the camera's configured
+        ``VisionNoise.pixel_std``. 0 (noise-free model): the triangulation's own root
+        choice is trusted and every measured frame reports it unchanged.
+    process_std : float
+        Prediction noise [rad / sqrt(s)] (odometry, range and bearing errors).
+    min_quality : float
+        Where the root's conditioning predicted from the estimate, |sin(theta_tilde)|
+        (about the ``quality`` of :func:`wipservo.vision.triangulate_theta_candidates`:
+        1 edge-on, 0 face-on), is below this, measurements are not used and the tracker
+        dead-reckons (0.4: within about 24 deg of the landmark normal).
+    gate : float
+        A locked tracker rejects a candidate whose innovation exceeds this many standard
+        deviations of the prediction and the measurement together.
+    llr_lock : float
+        Log-likelihood ratio of the tracked branch over the mirror needed to lock (and its
+        negative to change branch once locked); 6.9 is 1000 : 1.
+    max_acquire_frames : int
+        Measured frames after which the tracker locks on the more likely branch anyway.
+    """
+
+    enabled: bool = True
+    pixel_std: float | None = None
+    process_std: float = 0.01
+    min_quality: float = 0.4
+    gate: float = 3.0
+    llr_lock: float = 6.9
+    max_acquire_frames: int = 100
+
+    def __post_init__(self) -> None:
+        o = "ThetaTracking"
+        object.__setattr__(self, "enabled", bool(self.enabled))
+        if self.pixel_std is not None:
+            object.__setattr__(self, "pixel_std", check_real(o, "pixel_std", self.pixel_std,
+                                                             low=0.0, low_inclusive=True))
+        object.__setattr__(self, "process_std", check_real(o, "process_std",
+                                                           self.process_std, low=0.0,
+                                                           low_inclusive=True))
+        object.__setattr__(self, "min_quality", check_real(o, "min_quality", self.min_quality,
+                                                           low=0.0, high=1.0,
+                                                           low_inclusive=True))
+        object.__setattr__(self, "gate", check_real(o, "gate", self.gate, low=0.0))
+        object.__setattr__(self, "llr_lock", check_real(o, "llr_lock", self.llr_lock,
+                                                        low=0.0))
+        object.__setattr__(self, "max_acquire_frames",
+                           check_int(o, "max_acquire_frames", self.max_acquire_frames, low=1))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ThetaTracking:
+        """Build from a dict; unknown keys raise ``ValueError`` naming them."""
+        check_unknown_keys("ThetaTracking", data, {f.name for f in dataclasses.fields(cls)})
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a dict."""
+        return dataclasses.asdict(self)
+
+    def bearing_std(self, noise: VisionNoise, focal_px: float) -> float:
+        """The assumed bearing noise of one dot, pixel std / lambda [rad]."""
+        px = noise.pixel_std if self.pixel_std is None else self.pixel_std
+        return px / focal_px
+
+
 class VisualServoSource:
     """Camera, feature pipeline and servo controller, updated at the frame rate.
 
@@ -111,13 +197,24 @@ class VisualServoSource:
     lost_timeout : float
         The run ends ``lost_landmark`` once the landmark centre has been out of the image
         longer than this [s] (0: at the first frame without it).
+    theta_tracking : ThetaTracking, optional
+        The image-based theta_tilde is tracked over frames (default on; see
+        :class:`ThetaTracking`, a [RECONSTRUCTED] design choice): each frame the
+        triangulation's two candidates (:func:`wipservo.vision.triangulate_theta_candidates`)
+        update a filter whose prediction is odometry and bearing, theta_dot = v sin(beta)
+        / r over the frame period; the candidate closest to the prediction is used,
+        weighted by the root's conditioning (dead reckoning near the ill-conditioned
+        view). Until the mirror ambiguity is resolved the reported theta_err is ``nan``
+        and the servo waits at rest. Without pixel noise the result is the plain
+        triangulation of each frame.
     """
 
     has_goal = True
 
     def __init__(self, servo: Any, camera: CameraParams, landmark: LandmarkParams,
                  robot: WIPParams, *, method: str = "exact", theta_source: str = "image",
-                 noise: VisionNoise | None = None, lost_timeout: float = 0.0) -> None:
+                 noise: VisionNoise | None = None, lost_timeout: float = 0.0,
+                 theta_tracking: ThetaTracking | None = None) -> None:
         if method not in FEATURE_METHODS:
             raise ValueError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
         theta_source = {"simulator": "true"}.get(theta_source, theta_source)
@@ -129,6 +226,7 @@ class VisualServoSource:
         self.noise = noise or VisionNoise()
         self.lost_timeout = check_real("VisualServoSource", "lost_timeout", lost_timeout,
                                        low=0.0, low_inclusive=True)
+        self.theta_tracking = theta_tracking or ThetaTracking()
         self.points = landmark_points(landmark, camera, robot)
         self.h_lim, self.n_lim = camera.h_limits, camera.n_limits
 
@@ -138,6 +236,8 @@ class VisualServoSource:
         self.servo.reset()
         self._lost_since: float | None = None
         self._theta_est = math.nan
+        # tracker state (est, var, llr, phase, n_acq, t_prev): track_theta_error
+        self._track = (math.nan, math.nan, 0.0, 0.0, 0.0, math.nan)
         self._queue: deque[ServoMeasurement] = deque()
 
     def measure(self, t: float, s: np.ndarray) -> tuple[ServoMeasurement, dict[str, float]]:
@@ -178,7 +278,22 @@ class VisualServoSource:
             theta = theta_true
         else:
             cols_ok = vis[CENTRE] and all(vis[i] for i in PLUS_COLUMN + MINUS_COLUMN)
-            if cols_ok:
+            tr = self.theta_tracking
+            if tr.enabled:
+                cand = (math.nan, math.nan, math.nan, math.nan, math.nan)
+                if cols_ok:
+                    b_plus = bearing_point(float(np.mean(hc[list(PLUS_COLUMN)])), lam)
+                    b_minus = bearing_point(float(np.mean(hc[list(MINUS_COLUMN)])), lam)
+                    cand = triangulate_theta_candidates(
+                        beta, b_plus, b_minus, r, self.landmark.size,
+                        cam.mount_height * math.sin(rho_meas))
+                *track, out = track_theta_error(
+                    *self._track, t, float(s[S_V]), beta, r, self.landmark.size, *cand[:4],
+                    tr.bearing_std(nz, lam), tr.process_std, tr.min_quality, tr.gate, tr.llr_lock,
+                    float(tr.max_acquire_frames))
+                self._track = tuple(track)
+                self._theta_est = out
+            elif cols_ok:
                 b_plus = bearing_point(float(np.mean(hc[list(PLUS_COLUMN)])), lam)
                 b_minus = bearing_point(float(np.mean(hc[list(MINUS_COLUMN)])), lam)
                 est = triangulate_theta_error(beta, b_plus, b_minus, r, self.landmark.size,

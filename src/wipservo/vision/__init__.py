@@ -12,6 +12,8 @@ from ._kernels import (
     pitch_correct_exact_point,
     pitch_correct_first_order_point,
     project_point,
+    track_theta_error,
+    triangulate_theta_candidates,
     triangulate_theta_error,
     wrap_angle,
 )
@@ -21,6 +23,7 @@ from .features import (
     FeatureTrack,
     bearing,
     depth_from_range,
+    estimate_theta_candidates,
     estimate_theta_error,
     features_over_trajectory,
     h_only_ibvs,
@@ -57,5 +60,6 @@ __all__ = [
     "features_over_trajectory",
     "project_point", "camera_centre_point", "in_image", "pitch_correct_exact_point",
     "pitch_correct_first_order_point", "bearing_point", "wrap_angle",
-    "triangulate_theta_error",
+    "triangulate_theta_error", "triangulate_theta_candidates", "track_theta_error",
+    "estimate_theta_candidates",
 ]

@@ -28,6 +28,7 @@ __all__ = [
     "h_only_interaction_matrix",
     "h_only_ibvs",
     "estimate_theta_error",
+    "estimate_theta_candidates",
     "theta_error_from_features",
     "FeatureTrack",
     "features_over_trajectory",
@@ -177,6 +178,36 @@ def estimate_theta_error(
     off = check_real("estimate_theta_error", "camera_forward_offset", camera_forward_offset)
     return _kernels.triangulate_theta_error(float(beta_c), float(beta_plus), float(beta_minus),
                                             r, size, off)
+
+
+def estimate_theta_candidates(
+    beta_c: float,
+    beta_plus: float,
+    beta_minus: float,
+    r: float,
+    size: float = 0.3,
+    camera_forward_offset: float = 0.0,
+) -> tuple[float, float, float, float, float]:
+    """Both triangulation roots of theta_tilde and the root's conditioning (5.2).
+
+    The validated wrapper of :func:`wipservo.vision._kernels.triangulate_theta_candidates`
+    (parameters as :func:`estimate_theta_error`).
+
+    Returns
+    -------
+    (theta_1, res_1, theta_2, res_2, quality) : tuple of float
+        ``theta_1`` is :func:`estimate_theta_error`'s value (the root whose opposite
+        column matches ``beta_minus``), ``theta_2`` the other root (close to the mirror
+        -theta_1; ``nan`` if there is none), ``res_*`` their opposite-column bearing
+        residuals [rad] and ``quality`` in [0, 1] the conditioning of the root (1 edge-on,
+        0 where the ray to the ``+`` column is tangent, near face-on).
+    """
+    r = check_real("estimate_theta_candidates", "r", r, low=0.0)
+    size = check_real("estimate_theta_candidates", "size", size, low=0.0)
+    off = check_real("estimate_theta_candidates", "camera_forward_offset",
+                     camera_forward_offset)
+    return _kernels.triangulate_theta_candidates(float(beta_c), float(beta_plus),
+                                                 float(beta_minus), r, size, off)
 
 
 def theta_error_from_features(

@@ -527,9 +527,8 @@ class WIPServoEnv(_SimEnv):
         self._n_sub = self.config.frame_every
         self._servo = _CommandServo()
         self._source = _CachedVisualSource(
-            self._servo, self.camera, self.task.landmark, self.robot, method=self.task.method,
-            theta_source=self.task.theta_source, noise=self.task.noise,
-            lost_timeout=self.task.lost_timeout)
+            self._servo, self.camera, self.task.landmark, self.robot,
+            **self.task.source_options())
         if plant == "kinematic":
             plant_obj: Any = UnicyclePlant(self.robot.wheel_radius, self.robot.track_width)
             ctrl = None
@@ -590,9 +589,7 @@ class WIPServoEnv(_SimEnv):
                                                     math.pi)))
         if task.landmark != self._task_now.landmark:
             self._source = _CachedVisualSource(
-                self._servo, self.camera, task.landmark, self.robot, method=task.method,
-                theta_source=task.theta_source, noise=task.noise,
-                lost_timeout=task.lost_timeout)
+                self._servo, self.camera, task.landmark, self.robot, **task.source_options())
         self._task_now = task
         self._sim = self._make_sim(task)
         # the camera noise stream follows the env's seed

@@ -22,6 +22,7 @@ from ..params.landmark import LandmarkParams
 from ..sim import (
     SimConfig,
     SimResult,
+    ThetaTracking,
     UnicyclePlant,
     VisionNoise,
     VisualServoSource,
@@ -33,7 +34,7 @@ from ._engine import default_engine
 from .controllers import make_controller
 
 __all__ = ["AnnulusTask", "PLANTS", "run_annulus",
-           "annulus_metrics", "start_state", "goal_image"]
+           "annulus_metrics", "start_state", "goal_image", "default_servo"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
 
@@ -64,6 +65,10 @@ class AnnulusTask:
         Camera-pipeline imperfections.
     lost_timeout : float
         Seconds the landmark centre may be out of view before ``lost_landmark``.
+    theta_tracking : bool
+        Track the triangulated theta over frames (odometry prediction, mirror-root
+        disambiguation; :class:`~wipservo.sim.visual.ThetaTracking`); ``False`` uses the
+        raw per-frame triangulation, which pixel noise can flip to the mirror solution.
     """
 
     landmark: LandmarkParams = field(default_factory=LandmarkParams)
@@ -76,9 +81,13 @@ class AnnulusTask:
     theta_source: str = "image"
     noise: VisionNoise = field(default_factory=VisionNoise)
     lost_timeout: float = 0.0
+    theta_tracking: bool = True
 
     def __post_init__(self) -> None:
         o = "AnnulusTask"
+        if not isinstance(self.theta_tracking, bool):
+            raise ValueError(f"AnnulusTask.theta_tracking = {self.theta_tracking!r}: "
+                             "expected true or false")
         object.__setattr__(self, "r0", check_real(o, "r0", self.r0, low=0.0))
         object.__setattr__(self, "theta0", check_real(o, "theta0", self.theta0))
         object.__setattr__(self, "beta0", check_real(o, "beta0", self.beta0, low=-math.pi,
@@ -93,6 +102,12 @@ class AnnulusTask:
         f = self.landmark.facing
         return lx + self.servo.r_star * math.cos(f), ly + self.servo.r_star * math.sin(f)
 
+    def source_options(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`~wipservo.sim.VisualServoSource` for this task."""
+        return {"method": self.method, "theta_source": self.theta_source, "noise": self.noise,
+                "lost_timeout": self.lost_timeout,
+                "theta_tracking": ThetaTracking(enabled=self.theta_tracking)}
+
     def replace(self, **changes: Any) -> AnnulusTask:
         """A validated copy with some fields changed."""
         check_unknown_keys("AnnulusTask", changes, {f.name for f in dataclasses.fields(self)})
@@ -103,7 +118,8 @@ class AnnulusTask:
         return {"landmark": self.landmark.to_dict(), "r0": self.r0, "theta0": self.theta0,
                 "beta0": self.beta0, "servo": self.servo.to_dict(), "duration": self.duration,
                 "method": self.method, "theta_source": self.theta_source,
-                "noise": self.noise.to_dict(), "lost_timeout": self.lost_timeout}
+                "noise": self.noise.to_dict(), "lost_timeout": self.lost_timeout,
+                "theta_tracking": self.theta_tracking}
 
 
 def start_state(task: AnnulusTask) -> WIPState:
@@ -146,13 +162,8 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
                          f"camera's half field of view {camera.half_fov_h:.4f} rad")
     config = (config or SimConfig()).replace(duration=task.duration)
     ctrl = make_controller(plant, robot, controller_options, config.control_dt)
-    if servo is None:
-        h_goal, z_goal = goal_image(task, camera, robot)
-        servo = SwitchedServoController(task.servo, h_goal=h_goal[[1, 2]],
-                                        goal_depths=z_goal[[1, 2]], focal_px=camera.focal_px)
-    source = VisualServoSource(servo, camera, task.landmark, robot, method=task.method,
-                               theta_source=task.theta_source, noise=task.noise,
-                               lost_timeout=task.lost_timeout)
+    servo = servo or default_servo(task, camera, robot)
+    source = VisualServoSource(servo, camera, task.landmark, robot, **task.source_options())
     plant_obj = (UnicyclePlant(robot.wheel_radius, robot.track_width) if plant == "kinematic"
                  else WIPPlant(robot))
     meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
@@ -162,6 +173,14 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     res.plant_kind = plant  # type: ignore[attr-defined]
     res.meta["metrics"] = annulus_metrics(res, task, camera)
     return res
+
+
+def default_servo(task: AnnulusTask, camera: CameraParams, robot: WIPParams
+                  ) -> SwitchedServoController:
+    """The switched controller of ``task.servo`` (with the goal image for FINAL variant B)."""
+    h_goal, z_goal = goal_image(task, camera, robot)
+    return SwitchedServoController(task.servo, h_goal=h_goal[[1, 2]],
+                                   goal_depths=z_goal[[1, 2]], focal_px=camera.focal_px)
 
 
 def goal_image(task: AnnulusTask, camera: CameraParams, robot: WIPParams

@@ -8,7 +8,7 @@ A scenario file names a scenario and a plant and may override any parameter set:
     [camera]                      # CameraParams fields
     [landmark]                    # LandmarkParams fields (facing_deg accepted)
     [task]                        # annulus: r0, theta0_deg, beta0_deg, duration, method,
-                                  #          theta_source, lost_timeout
+                                  #          theta_source, lost_timeout, theta_tracking
     [servo]                       # ServoParams fields (beta_s_deg accepted)
     [noise]                       # VisionNoise fields
     [sim]                         # SimConfig fields
@@ -93,7 +93,7 @@ def _build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
     lm = LandmarkParams.from_dict(_angle_fields(t.get("landmark", {}), "landmark", ("facing",)))
     task_d = _angle_fields(t.get("task", {}), "task", ("theta0", "beta0"))
     check_unknown_keys("task", task_d, {"r0", "theta0", "beta0", "duration", "method",
-                                        "theta_source", "lost_timeout"})
+                                        "theta_source", "lost_timeout", "theta_tracking"})
     servo = ServoParams.from_dict(t.get("servo", {}))
     noise = VisionNoise.from_dict(t.get("noise", {}))
     task = AnnulusTask(landmark=lm, servo=servo, noise=noise, **task_d)

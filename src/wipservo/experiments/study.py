@@ -434,9 +434,8 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
         raise ValueError(f"{scenario} study: tables {sorted(extra)} do not apply "
                          f"(allowed {', '.join(sorted(_BASE_TABLES[scenario]))})")
     if scenario == "annulus":
-        from ..control.servo import SwitchedServoController
         from ..sim import VisualServoSource
-        from .annulus import goal_image, start_state
+        from .annulus import default_servo, start_state
         from .controllers import make_controller
 
         b = _build_annulus(ScenarioSpec("annulus", plant, tables))
@@ -449,12 +448,8 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
                              f"the camera's half field of view {camera.half_fov_h:.4f} rad")
         config = b["config"].replace(duration=task.duration, seed=sim_seed)
         ctrl = make_controller(plant, robot, b["controller_options"], config.control_dt)
-        h_goal, z_goal = goal_image(task, camera, robot)
-        servo = SwitchedServoController(task.servo, h_goal=h_goal[[1, 2]],
-                                        goal_depths=z_goal[[1, 2]], focal_px=camera.focal_px)
-        source = VisualServoSource(servo, camera, task.landmark, robot, method=task.method,
-                                   theta_source=task.theta_source, noise=task.noise,
-                                   lost_timeout=task.lost_timeout)
+        source = VisualServoSource(default_servo(task, camera, robot), camera, task.landmark,
+                                   robot, **task.source_options())
         if plant == "kinematic":
             plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
             sensors = None

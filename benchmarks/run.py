@@ -273,6 +273,19 @@ def bench_batch(rows: list[dict[str, Any]], quick: bool) -> None:
         _row(rows, f"(e) batch kernel balance {name}, {n} robots, 1 thread", one.wall_s,
              float(one.n_steps.sum()), group="e", task="balance", controller=name,
              threads=1)
+        # the lockstep (SIMD) layout of the same batch: robots in the inner loop
+        run_batch_packed(IP[:1], FP[:1], S0[:1], layout="simd")  # load/compile
+        run_batch_packed(IP[:1], FP[:1], S0[:1], layout="simd", parallel=False)
+        best = min((run_batch_packed(IP, FP, S0, layout="simd") for _ in range(3)),
+                   key=lambda r: r.wall_s)
+        _row(rows, f"(e) SIMD batch kernel balance {name}, {n} robots, {nthread} threads",
+             best.wall_s, float(best.n_steps.sum()), group="e", task="balance",
+             controller=name, threads=nthread, layout="simd", statuses=best.counts())
+        one = min((run_batch_packed(IP, FP, S0, layout="simd", parallel=False)
+                   for _ in range(2)), key=lambda r: r.wall_s)
+        _row(rows, f"(e) SIMD batch kernel balance {name}, {n} robots, 1 thread",
+             one.wall_s, float(one.n_steps.sum()), group="e", task="balance",
+             controller=name, threads=1, layout="simd")
     na = 16 if quick else 64
     plant, c, src = _annulus(PFLController(P))
     ip, fp = pack_episode(plant, c, src, SimConfig(duration=150))

@@ -246,7 +246,9 @@ def test_cpython_hypot_port():
 
 
 @pytest.mark.parametrize("state0, overflow", [
-    (WIPState(rho=0.1, omega=1e200, v=1e200), True),   # Python raises on math.sin(inf)
+    # the plant's trigonometry is the branch-free trig.sincos (no math.sin): an infinite
+    # argument gives NaN on both engines instead of raising, so this is plain divergence
+    (WIPState(rho=0.1, omega=1e200, v=1e200), False),
     (WIPState(rho=0.1, x=1.7e308, v=1e308), False),    # plain overflow of x to inf
 ])
 def test_diverged_plant_status_and_message(state0, overflow):

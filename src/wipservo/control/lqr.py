@@ -222,7 +222,7 @@ def lqr_law(
 
     Parameters
     ----------
-    K : ndarray, shape (2, 6)
+    K : ndarray, shape (2, 6), or a tuple of two 6-tuples
         Gain for the eq. (4) state order, rows [tau_rw, tau_lw].
     th_r, dth_r, th_l, dth_l, rho, rhodot : float
         Measured state X.
@@ -242,10 +242,13 @@ def lqr_law(
     e1 = dth_r - dth_r_ref
     e2 = th_l - th_l_ref
     e3 = dth_l - dth_l_ref
-    raw_r = -(K[0, 0] * e0 + K[0, 1] * e1 + K[0, 2] * e2 + K[0, 3] * e3
-              + K[0, 4] * rho + K[0, 5] * rhodot)
-    raw_l = -(K[1, 0] * e0 + K[1, 1] * e1 + K[1, 2] * e2 + K[1, 3] * e3
-              + K[1, 4] * rho + K[1, 5] * rhodot)
+    # K[r][c] (not K[r, c]): the law also takes K as a tuple of two 6-tuples, which
+    # the SIMD batch kernel passes so that a loop over robots hoists the gains
+    k0, k1 = K[0], K[1]
+    raw_r = -(k0[0] * e0 + k0[1] * e1 + k0[2] * e2 + k0[3] * e3
+              + k0[4] * rho + k0[5] * rhodot)
+    raw_l = -(k1[0] * e0 + k1[1] * e1 + k1[2] * e2 + k1[3] * e3
+              + k1[4] * rho + k1[5] * rhodot)
     tau_r = min(max(raw_r, -tau_max), tau_max)
     tau_l = min(max(raw_l, -tau_max), tau_max)
     return tau_l, tau_r, raw_l, raw_r

@@ -32,9 +32,10 @@ import math
 import numpy as np
 
 from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_V
-from ..dynamics.wip import generalized_forces, torque_free_row, xi_bias, yaw_inertia
+from ..dynamics.trig import sincos
+from ..dynamics.wip import generalized_forces, torque_free_row_sc, xi_bias_sc
 from ..params._validate import check_real
-from ..params.robot import P_BETA, P_IP, P_L, P_MB, P_MX, P_R, P_W, WIPParams
+from ..params.robot import P_BETA, P_IA, P_IP, P_IPSI0, P_L, P_MB, P_MX, P_R, P_W, WIPParams
 from .base import ControlOutput
 
 __all__ = [
@@ -58,10 +59,18 @@ def _pfl_terms(
     ``literal`` gives the paper's heuristic row: H21 = M_b L cos rho, H22 = I_p and the
     pitch row's Coriolis and gravity terms (with the motor torque dropped).
     """
+    s, c = sincos(rho)
+    return _pfl_terms_sc(pa, s, c, v, omega, rhodot, literal)
+
+
+def _pfl_terms_sc(
+    pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float, literal: bool
+) -> tuple[float, float, float]:
+    """:func:`_pfl_terms` given (s, c) = sincos(rho)."""
     if literal:
-        c_rho = xi_bias(pa, rho, v, omega, rhodot)[2]
-        return pa[P_MB] * pa[P_L] * math.cos(rho), pa[P_IP], c_rho
-    h21, h22, c_u, g_u = torque_free_row(pa, rho, v, omega, rhodot)
+        c_rho = xi_bias_sc(pa, s, c, v, omega, rhodot)[2]
+        return pa[P_MB] * pa[P_L] * c, pa[P_IP], c_rho
+    h21, h22, c_u, g_u = torque_free_row_sc(pa, s, c, v, omega, rhodot)
     return h21, h22, c_u + g_u
 
 
@@ -105,7 +114,8 @@ def pfl_law(
     """
     mbl = pa[P_MB] * pa[P_L]
     R, W, beta = pa[P_R], pa[P_W], pa[P_BETA]
-    h21, h22, cg = _pfl_terms(pa, rho, v, omega, rhodot, literal)
+    s, c = sincos(rho)
+    h21, h22, cg = _pfl_terms_sc(pa, s, c, v, omega, rhodot, literal)
     guard = 0.0
     if literal:
         h21_0, h22_0 = mbl, pa[P_IP]
@@ -125,11 +135,12 @@ def pfl_law(
     # step 1: pitch acceleration this implies through the torque-free row
     rho_dd = -(h21 * u_v + cg) / h22
     # step 4: torques from the forward and yaw rows, friction (model's) cancelled
-    c_v, c_w, _c_rho = xi_bias(pa, rho, v, omega, rhodot)
+    c_v, c_w, _c_rho = xi_bias_sc(pa, s, c, v, omega, rhodot)
     f_v0, f_w0, _f_rho0 = generalized_forces(pa, v, omega, rhodot, 0.0, 0.0)
-    m12 = mbl * math.cos(rho)
+    m12 = mbl * c
     f_tau = R / beta * (pa[P_MX] * u_v + m12 * rho_dd + c_v - f_v0)
-    d_tau = 2.0 * R / (beta * W) * (yaw_inertia(pa, rho) * alpha + c_w - f_w0)
+    i_psi = pa[P_IPSI0] + pa[P_IA] * s * s  # yaw_inertia(pa, rho)
+    d_tau = 2.0 * R / (beta * W) * (i_psi * alpha + c_w - f_w0)
     raw_l = 0.5 * (f_tau - d_tau)
     raw_r = 0.5 * (f_tau + d_tau)
     if not (math.isfinite(raw_l) and math.isfinite(raw_r)):

@@ -1,32 +1,72 @@
-"""Fixed-step RK4 for the WIP state vector (SPEC.md 2: inputs held over the step)."""
+"""Fixed-step RK4 for the WIP state vector (SPEC.md 2: inputs held over the step).
+
+:func:`wip_deriv_scalar` and :func:`wip_rk4_scalar` are the one source: plain floats in,
+a tuple out, no branches and no library calls (trigonometry by
+:func:`wipservo.dynamics.trig.sincos`), so the same function is the Python plant step,
+the compiled episode kernel's step and, inlined into a loop over robots, the SIMD batch
+kernel's step. The array forms below call them.
+"""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from ..params.robot import P_R, P_W
 from .state import N_STATE
-from .wip import xi_accel
+from .trig import sincos
+from .wip import xi_accel_sc
 
-__all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace"]
+__all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace", "wip_deriv_scalar",
+           "wip_rk4_scalar"]
+
+
+def wip_deriv_scalar(
+    pa: np.ndarray, psi: float, rho: float, v: float, omega: float, rhodot: float,
+    tau_l: float, tau_r: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """ds/dt of the 9-state WIP (``wipservo.dynamics.state``) from the states it uses."""
+    sr, cr = sincos(rho)
+    vdot, wdot, rhoddot = xi_accel_sc(pa, sr, cr, v, omega, rhodot, tau_l, tau_r)
+    sp, cp = sincos(psi)
+    inv_r, W = 1.0 / pa[P_R], pa[P_W]
+    return (v * cp, v * sp, omega, rhodot, vdot, wdot, rhoddot,
+            (v - 0.5 * W * omega) * inv_r, (v + 0.5 * W * omega) * inv_r)
 
 
 def wip_deriv(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, out: np.ndarray) -> None:
     """Write ds/dt of the 9-state WIP (``wipservo.dynamics.state``) into ``out``."""
-    psi, rho, v, omega, rhodot = s[2], s[3], s[4], s[5], s[6]
-    vdot, wdot, rhoddot = xi_accel(pa, rho, v, omega, rhodot, tau_l, tau_r)
-    R, W = pa[P_R], pa[P_W]
-    out[0] = v * math.cos(psi)
-    out[1] = v * math.sin(psi)
-    out[2] = omega
-    out[3] = rhodot
-    out[4] = vdot
-    out[5] = wdot
-    out[6] = rhoddot
-    out[7] = (v - 0.5 * W * omega) / R
-    out[8] = (v + 0.5 * W * omega) / R
+    d = wip_deriv_scalar(pa, s[2], s[3], s[4], s[5], s[6], tau_l, tau_r)
+    for i in range(N_STATE):
+        out[i] = d[i]
+
+
+def wip_rk4_scalar(
+    pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
+    rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """One classical RK4 step of ``dt`` with torques held; the new 9-state as a tuple."""
+    h = 0.5 * dt
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = wip_deriv_scalar(pa, psi, rho, v, omega, rhodot,
+                                                          tau_l, tau_r)
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = wip_deriv_scalar(
+        pa, psi + h * a2, rho + h * a3, v + h * a4, omega + h * a5, rhodot + h * a6,
+        tau_l, tau_r)
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = wip_deriv_scalar(
+        pa, psi + h * b2, rho + h * b3, v + h * b4, omega + h * b5, rhodot + h * b6,
+        tau_l, tau_r)
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_scalar(
+        pa, psi + dt * c2, rho + dt * c3, v + dt * c4, omega + dt * c5, rhodot + dt * c6,
+        tau_l, tau_r)
+    g = dt / 6.0
+    return (x + g * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+            y + g * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+            psi + g * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+            rho + g * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+            v + g * (a4 + 2.0 * b4 + 2.0 * c4 + d4),
+            omega + g * (a5 + 2.0 * b5 + 2.0 * c5 + d5),
+            rhodot + g * (a6 + 2.0 * b6 + 2.0 * c6 + d6),
+            th_l + g * (a7 + 2.0 * b7 + 2.0 * c7 + d7),
+            th_r + g * (a8 + 2.0 * b8 + 2.0 * c8 + d8))
 
 
 def wip_rk4_inplace(
@@ -34,21 +74,13 @@ def wip_rk4_inplace(
 ) -> None:
     """Advance ``s`` in place by one classical RK4 step of ``dt`` with torques held.
 
-    ``work`` is scratch space of shape (5, 9), so the hot loop allocates nothing.
+    ``work`` is kept for the callers' signature (scratch space of shape (5, 9)); the step
+    itself (:func:`wip_rk4_scalar`) needs none.
     """
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
-    wip_deriv(pa, s, tau_l, tau_r, k1)
+    n = wip_rk4_scalar(pa, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8],
+                       tau_l, tau_r, dt)
     for i in range(N_STATE):
-        tmp[i] = s[i] + 0.5 * dt * k1[i]
-    wip_deriv(pa, tmp, tau_l, tau_r, k2)
-    for i in range(N_STATE):
-        tmp[i] = s[i] + 0.5 * dt * k2[i]
-    wip_deriv(pa, tmp, tau_l, tau_r, k3)
-    for i in range(N_STATE):
-        tmp[i] = s[i] + dt * k3[i]
-    wip_deriv(pa, tmp, tau_l, tau_r, k4)
-    for i in range(N_STATE):
-        s[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        s[i] = n[i]
 
 
 def wip_rk4_step(

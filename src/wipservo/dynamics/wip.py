@@ -1,15 +1,14 @@
 """Nonlinear WIP dynamics (equations.md 1.4-1.7).
 
 The hot functions take the flat parameter array ``pa`` of
-:meth:`wipservo.params.WIPParams.as_array` and plain floats, use only ``math`` and
-return tuples, so that the performance layer can compile exactly these functions with
-numba. Signs follow equations.md 0: rho > 0 leans forward, omega is CCW, wheel angles
+:meth:`wipservo.params.WIPParams.as_array` and plain floats, use only IEEE arithmetic
+and the branch-free :func:`wipservo.dynamics.trig.sincos` (no library calls) and return
+tuples, so that the performance layer can compile exactly these functions with numba
+(also inlined into a loop over robots, which LLVM vectorizes). Signs follow equations.md 0: rho > 0 leans forward, omega is CCW, wheel angles
 are measured from the non-pitching frame b.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -28,11 +27,12 @@ from ..params.robot import (
     P_W,
     WIPParams,
 )
+from .trig import sincos
 
 __all__ = [
     "wheel_rates", "body_rates", "generalized_forces", "xi_accel", "xi_mass_matrix",
     "xi_bias", "yaw_inertia", "energy", "applied_power", "dissipated_power", "torque_free_row",
-    "eom_q", "xi_jacobian",
+    "eom_q", "xi_jacobian", "xi_bias_sc", "xi_accel_sc", "torque_free_row_sc",
 ]
 
 
@@ -58,15 +58,18 @@ def generalized_forces(
     wheel and ground (no reaction on the body).
     """
     R, W, beta, bg, bm = pa[P_R], pa[P_W], pa[P_BETA], pa[P_BG], pa[P_BM]
-    dl = (v - 0.5 * W * omega) / R
-    dr = (v + 0.5 * W * omega) / R
+    # times 1/R rather than / R: 1/R depends on the parameters only, so a loop over
+    # robots hoists it and the per-robot work has no division here
+    inv_r = 1.0 / R
+    dl = (v - 0.5 * W * omega) * inv_r
+    dr = (v + 0.5 * W * omega) * inv_r
     # motor: beta tau minus viscous friction on the motor angle phi = theta - rho
     ml = beta * tau_l - bm * (dl - rhodot)
     mr = beta * tau_r - bm * (dr - rhodot)
     gl = -bg * dl
     gr = -bg * dr
-    f_v = (ml + mr + gl + gr) / R
-    f_w = 0.5 * W * (mr + gr - ml - gl) / R
+    f_v = (ml + mr + gl + gr) * inv_r
+    f_w = 0.5 * W * (mr + gr - ml - gl) * inv_r
     f_rho = -(ml + mr)
     return f_v, f_w, f_rho
 
@@ -75,9 +78,16 @@ def xi_bias(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float
 ) -> tuple[float, float, float]:
     """C_xi + G_xi of equations.md 1.4 (Coriolis, centrifugal and gravity), no damping."""
+    s, c = sincos(rho)
+    return xi_bias_sc(pa, s, c, v, omega, rhodot)
+
+
+def xi_bias_sc(
+    pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float
+) -> tuple[float, float, float]:
+    """:func:`xi_bias` given (s, c) = sincos(rho) (one reduction shared by the callers)."""
     mbl = pa[P_MB] * pa[P_L]
     ia = pa[P_IA]
-    s, c = math.sin(rho), math.cos(rho)
     c_v = -mbl * s * (rhodot * rhodot + omega * omega)
     c_w = omega * s * (2.0 * ia * c * rhodot + mbl * v)
     c_rho = -ia * s * c * omega * omega - mbl * pa[P_G] * s
@@ -86,7 +96,7 @@ def xi_bias(
 
 def yaw_inertia(pa: np.ndarray, rho: float) -> float:
     """I_psi(rho) = I_psi0 + I_a sin^2 rho [kg m^2] (equations.md 1.2)."""
-    s = math.sin(rho)
+    s = sincos(rho)[0]
     return pa[P_IPSI0] + pa[P_IA] * s * s
 
 
@@ -108,32 +118,42 @@ def xi_accel(
     tau_l, tau_r : float
         Left and right wheel motor commands [N m when motor_gain = 1].
     """
+    s, c = sincos(rho)
+    return xi_accel_sc(pa, s, c, v, omega, rhodot, tau_l, tau_r)
+
+
+def xi_accel_sc(
+    pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float,
+    tau_l: float, tau_r: float,
+) -> tuple[float, float, float]:
+    """:func:`xi_accel` given (s, c) = sincos(rho)."""
     f_v, f_w, f_rho = generalized_forces(pa, v, omega, rhodot, tau_l, tau_r)
-    c_v, c_w, c_rho = xi_bias(pa, rho, v, omega, rhodot)
-    m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+    c_v, c_w, c_rho = xi_bias_sc(pa, s, c, v, omega, rhodot)
+    m12 = pa[P_MB] * pa[P_L] * c
     mx, ip = pa[P_MX], pa[P_IP]
     r1 = f_v - c_v
     r3 = f_rho - c_rho
-    det = mx * ip - m12 * m12
-    vdot = (ip * r1 - m12 * r3) / det
-    rhoddot = (mx * r3 - m12 * r1) / det
-    wdot = (f_w - c_w) / yaw_inertia(pa, rho)
+    inv_det = 1.0 / (mx * ip - m12 * m12)  # one division for the 2x2 block
+    vdot = (ip * r1 - m12 * r3) * inv_det
+    rhoddot = (mx * r3 - m12 * r1) * inv_det
+    wdot = (f_w - c_w) / (pa[P_IPSI0] + pa[P_IA] * s * s)  # yaw_inertia(pa, rho)
     return vdot, wdot, rhoddot
 
 
 def xi_mass_matrix(pa: np.ndarray, rho: float) -> np.ndarray:
     """H_xi(rho) of equations.md 1.4 as a (3, 3) array."""
-    m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+    m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
     return np.array([[pa[P_MX], 0.0, m12], [0.0, yaw_inertia(pa, rho), 0.0],
                      [m12, 0.0, pa[P_IP]]])
 
 
 def energy(pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float) -> float:
     """Total mechanical energy T + V [J], V = M_b g L cos rho (equations.md 1.3)."""
-    m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+    c = sincos(rho)[1]
+    m12 = pa[P_MB] * pa[P_L] * c
     t = 0.5 * (pa[P_MX] * v * v + yaw_inertia(pa, rho) * omega * omega
                + pa[P_IP] * rhodot * rhodot) + m12 * v * rhodot
-    return t + pa[P_MB] * pa[P_G] * pa[P_L] * math.cos(rho)
+    return t + pa[P_MB] * pa[P_G] * pa[P_L] * c
 
 
 def applied_power(
@@ -163,9 +183,16 @@ def torque_free_row(
     -------
     h21, h22, c_u, g_u : float
     """
+    s, c = sincos(rho)
+    return torque_free_row_sc(pa, s, c, v, omega, rhodot)
+
+
+def torque_free_row_sc(
+    pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float
+) -> tuple[float, float, float, float]:
+    """:func:`torque_free_row` given (s, c) = sincos(rho)."""
     mbl = pa[P_MB] * pa[P_L]
     R, ia = pa[P_R], pa[P_IA]
-    s, c = math.sin(rho), math.cos(rho)
     h21 = mbl * c + R * pa[P_MX]
     h22 = pa[P_IP] + mbl * R * c
     c_u = -mbl * R * s * (rhodot * rhodot + omega * omega) - ia * s * c * omega * omega
@@ -196,7 +223,7 @@ def eom_q(
     v, omega, rhodot = J @ np.asarray(qdot, dtype=float)
     H = J.T @ xi_mass_matrix(pa, rho) @ J
     c_v, c_w, c_rho = xi_bias(pa, rho, v, omega, rhodot)
-    grav = -pa[P_MB] * pa[P_G] * pa[P_L] * math.sin(rho)
+    grav = -pa[P_MB] * pa[P_G] * pa[P_L] * sincos(rho)[0]
     # damping = generalized forces at zero input, moved to the left-hand side
     d_v, d_w, d_rho = generalized_forces(pa, v, omega, rhodot, 0.0, 0.0)
     C = J.T @ np.array([c_v - d_v, c_w - d_w, c_rho - grav - d_rho])

@@ -31,25 +31,42 @@ from ..control import pfl as _pfl
 from ..control import servo as _servo
 from ..dynamics import integrate as _integrate
 from ..dynamics import kinematics as _kinematics
+from ..dynamics import trig as _trig
 from ..dynamics import wip as _wip
 from ..vision import _kernels as _vk
 
 # --------------------------------------------------------------------------- one source
 #: The package functions compiled into the kernels (registered, not copied).
 JITABLE_FUNCTIONS = (
-    _wip.generalized_forces, _wip.xi_bias, _wip.yaw_inertia, _wip.xi_accel,
-    _wip.torque_free_row, _integrate.wip_deriv, _integrate.wip_rk4_inplace,
+    _trig.sincos,
+    _wip.generalized_forces, _wip.xi_bias, _wip.xi_bias_sc, _wip.yaw_inertia, _wip.xi_accel,
+    _wip.xi_accel_sc, _wip.torque_free_row, _wip.torque_free_row_sc,
+    _integrate.wip_deriv_scalar, _integrate.wip_deriv, _integrate.wip_rk4_scalar,
+    _integrate.wip_rk4_inplace,
     _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
-    _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl.pfl_law,
+    _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
     _pfl.pfl_outer_loop, _servo._sat, _servo._enter, _servo.servo_law,
     _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
     _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
     _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
 )
+#: Inlined at numba IR level (``inline="always"``), so that LLVM sees the whole plant step
+#: and controller law inside the lockstep lane loop and can vectorize it (LLVM's own
+#: inliner leaves these functions as calls, and a call stops the loop vectorizer).
+INLINED_FUNCTIONS = (
+    _trig.sincos, _wip.generalized_forces, _wip.xi_bias_sc, _wip.xi_accel_sc,
+    _wip.torque_free_row_sc, _integrate.wip_deriv_scalar, _integrate.wip_rk4_scalar,
+    _base.saturate, _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms_sc,
+    _pfl.pfl_law, _pfl.pfl_outer_loop,
+)
 for _fn in JITABLE_FUNCTIONS:
-    register_jitable(_fn)
+    if any(_fn is f for f in INLINED_FUNCTIONS):
+        register_jitable(inline="always")(_fn)
+    else:
+        register_jitable(_fn)
 
 wip_rk4_inplace = _integrate.wip_rk4_inplace
+wip_rk4_scalar = _integrate.wip_rk4_scalar
 unicycle_step = _kinematics.unicycle_step
 lqr_law = _lqr.lqr_law
 lqr_reference_rates = _lqr.lqr_reference_rates
@@ -667,3 +684,270 @@ def run_batch_serial(IP, FP, S0, SUMM, S_OUT, DIAG):
         frames = np.empty((0, N_FRAME_COLS))
         _episode(IP[e], FP[e], S0[e], False, rec_t, rec_s, rec_2, rec_2, rec_2, rec_info,
                  frames, SUMM[e], S_OUT[e], DIAG[e])
+
+
+# --------------------------------------------------------------------------- SIMD lockstep
+#: lanes per block of the lockstep kernel (the block's state lives in L1)
+SIMD_BLOCK = 64
+
+
+@register_jitable(inline="always")
+def _tuple21(a, o):
+    """``a[o:o + 21]`` as a tuple: constant-index loads that a lane loop hoists."""
+    return (a[o], a[o + 1], a[o + 2], a[o + 3], a[o + 4], a[o + 5], a[o + 6], a[o + 7],
+            a[o + 8], a[o + 9], a[o + 10], a[o + 11], a[o + 12], a[o + 13], a[o + 14],
+            a[o + 15], a[o + 16], a[o + 17], a[o + 18], a[o + 19], a[o + 20])
+
+
+@register_jitable(inline="always")
+def _simd_stats(rec, rho, u0, u1, t, ctrl_ran, nrec, maxrho, sumrho2, maxtau, lastt, seen):
+    """One record's summary statistics (the ``do_record`` block of :func:`_episode`)."""
+    ar = abs(rho)
+    au0, au1 = abs(u0), abs(u1)
+    m = ar if ar > maxrho else maxrho
+    mt = au0 if au0 > maxtau else maxtau
+    mt = au1 if au1 > mt else mt
+    return (nrec + 1.0 if rec else nrec, m if rec else maxrho,
+            sumrho2 + rho * rho if rec else sumrho2, mt if rec else maxtau,
+            t if rec else lastt, 1.0 if (rec and ctrl_ran != 0.0) else seen)
+
+
+@register_jitable
+def _simd_block(ip, fp, REF, S0, lo, hi, SUMM, S_OUT, DIAG):
+    """Lanes ``lo:hi`` of a lockstep batch: one time loop, an inner loop over the lanes.
+
+    All lanes share ``ip`` and ``fp`` (WIP plant, constant reference, LQR/PFL/no
+    controller); lane j has its own initial state ``S0[j]`` and command ``REF[j]``. Per
+    lane this is :func:`_episode` with ``record=False`` step for step (same functions,
+    same operations in the same order, so the same bits): the per-lane status rules are
+    written as selects, a finished lane stays frozen, and the counters that are the same
+    for every lane (frame, control, record ticks) stay outside the lane loop. The lane
+    loops call only branch-free functions without library calls (the plant RK4 with
+    ``trig.sincos``), inlined, on one 1-D array per quantity, so LLVM vectorizes them.
+    """
+    B = hi - lo
+    ctrl = ip[I_CTRL]
+    lqr_ref = ip[I_LQR_REF]
+    pfl_zero = ip[I_PFL_ZERO] != 0
+    pfl_literal = ip[I_PFL_LITERAL] != 0
+    n_steps = ip[I_N_STEPS]
+    control_every = ip[I_CONTROL_EVERY]
+    frame_every = ip[I_FRAME_EVERY]
+    record_every = ip[I_RECORD_EVERY]
+    has_goal = ip[I_HAS_GOAL] != 0
+    pa = _tuple21(fp, F_PA)
+    cpa = _tuple21(fp, F_CPA)
+    dt = fp[F_DT]
+    fall_limit = fp[F_FALL]
+    tau_plant = fp[F_TAU_PLANT]
+    K = ((fp[F_K], fp[F_K + 1], fp[F_K + 2], fp[F_K + 3], fp[F_K + 4], fp[F_K + 5]),
+         (fp[F_K + 6], fp[F_K + 7], fp[F_K + 8], fp[F_K + 9], fp[F_K + 10], fp[F_K + 11]))
+    tau_ctrl = fp[F_TAU_CTRL]
+    K1, K2, k_rho = fp[F_K1], fp[F_K2], fp[F_KRHO]
+    rho_max, k_omega = fp[F_RHO_MAX], fp[F_KOMEGA]
+    c_R, c_W = cpa[3], cpa[4]
+    end_status = float(ST_TIMEOUT if has_goal else ST_COMPLETED)
+    running = float(ST_RUNNING)
+
+    # structure of arrays: one row of SIMD_BLOCK lanes per quantity, all rows in one
+    # buffer at constant offsets (LLVM then proves them disjoint without runtime checks);
+    # lanes B.. of a short last block are padding, frozen from the start
+    NB = SIMD_BLOCK
+    W = np.zeros(42 * NB)
+    x0, x1, x2, x3 = W[0 * NB:1 * NB], W[1 * NB:2 * NB], W[2 * NB:3 * NB], W[3 * NB:4 * NB]
+    x4, x5, x6, x7 = W[4 * NB:5 * NB], W[5 * NB:6 * NB], W[6 * NB:7 * NB], W[7 * NB:8 * NB]
+    x8, p0, p1, p2 = W[8 * NB:9 * NB], W[9 * NB:10 * NB], W[10 * NB:11 * NB], W[11 * NB:12 * NB]
+    p3, p4, p5, p6 = W[12 * NB:13 * NB], W[13 * NB:14 * NB], W[14 * NB:15 * NB], W[15 * NB:16 * NB]
+    p7, p8, st, kend = W[16 * NB:17 * NB], W[17 * NB:18 * NB], W[18 * NB:19 * NB], W[19 * NB:20 * NB]
+    u0, u1, nrec, nfr = W[20 * NB:21 * NB], W[21 * NB:22 * NB], W[22 * NB:23 * NB], W[23 * NB:24 * NB]
+    cause, didx = W[24 * NB:25 * NB], W[25 * NB:26 * NB]
+    maxrho, sumrho2 = W[26 * NB:27 * NB], W[27 * NB:28 * NB]
+    maxtau, lastt = W[28 * NB:29 * NB], W[29 * NB:30 * NB]
+    ctrl_ran, seen = W[30 * NB:31 * NB], W[31 * NB:32 * NB]
+    thr_i, thl_i = W[32 * NB:33 * NB], W[33 * NB:34 * NB]
+    dthr_p, dthl_p = W[34 * NB:35 * NB], W[35 * NB:36 * NB]
+    r0, r1 = W[36 * NB:37 * NB], W[37 * NB:38 * NB]
+    for j in range(NB):
+        e = lo + j if j < B else lo
+        x0[j], x1[j], x2[j], x3[j], x4[j] = S0[e, 0], S0[e, 1], S0[e, 2], S0[e, 3], S0[e, 4]
+        x5[j], x6[j], x7[j], x8[j] = S0[e, 5], S0[e, 6], S0[e, 7], S0[e, 8]
+        r0[j], r1[j] = REF[e, 0], REF[e, 1]
+        st[j] = running if j < B else float(ST_COMPLETED)
+    lqr_tprev_ok = False
+    lqr_tprev = 0.0
+    k = 0
+    fcount = ccount = rcount = 0
+    n_alive = B
+    while n_alive > 0:
+        t = k * dt
+        if fcount == 0:
+            for j in range(NB):
+                nfr[j] += 1.0 if st[j] == running else 0.0
+        if ccount == 0:
+            first = not lqr_tprev_ok
+            hstep = t - lqr_tprev
+            rtick = rcount == 0
+            for j in range(NB):
+                ref0, ref1 = r0[j], r1[j]
+                rho, v, omega, rhodot = x3[j], x4[j], x5[j], x6[j]
+                if ctrl == CTRL_LQR:
+                    th_l, th_r = x7[j], x8[j]
+                    dth_r = (v + 0.5 * c_W * omega) / c_R
+                    dth_l = (v - 0.5 * c_W * omega) / c_R
+                    dth_r_ref, dth_l_ref = lqr_reference_rates(cpa, ref0, ref1)
+                    ir = th_r if first else thr_i[j] + dthr_p[j] * hstep
+                    il = th_l if first else thl_i[j] + dthl_p[j] * hstep
+                    thr_i[j], thl_i[j] = ir, il
+                    th_r_ref = ir if lqr_ref == 0 else (th_r if lqr_ref == 1 else -th_l)
+                    th_l_ref = il if lqr_ref == 0 else (th_l if lqr_ref == 1 else -th_r)
+                    dthr_p[j], dthl_p[j] = dth_r_ref, dth_l_ref
+                    c0, c1, _rl, _rr = lqr_law(K, th_r, dth_r, th_l, dth_l, rho, rhodot,
+                                               th_r_ref, dth_r_ref, th_l_ref, dth_l_ref,
+                                               tau_ctrl)
+                elif ctrl == CTRL_PFL:
+                    a, alpha, rho_d = pfl_outer_loop(v, omega, ref0, ref1, k_rho, rho_max,
+                                                     k_omega, pfl_zero)
+                    c0, c1, _rl, _rr, _h21, _h22, _g = pfl_law(
+                        cpa, rho, v, omega, rhodot, a, alpha, rho_d, K1, K2, pfl_literal,
+                        tau_ctrl)
+                else:
+                    c0, c1 = ref0, ref1
+                alive = st[j] == running
+                ok = math.isfinite(c0) and math.isfinite(c1)
+                bad = alive and not ok
+                good = alive and ok
+                st[j] = float(ST_DIVERGED) if bad else st[j]
+                cause[j] = float(CAUSE_CONTROLLER) if bad else cause[j]
+                didx[j] = (1.0 if math.isfinite(c0) else 0.0) if bad else didx[j]
+                kend[j] = float(k) if bad else kend[j]
+                a0 = _clip(c0, tau_plant) if good else u0[j]
+                a1 = _clip(c1, tau_plant) if good else u1[j]
+                u0[j], u1[j] = a0, a1
+                cr = 1.0 if good else ctrl_ran[j]
+                ctrl_ran[j] = cr
+                # this tick's record (a lane that diverged here records too)
+                rec = (good and rtick) or bad
+                (nrec[j], maxrho[j], sumrho2[j], maxtau[j], lastt[j], seen[j]) = _simd_stats(
+                    rec, rho, a0, a1, t, cr, nrec[j], maxrho[j], sumrho2[j], maxtau[j],
+                    lastt[j], seen[j])
+            lqr_tprev_ok = True
+            lqr_tprev = t
+        elif rcount == 0:
+            for j in range(NB):
+                (nrec[j], maxrho[j], sumrho2[j], maxtau[j], lastt[j], seen[j]) = _simd_stats(
+                    st[j] == running, x3[j], u0[j], u1[j], t, ctrl_ran[j], nrec[j],
+                    maxrho[j], sumrho2[j], maxtau[j], lastt[j], seen[j])
+        # ------------------------------------------------------------ plant step
+        k += 1
+        t = k * dt
+        fcount += 1
+        if fcount == frame_every:
+            fcount = 0
+        ccount += 1
+        if ccount == control_every:
+            ccount = 0
+        rcount += 1
+        if rcount == record_every:
+            rcount = 0
+        at_end = k >= n_steps
+        fk = float(k)
+        n_alive = 0
+        for j in range(NB):
+            alive = st[j] == running
+            s0, s1, s2, s3, s4 = x0[j], x1[j], x2[j], x3[j], x4[j]
+            s5, s6, s7, s8 = x5[j], x6[j], x7[j], x8[j]
+            n0, n1, n2, n3, n4, n5, n6, n7, n8 = wip_rk4_scalar(
+                pa, s0, s1, s2, s3, s4, s5, s6, s7, s8, u0[j], u1[j], dt)
+            p0[j] = s0 if alive else p0[j]
+            p1[j] = s1 if alive else p1[j]
+            p2[j] = s2 if alive else p2[j]
+            p3[j] = s3 if alive else p3[j]
+            p4[j] = s4 if alive else p4[j]
+            p5[j] = s5 if alive else p5[j]
+            p6[j] = s6 if alive else p6[j]
+            p7[j] = s7 if alive else p7[j]
+            p8[j] = s8 if alive else p8[j]
+            x0[j] = n0 if alive else s0
+            x1[j] = n1 if alive else s1
+            x2[j] = n2 if alive else s2
+            x3[j] = n3 if alive else s3
+            x4[j] = n4 if alive else s4
+            x5[j] = n5 if alive else s5
+            x6[j] = n6 if alive else s6
+            x7[j] = n7 if alive else s7
+            x8[j] = n8 if alive else s8
+            # first non-finite entry, as the scalar loop finds it
+            d = 8.0 if not math.isfinite(n8) else -1.0
+            d = 7.0 if not math.isfinite(n7) else d
+            d = 6.0 if not math.isfinite(n6) else d
+            d = 5.0 if not math.isfinite(n5) else d
+            d = 4.0 if not math.isfinite(n4) else d
+            d = 3.0 if not math.isfinite(n3) else d
+            d = 2.0 if not math.isfinite(n2) else d
+            d = 1.0 if not math.isfinite(n1) else d
+            d = 0.0 if not math.isfinite(n0) else d
+            div = alive and d >= 0.0
+            fell = alive and not div and abs(n3) > fall_limit
+            done = alive and not div and not fell and at_end
+            sj = st[j]
+            sj = float(ST_DIVERGED) if div else sj
+            sj = float(ST_FELL) if fell else sj
+            sj = end_status if done else sj
+            st[j] = sj
+            cause[j] = float(CAUSE_PLANT) if div else cause[j]
+            didx[j] = d if div else didx[j]
+            kend[j] = fk if (div or fell or done) else kend[j]
+            (nrec[j], maxrho[j], sumrho2[j], maxtau[j], lastt[j], seen[j]) = _simd_stats(
+                fell or done, n3, u0[j], u1[j], t, ctrl_ran[j], nrec[j], maxrho[j],
+                sumrho2[j], maxtau[j], lastt[j], seen[j])
+            n_alive += 1 if sj == running else 0
+
+    for j in range(B):
+        e = lo + j
+        nr = nrec[j]
+        SUMM[e, S_STATUS] = st[j]
+        SUMM[e, S_T_END] = lastt[j] if nr > 0 else 0.0
+        SUMM[e, S_MAX_RHO] = maxrho[j]
+        SUMM[e, S_RMS_RHO] = math.sqrt(sumrho2[j] / nr) if nr > 0 else 0.0
+        SUMM[e, S_MAX_TAU] = maxtau[j]
+        SUMM[e, S_N_REC] = nr
+        SUMM[e, S_N_FRAMES] = nfr[j]
+        SUMM[e, S_MODE] = _NAN
+        SUMM[e, S_SWITCHES] = _NAN
+        SUMM[e, S_K_END] = kend[j]
+        SUMM[e, S_INFO_SEEN] = seen[j]
+        SUMM[e, S_SERVO_RAN] = 0.0
+        S_OUT[e, 0], S_OUT[e, 1], S_OUT[e, 2] = x0[j], x1[j], x2[j]
+        S_OUT[e, 3], S_OUT[e, 4], S_OUT[e, 5] = x3[j], x4[j], x5[j]
+        S_OUT[e, 6], S_OUT[e, 7], S_OUT[e, 8] = x6[j], x7[j], x8[j]
+        stepped = kend[j] > 0
+        pre = (p0[j], p1[j], p2[j], p3[j], p4[j], p5[j], p6[j], p7[j], p8[j])
+        for i in range(9):
+            DIAG[e, D_SPRE + i] = pre[i] if stepped else _NAN
+        DIAG[e, D_K] = kend[j]
+        DIAG[e, D_CAUSE] = cause[j]
+        DIAG[e, D_INDEX] = didx[j]
+        DIAG[e, D_VALUE] = 0.0
+        DIAG[e, D_UAPP], DIAG[e, D_UAPP + 1] = u0[j], u1[j]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def run_batch_simd_kernel(ip, fp, REF, S0, SUMM, S_OUT, DIAG):
+    """The lockstep batch: blocks of :data:`SIMD_BLOCK` lanes in parallel (``prange``)."""
+    n = S0.shape[0]
+    nb = (n + SIMD_BLOCK - 1) // SIMD_BLOCK
+    for b in prange(nb):
+        lo = b * SIMD_BLOCK
+        hi = min(lo + SIMD_BLOCK, n)
+        _simd_block(ip, fp, REF, S0, lo, hi, SUMM, S_OUT, DIAG)
+
+
+@njit(cache=True, error_model="numpy")
+def run_batch_simd_serial(ip, fp, REF, S0, SUMM, S_OUT, DIAG):
+    """:func:`run_batch_simd_kernel` on one thread."""
+    n = S0.shape[0]
+    nb = (n + SIMD_BLOCK - 1) // SIMD_BLOCK
+    for b in range(nb):
+        lo = b * SIMD_BLOCK
+        hi = min(lo + SIMD_BLOCK, n)
+        _simd_block(ip, fp, REF, S0, lo, hi, SUMM, S_OUT, DIAG)

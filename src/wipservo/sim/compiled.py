@@ -53,7 +53,8 @@ from .result import STATUSES, SimResult
 from .simulator import ConstantReference, IdealSensors, ReferenceSource
 
 __all__ = ["NotCompilableError", "compile_reason", "supports_compiled", "pack_episode",
-           "run_compiled", "run_batch", "run_batch_packed", "BatchResult", "warmup", "ENGINES"]
+           "run_compiled", "run_batch", "run_batch_packed", "simd_reason", "BatchResult", "warmup",
+           "ENGINES"]
 
 ENGINES = ("python", "compiled", "auto")
 
@@ -408,7 +409,7 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
               config: SimConfig | None = None,
               states0: np.ndarray | Sequence[WIPState] | None = None, *,
               n: int | None = None, seeds: Sequence[int] | None = None,
-              parallel: bool = True) -> BatchResult:
+              parallel: bool = True, layout: str = "episode") -> BatchResult:
     """Run N independent compiled episodes in parallel.
 
     Parameters
@@ -426,6 +427,9 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
         Per-episode seeds (override ``config.seed``; used by the noise models).
     parallel : bool
         ``prange`` over the episodes (all cores); ``False`` runs them on one thread.
+    layout : {"episode", "simd", "auto"}
+        Kernel layout, see :func:`run_batch_packed` (``"simd"``: the vectorized lockstep
+        kernel for balance batches with shared parameters).
 
     Returns
     -------
@@ -461,11 +465,38 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
         if seeds_arr.shape != (n_ep,):
             raise ValueError(f"seeds: expected {n_ep} seeds, got shape {seeds_arr.shape}")
         IP[:, K.I_SEED] = seeds_arr
-    return run_batch_packed(IP, FP, S0, parallel=parallel)
+    return run_batch_packed(IP, FP, S0, parallel=parallel, layout=layout)
+
+
+def simd_reason(IP: np.ndarray, FP: np.ndarray) -> str | None:
+    """Why the stacked episodes cannot run on the SIMD lockstep kernel (None: they can).
+
+    The lockstep kernel runs the balance loop: WIP plant, LQR/PFL/no controller, a
+    constant reference, no noise, and every row equal except the constant command.
+    """
+    K = _k()
+    IP = np.asarray(IP)
+    FP = np.asarray(FP)
+    if IP.shape[0] == 0:
+        return "no episodes"
+    ip = IP[0]
+    if ip[K.I_PLANT] != K.PLANT_WIP:
+        return "the SIMD kernel runs the WIP plant only"
+    if ip[K.I_REF] != K.REF_CONSTANT:
+        return "the SIMD kernel takes constant references only (no visual servo)"
+    if ip[K.I_NOISE] != 0:
+        return "the SIMD kernel has no noise models"
+    if not np.all(IP == ip):
+        return "the SIMD kernel needs the same integer episode row for all episodes"
+    rest = np.delete(FP, [K.F_CONST_V, K.F_CONST_W], axis=1)
+    if not np.array_equal(rest, np.broadcast_to(rest[0], rest.shape)):
+        return ("the SIMD kernel needs the same plant, controller and config for all "
+                "episodes (only the initial state and the constant command may differ)")
+    return None
 
 
 def run_batch_packed(IP: np.ndarray, FP: np.ndarray, S0: np.ndarray, *,
-                     parallel: bool = True) -> BatchResult:
+                     parallel: bool = True, layout: str = "episode") -> BatchResult:
     """Run the episodes given as stacked :func:`pack_episode` rows.
 
     Parameters
@@ -475,6 +506,11 @@ def run_batch_packed(IP: np.ndarray, FP: np.ndarray, S0: np.ndarray, *,
     S0 : ndarray, shape (N, 9)
     parallel : bool
         Use all cores (``prange``).
+    layout : {"episode", "simd", "auto"}
+        ``"episode"``: one scalar episode per lane (any episode). ``"simd"``: the
+        lockstep kernel (robots in the inner loop, vectorized; :func:`simd_reason` says
+        which batches qualify: the balance loop with shared parameters), with the same
+        bits per episode. ``"auto"``: ``"simd"`` where it qualifies.
     """
     K = _k()
     IP = np.ascontiguousarray(IP, dtype=np.int64)
@@ -484,12 +520,25 @@ def run_batch_packed(IP: np.ndarray, FP: np.ndarray, S0: np.ndarray, *,
     if FP.shape != (n, K.N_F) or IP.shape != (n, K.N_I) or S0.shape != (n, N_STATE):
         raise ValueError(f"run_batch_packed: shapes IP {IP.shape}, FP {FP.shape}, "
                          f"S0 {S0.shape} do not match")
+    if layout not in ("episode", "simd", "auto"):
+        raise ValueError(f"layout: expected 'episode', 'simd' or 'auto', got {layout!r}")
     SUMM = np.empty((n, K.N_SUMMARY))
     S_OUT = np.empty((n, N_STATE))
     DIAG = np.empty((n, K.N_DIAG))
-    kernel = K.run_batch_kernel if parallel else K.run_batch_serial
+    simd = False
+    if layout != "episode":
+        reason = simd_reason(IP, FP)
+        if reason is not None and layout == "simd":
+            raise ValueError(f"layout='simd': {reason}")
+        simd = reason is None
     t0 = time.perf_counter()
-    kernel(IP, FP, S0, SUMM, S_OUT, DIAG)
+    if simd:
+        REF = np.ascontiguousarray(FP[:, [K.F_CONST_V, K.F_CONST_W]])
+        kernel = K.run_batch_simd_kernel if parallel else K.run_batch_simd_serial
+        kernel(IP[0].copy(), FP[0].copy(), REF, S0, SUMM, S_OUT, DIAG)
+    else:
+        kernel = K.run_batch_kernel if parallel else K.run_batch_serial
+        kernel(IP, FP, S0, SUMM, S_OUT, DIAG)
     wall = time.perf_counter() - t0
     codes = SUMM[:, K.S_STATUS].astype(int)
     modes = np.array([MODE_NAMES[int(m)] if math.isfinite(m) else ""

@@ -54,10 +54,8 @@ JITABLE_FUNCTIONS = (
 #: and controller law inside the lockstep lane loop and can vectorize it (LLVM's own
 #: inliner leaves these functions as calls, and a call stops the loop vectorizer).
 INLINED_FUNCTIONS = (
-    _trig.sincos, _wip.generalized_forces, _wip.xi_bias_sc, _wip.xi_accel_sc,
-    _wip.torque_free_row_sc, _integrate.wip_deriv_scalar, _integrate.wip_rk4_scalar,
-    _base.saturate, _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms_sc,
-    _pfl.pfl_law, _pfl.pfl_outer_loop,
+    _integrate.wip_deriv_scalar, _integrate.wip_rk4_scalar,
+    _lqr.lqr_law, _pfl.pfl_law, _pfl.pfl_outer_loop,
 )
 for _fn in JITABLE_FUNCTIONS:
     if any(_fn is f for f in INLINED_FUNCTIONS):

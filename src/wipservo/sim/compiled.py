@@ -36,6 +36,7 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -468,6 +469,30 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
     return run_batch_packed(IP, FP, S0, parallel=parallel, layout=layout)
 
 
+def _simd_call(kernel: Any, *args: Any) -> None:
+    """Call a SIMD kernel; its first compilation in a process uses 8-wide vectors.
+
+    LLVM picks 256-bit vectors on this AVX-512 CPU ("prefer-vector-width"); 512-bit ones
+    are ~1.25x faster for the lockstep kernel. The vector width changes no result (the
+    lanes are independent, every operation is the same IEEE operation), so it is set
+    only while numba compiles the kernel (LLVM's ``-force-vector-width``, reset to 0 =
+    LLVM's own choice afterwards). ``WIPSERVO_SIMD_VECTOR_WIDTH`` overrides the width
+    (0: LLVM's choice). A kernel loaded from numba's cache keeps the width it was
+    compiled with.
+    """
+    width = int(os.environ.get("WIPSERVO_SIMD_VECTOR_WIDTH", "8"))
+    if kernel.signatures or width <= 0:
+        kernel(*args)
+        return
+    import llvmlite.binding as ll
+
+    ll.set_option("", f"-force-vector-width={width}")
+    try:
+        kernel(*args)
+    finally:
+        ll.set_option("", "-force-vector-width=0")
+
+
 def simd_reason(IP: np.ndarray, FP: np.ndarray) -> str | None:
     """Why the stacked episodes cannot run on the SIMD lockstep kernel (None: they can).
 
@@ -535,7 +560,7 @@ def run_batch_packed(IP: np.ndarray, FP: np.ndarray, S0: np.ndarray, *,
     if simd:
         REF = np.ascontiguousarray(FP[:, [K.F_CONST_V, K.F_CONST_W]])
         kernel = K.run_batch_simd_kernel if parallel else K.run_batch_simd_serial
-        kernel(IP[0].copy(), FP[0].copy(), REF, S0, SUMM, S_OUT, DIAG)
+        _simd_call(kernel, IP[0].copy(), FP[0].copy(), REF, S0, SUMM, S_OUT, DIAG)
     else:
         kernel = K.run_batch_kernel if parallel else K.run_batch_serial
         kernel(IP, FP, S0, SUMM, S_OUT, DIAG)

@@ -40,6 +40,7 @@ import numpy as np
 
 from ..dynamics.integrate import wip_deriv, wip_rk4_inplace
 from ..dynamics.state import N_STATE, S_RHO
+from ..dynamics.trig import sincos
 from ..params import WIPParams
 from ..params._validate import check_real, check_unknown_keys
 from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX
@@ -129,14 +130,17 @@ def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float
 
     See the module docstring for the model.
     """
-    s, c = math.sin(rho), math.cos(rho)
+    # sin/cos by trig.sincos, the plant's one trigonometry (as in wip_deriv); only the
+    # slope's atan/tan stay on math (no branch-free form, and this plant is Python-only)
+    s, c = sincos(rho)
     q_v = push_force
     q_rho = push_force * push_height * c
     if slope:
-        ge = math.atan(math.tan(slope) * math.cos(psi - slope_heading))
+        ge = math.atan(math.tan(slope) * sincos(psi - slope_heading)[1])
+        sg, cg = sincos(ge)
         g = pa[P_G]
-        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * math.sin(ge)
-        q_rho += pa[P_MB] * g * pa[P_L] * ((math.cos(ge) - 1.0) * s - math.sin(ge) * c)
+        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * sg
+        q_rho += pa[P_MB] * g * pa[P_L] * ((cg - 1.0) * s - sg * c)
     return q_v, q_rho
 
 
@@ -147,7 +151,7 @@ def _deriv_ext(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, f_push
     rho = s[3]
     q_v, q_rho = disturbance_forces(pa, rho, s[2], f_push, h_push, slope, slope_heading)
     if q_v or q_rho:  # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
-        m12 = pa[P_MB] * pa[P_L] * math.cos(rho)
+        m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
         mx, ip = pa[P_MX], pa[P_IP]
         det = mx * ip - m12 * m12
         out[4] += (ip * q_v - m12 * q_rho) / det

@@ -4,8 +4,9 @@ The hot functions take the flat parameter array ``pa`` of
 :meth:`wipservo.params.WIPParams.as_array` and plain floats, use only IEEE arithmetic
 and the branch-free :func:`wipservo.dynamics.trig.sincos` (no library calls) and return
 tuples, so that the performance layer can compile exactly these functions with numba
-(also inlined into a loop over robots, which LLVM vectorizes). Signs follow equations.md 0: rho > 0 leans forward, omega is CCW, wheel angles
-are measured from the non-pitching frame b.
+(also inlined into a loop over robots, which LLVM vectorizes). Signs follow
+equations.md 0: rho > 0 leans forward, omega is CCW, wheel angles are measured from the
+non-pitching frame b.
 """
 
 from __future__ import annotations

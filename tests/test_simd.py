@@ -12,6 +12,7 @@ from wipservo.control.lqr import LQRController
 from wipservo.control.pfl import PFLController
 from wipservo.dynamics.trig import sincos
 from wipservo.sim import SimConfig, VisualServoSource, WIPPlant, WIPState, simulate
+from wipservo.sim._kernel import F_CONST_V, F_CONST_W
 from wipservo.sim.compiled import pack_episode, run_batch_packed, simd_reason
 
 P = WIPParams.segway_rmp200()
@@ -68,8 +69,8 @@ def test_sincos_python_equals_compiled(nb_sincos):
 def _batch(ctrl, cfg, n, rng, ref=(0.5, 0.2)):
     ip, fp = pack_episode(WIPPlant(P), ctrl, ref, cfg)
     IP, FP = np.repeat(ip[None], n, 0), np.repeat(fp[None], n, 0)
-    FP[:, 28] = rng.uniform(-1.0, 1.0, n)   # per-lane constant command (F_CONST_V, _W)
-    FP[:, 29] = rng.uniform(-0.5, 0.5, n)
+    FP[:, F_CONST_V] = rng.uniform(-1.0, 1.0, n)   # per-lane constant command
+    FP[:, F_CONST_W] = rng.uniform(-0.5, 0.5, n)
     S0 = np.zeros((n, 9))
     S0[:, 3] = rng.uniform(-0.1, 0.1, n)
     S0[:, 2] = rng.uniform(-3.0, 3.0, n)
@@ -104,7 +105,7 @@ def test_simd_lane_equals_python_simulator():
         IP, FP, S0 = _batch(ctrl, cfg, 5, rng)
         sd = run_batch_packed(IP, FP, S0, layout="simd")
         for i in (0, 2, 4):
-            ref = (float(FP[i, 28]), float(FP[i, 29]))
+            ref = (float(FP[i, F_CONST_V]), float(FP[i, F_CONST_W]))
             c = type(ctrl)(P)
             py = simulate(WIPPlant(P), c, WIPState.from_array(S0[i]), ref, cfg, engine="python")
             assert py.status == sd.status[i]

@@ -15,7 +15,7 @@ module is the fdlibm algorithm written without branches and without library call
 
 The same source runs as plain Python and, registered with numba (``sim/_kernel.py``),
 compiled; every operation is a correctly rounded IEEE double operation without
-contraction, so both give the same bits. Accuracy (tests/test_trig.py): within 1 ulp of
+contraction, so both give the same bits. Accuracy (tests/test_simd.py): within 1 ulp of
 ``math.sin``/``math.cos`` (libm) for |x| <= 1e3 and near multiples of pi/2. The 33-bit
 split keeps ``k * pio2_1`` exact for |x| < 2**20 pi/2 ~ 1.6e6; beyond that the error
 grows, and for |x| >= 2**51 (or non-finite x) the result is meaningless / NaN.

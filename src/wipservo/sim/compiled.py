@@ -484,11 +484,17 @@ def _simd_call(kernel: Any, *args: Any) -> None:
     if kernel.signatures or width <= 0:
         kernel(*args)
         return
+    import warnings
+
     import llvmlite.binding as ll
+    from numba.core.errors import NumbaIRAssumptionWarning
 
     ll.set_option("", f"-force-vector-width={width}")
     try:
-        kernel(*args)
+        with warnings.catch_warnings():
+            # the forced IR inlining of the per-lane statistics is intended
+            warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
+            kernel(*args)
     finally:
         ll.set_option("", "-force-vector-width=0")
 

@@ -265,6 +265,34 @@ def _randn() -> float:
 
 # --------------------------------------------------------------------------- episode
 @register_jitable
+def _record_row(nrec, t, s, u_cmd0, u_cmd1, u0, u1, ref0, ref1, info, rec_t, rec_s, rec_ucmd,
+                rec_u, rec_ref, rec_info):
+    """Write record row ``nrec`` (the Simulator's ``_record``)."""
+    rec_t[nrec] = t
+    for i in range(9):
+        rec_s[nrec, i] = s[i]
+    rec_ucmd[nrec, 0], rec_ucmd[nrec, 1] = u_cmd0, u_cmd1
+    rec_u[nrec, 0], rec_u[nrec, 1] = u0, u1
+    rec_ref[nrec, 0], rec_ref[nrec, 1] = ref0, ref1
+    for i in range(N_INFO):
+        rec_info[nrec, i] = info[i]
+
+
+@register_jitable
+def _accumulate(rho, u0, u1, max_rho, sum_rho2, max_tau):
+    """Running max |rho|, sum rho^2 and max |tau| over the recorded rows."""
+    ar = abs(rho)
+    if ar > max_rho:
+        max_rho = ar
+    sum_rho2 += rho * rho
+    if abs(u0) > max_tau:
+        max_tau = abs(u0)
+    if abs(u1) > max_tau:
+        max_tau = abs(u1)
+    return max_rho, sum_rho2, max_tau
+
+
+@register_jitable
 def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info,
              frames, summ, s_out, diag):
     """Run one closed loop; the ``Simulator.step`` semantics, tick by tick.
@@ -539,25 +567,12 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
         if do_record:
             # ---------------------------------------------------- record
             if record:
-                rec_t[nrec] = t
-                for i in range(9):
-                    rec_s[nrec, i] = s[i]
-                rec_ucmd[nrec, 0], rec_ucmd[nrec, 1] = u_cmd0, u_cmd1
-                rec_u[nrec, 0], rec_u[nrec, 1] = u0, u1
-                rec_ref[nrec, 0], rec_ref[nrec, 1] = ref0, ref1
-                for i in range(N_INFO):
-                    rec_info[nrec, i] = info[i]
+                _record_row(nrec, t, s, u_cmd0, u_cmd1, u0, u1, ref0, ref1, info, rec_t,
+                            rec_s, rec_ucmd, rec_u, rec_ref, rec_info)
             if ctrl_ran:
                 info_seen = True
             last_t = t
-            ar = abs(s[3])
-            if ar > max_rho:
-                max_rho = ar
-            sum_rho2 += s[3] * s[3]
-            if abs(u0) > max_tau:
-                max_tau = abs(u0)
-            if abs(u1) > max_tau:
-                max_tau = abs(u1)
+            max_rho, sum_rho2, max_tau = _accumulate(s[3], u0, u1, max_rho, sum_rho2, max_tau)
             nrec += 1
         if status != ST_RUNNING:
             break
@@ -602,25 +617,12 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
             end = True
         if end:
             if record:
-                rec_t[nrec] = t
-                for i in range(9):
-                    rec_s[nrec, i] = s[i]
-                rec_ucmd[nrec, 0], rec_ucmd[nrec, 1] = u_cmd0, u_cmd1
-                rec_u[nrec, 0], rec_u[nrec, 1] = u0, u1
-                rec_ref[nrec, 0], rec_ref[nrec, 1] = ref0, ref1
-                for i in range(N_INFO):
-                    rec_info[nrec, i] = info[i]
+                _record_row(nrec, t, s, u_cmd0, u_cmd1, u0, u1, ref0, ref1, info, rec_t,
+                            rec_s, rec_ucmd, rec_u, rec_ref, rec_info)
             if ctrl_ran:
                 info_seen = True
             last_t = t
-            ar = abs(s[3])
-            if ar > max_rho:
-                max_rho = ar
-            sum_rho2 += s[3] * s[3]
-            if abs(u0) > max_tau:
-                max_tau = abs(u0)
-            if abs(u1) > max_tau:
-                max_tau = abs(u1)
+            max_rho, sum_rho2, max_tau = _accumulate(s[3], u0, u1, max_rho, sum_rho2, max_tau)
             nrec += 1
             break
 

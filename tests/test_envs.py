@@ -296,3 +296,17 @@ def test_servo_camera_noise_follows_seed():
     a, b, c = run(7), run(7), run(8)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a[:, :5], c[:, :5])
+
+
+def test_truncated_episode_result_is_closed():
+    from wipservo.envs import WIPBalanceEnv
+
+    env = WIPBalanceEnv(max_episode_steps=5)
+    env.reset(seed=1, options={"rho0": 0.0})
+    truncated = False
+    while not truncated:
+        _, _, terminated, truncated, _ = env.step(np.zeros(2))
+        assert not terminated
+    res = env.result()
+    assert res.status == "completed" and "truncated" in res.message
+    assert res.t_end == pytest.approx(5 * env.action_dt)

@@ -373,6 +373,8 @@ class WIPBalanceEnv(_SimEnv):
         terminated = status in ("fell", "diverged")
         truncated = not terminated and (self._steps >= self.max_episode_steps
                                         or status is not None)
+        if truncated and self._sim.status is None:  # close the record like a finished run
+            self._sim.end("completed", f"episode truncated after {self._steps} actions")
         obs = self._obs()
         w_rho, w_v, w_w, w_tau = self.reward_weights
         cost = (w_rho * float(obs[0]) ** 2 + w_v * float(obs[4]) ** 2
@@ -618,6 +620,8 @@ class WIPServoEnv(_SimEnv):
         terminated = status in ("done",) + _END_FAIL
         truncated = not terminated and (self._steps >= self.max_episode_steps
                                         or status is not None)
+        if truncated and self._sim.status is None:  # the goal was not reached in time
+            self._sim.end("timeout", f"episode truncated after {self._steps} actions")
         w_r, w_t, w_b = self.reward_weights
         cost = w_r * e_r**2 + w_t * e_th**2 + w_b * beta**2
         reward = -self.action_dt * (cost if math.isfinite(cost) else 0.0)

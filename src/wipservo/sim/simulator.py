@@ -222,8 +222,11 @@ class Simulator:
         """Reset, step to an end status, and return the result."""
         self.reset(state0)
         step = self.step
-        while step() is None:
-            pass
+        # a diverging run ends with status "diverged" naming the field; numpy's overflow
+        # warnings on the way there would only repeat that
+        with np.errstate(over="ignore", invalid="ignore"):
+            while step() is None:
+                pass
         return self.result()
 
     # ------------------------------------------------------------------ internals

@@ -198,3 +198,17 @@ def test_criterion_c12_and_c13_both_ways():
     assert criterion_c13({"kinematic": True, "lqr": True, "pfl": True}) == "reproduced"
     assert criterion_c13({"kinematic": True, "lqr": False, "pfl": True}) == "partial"
     assert criterion_c13({"kinematic": False, "lqr": False}) == "not_reproduced"
+
+
+def test_radius_margin_keeps_the_pfl_inside_the_annulus():
+    """The optional stopping-distance margin of 6.6: without it the PFL-balanced WIP
+    overshoots the annulus by ~0.5 m; with a 0.5 m margin it stays within 5 cm of it."""
+    sp = ServoParams()
+    plain = run_annulus("pfl").meta["metrics"]
+    assert plain["r_min"] < sp.r_min - 0.3 and plain["r_max"] > sp.r_max + 0.3
+    margin = run_annulus("pfl", task=AnnulusTask(servo=sp.replace(radius_margin=0.5)))
+    m = margin.meta["metrics"]
+    assert margin.status == "done"
+    assert sp.r_min - 0.05 <= m["r_min"] and m["r_max"] <= sp.r_max + 0.05
+    with pytest.raises(ValueError, match="radius_margin"):
+        ServoParams(radius_margin=1.5)

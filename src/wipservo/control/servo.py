@@ -65,6 +65,10 @@ class ServoParams:
         ``"A"`` radial approach (default) or ``"B"`` h-only two-dot IBVS (5.5).
     k_ibvs : float
         Gain of the FINAL variant B [1/s].
+    radius_margin : float
+        Stopping-distance margin [m]: the spirals switch at r_min + margin and
+        r_max - margin, so that a robot with velocity lag (the WIP) stops inside the
+        annulus (the optional remedy of equations.md 6.6; 0 = the paper's controller).
     """
 
     beta_s: float = math.radians(25.0)
@@ -81,6 +85,7 @@ class ServoParams:
     dwell: float = 0.0
     final: str = "A"
     k_ibvs: float = 0.5
+    radius_margin: float = 0.0
 
     def __post_init__(self) -> None:
         o = "ServoParams"
@@ -94,6 +99,10 @@ class ServoParams:
         object.__setattr__(self, "r_max", check_real(o, "r_max", self.r_max, low=self.r_min))
         object.__setattr__(self, "r_star", check_real(o, "r_star", self.r_star, low=self.r_min,
                                                       high=self.r_max, low_inclusive=True))
+        half = 0.5 * (self.r_max - self.r_min)
+        object.__setattr__(self, "radius_margin", check_real(
+            o, "radius_margin", self.radius_margin, low=0.0, high=half, low_inclusive=True,
+            high_inclusive=False))
         if self.final not in ("A", "B"):
             raise ValueError(f"ServoParams.final = {self.final!r}: allowed 'A' or 'B'")
 
@@ -119,14 +128,26 @@ class ServoParams:
     def gains(self) -> np.ndarray:
         """The flat gain array used by :func:`servo_law`."""
         g = np.empty(N_GAINS)
-        g[:] = [self.beta_s, self.r_min, self.r_max, self.r_star, self.v0, self.omega_max,
+        g[:] = [self.beta_s, self.switch_r_min, self.switch_r_max, self.r_star, self.v0,
+                self.omega_max,
                 self.k_beta, self.k_r, self.eps_beta, self.eps_r, self.eps_theta, self.dwell]
         return g
 
     @property
+    def switch_r_min(self) -> float:
+        """Radius where an inward spiral ends, r_min + radius_margin [m]."""
+        return self.r_min + self.radius_margin
+
+    @property
+    def switch_r_max(self) -> float:
+        """Radius where an outward spiral ends, r_max - radius_margin [m]."""
+        return self.r_max - self.radius_margin
+
+    @property
     def leg_progress(self) -> float:
-        """Angular progress of one full spiral leg tan(beta_s) ln(r_max/r_min) [rad] (6.2)."""
-        return math.tan(self.beta_s) * math.log(self.r_max / self.r_min)
+        """Angular progress of one full spiral leg tan(beta_s) ln(r_max/r_min) [rad] (6.2),
+        with the switching radii."""
+        return math.tan(self.beta_s) * math.log(self.switch_r_max / self.switch_r_min)
 
     def max_legs(self, theta_err0: float) -> int:
         """Bound on the number of spiral legs, ceil(|theta_err0| / leg) + 1 (6.5)."""

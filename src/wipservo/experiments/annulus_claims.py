@@ -26,6 +26,7 @@ C10_SIMILAR_PATH_M = 0.25   # mean distance to the kinematic path below which pa
 C10_ERRORS_DIFFER_M = 0.25  # RMS difference of e_r(t) above which errors "differ quite a bit"
 C11_TWICE = 1.7             # completion-time ratio counted as "almost twice"
 C11_PARTIAL = 1.25          # ratio counted as clearly slower
+PFL_RADIUS_MARGIN = 0.5     # m: switching radii shrunk by the PFL's stopping distance (6.6)
 C9_E_THETA = 0.01           # final |e_theta| [rad] for "e_theta -> 0"
 
 LQR_SENSITIVITY: dict[str, dict[str, Any]] = {
@@ -159,6 +160,16 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
                "rms_diff_e_r_m": error_difference(pfl3, kin, r_star)["e_r"],
                "rms_rho": m3["rms_rho"], "max_abs_rho": m3["max_abs_rho"],
                "r_range": [m3["r_min"], m3["r_max"]], "max_abs_beta": m3["max_abs_beta"]}
+    say("annulus task, PFL sensitivity: stopping-distance margin")
+    task_m = task.replace(servo=task.servo.replace(radius_margin=PFL_RADIUS_MARGIN))
+    pflm = run_annulus("pfl", task=task_m)
+    mm = pflm.meta["metrics"]
+    pfl_margin = {"radius_margin_m": PFL_RADIUS_MARGIN, "status": mm["status"],
+                  "completion_time": mm["completion_time"],
+                  "path_deviation_m": path_deviation(pflm, kin),
+                  "rms_diff_e_r_m": error_difference(pflm, kin, r_star)["e_r"],
+                  "rms_rho": mm["rms_rho"], "r_range": [mm["r_min"], mm["r_max"]],
+                  "max_abs_beta": mm["max_abs_beta"]}
     claims = []
     mk = met["kinematic"]
     sp = task.servo
@@ -202,7 +213,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
          "rms_rho": {k: met[k]["rms_rho"] for k in ("lqr", "pfl")},
          "max_abs_rho": {k: met[k]["max_abs_rho"] for k in ("lqr", "pfl")},
          "completion_time": {k: met[k]["completion_time"] for k in met}, "checks": checks,
-         "sensitivity": {"pfl_k_v_3": pfl_kv3}},
+         "sensitivity": {"pfl_k_v_3": pfl_kv3, "pfl_radius_margin": pfl_margin}},
         criterion_c12(checks), {"pfl": "K1=10, K2=25, k_rho=0.114 (k_v=1)"}).to_dict())
     kept = {k: bool(m["fov_kept"] and m["status"] != "lost_landmark") for k, m in met.items()}
     claims.append(Claim(

@@ -106,6 +106,11 @@ def criterion_c13(kept: Mapping[str, bool]) -> str:
     return status_count(sum(bool(v) for v in kept.values()), len(kept))
 
 
+def _criterion_text(fn: Callable[..., str]) -> str:
+    """The first paragraph of a criterion's docstring, on one line."""
+    return " ".join((fn.__doc__ or "").split("\n\n")[0].split())
+
+
 def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
                    progress: Callable[[str], None] | None = None
                    ) -> tuple[list[dict[str, Any]], dict[str, SimResult], dict[str, Any]]:
@@ -176,7 +181,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
     legs_bound = sp.max_legs(task.theta0 - task.landmark.facing)
     claims.append(Claim(
         "C9", "Kinematic unicycle goes around the annulus by rotations and curves; e_r, "
-        "e_theta -> 0 (Fig. 6)", criterion_c9.__doc__.split("\n\n")[0].replace("\n", " "),
+        "e_theta -> 0 (Fig. 6)", _criterion_text(criterion_c9),
         {"status": mk["status"], "completion_time": t_kin, "rotations": mk["rotations"],
          "spiral_legs": mk["spiral_legs"], "legs_bound": legs_bound,
          "final_e_r": mk["final_e_r"], "final_e_theta": mk["final_e_theta"],
@@ -184,7 +189,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
         criterion_c9(mk, legs_bound, sp.eps_r), {"task": task.to_dict()}).to_dict())
     claims.append(Claim(
         "C10", "LQR-WIP trajectory similar to the kinematic one, pose errors differ quite a "
-        "bit (Fig. 7)", criterion_c10.__doc__.split("\n\n")[0].replace("\n", " "),
+        "bit (Fig. 7)", _criterion_text(criterion_c10),
         {"path_deviation_m": dev["lqr"], "rms_diff_e_r_m": err["lqr"]["e_r"],
          "rms_diff_e_theta_rad": err["lqr"]["e_theta"], "lqr_status": met["lqr"]["status"]},
         criterion_c10(dev["lqr"], err["lqr"]["e_r"], met["lqr"]["status"] == "done"),
@@ -192,7 +197,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
     r_lqr = ratio(met["lqr"])
     claims.append(Claim(
         "C11", "LQR-WIP takes almost twice as long as the kinematic model",
-        criterion_c11.__doc__.split("\n\n")[0].replace("\n", " "),
+        _criterion_text(criterion_c11),
         {"t_kinematic": t_kin, "t_lqr": met["lqr"]["completion_time"], "ratio": r_lqr,
          "sensitivity": sens},
         criterion_c11(r_lqr, [v["ratio_to_kinematic"] for v in sens.values()]),
@@ -207,8 +212,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
     }
     claims.append(Claim(
         "C12", "PFL-WIP very similar to kinematic; errors closer than LQR's; better attitude "
-        "and task time than LQR (Fig. 8)", criterion_c12.__doc__.split("\n\n")[0].replace(
-            "\n", " "),
+        "and task time than LQR (Fig. 8)", _criterion_text(criterion_c12),
         {"path_deviation_m": dev, "rms_diff_e_r_m": {k: v["e_r"] for k, v in err.items()},
          "rms_rho": {k: met[k]["rms_rho"] for k in ("lqr", "pfl")},
          "max_abs_rho": {k: met[k]["max_abs_rho"] for k in ("lqr", "pfl")},
@@ -218,7 +222,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
     kept = {k: bool(m["fov_kept"] and m["status"] != "lost_landmark") for k, m in met.items()}
     claims.append(Claim(
         "C13", "The landmark stays in the field of view throughout",
-        criterion_c13.__doc__.split("\n\n")[0].replace("\n", " "),
+        _criterion_text(criterion_c13),
         {"max_abs_beta": {k: m["max_abs_beta"] for k, m in met.items()},
          "half_fov_h": mk["half_fov_h"],
          "max_abs_n_raw_px": {k: m["max_abs_n_raw"] for k, m in met.items()},

@@ -35,7 +35,8 @@ from .annulus import PLANTS, AnnulusTask, run_annulus
 from .claims import jsonable
 from .controllers import split_options
 
-__all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario"]
+__all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario", "read_toml",
+           "build_annulus"]
 
 SCENARIO_NAMES = ("balance", "constant_velocity", "pitch_correction", "feature_errors",
                   "annulus")
@@ -54,16 +55,21 @@ class ScenarioSpec:
     source: str = "<flags>"
 
 
+def read_toml(path: Path, what: str) -> dict[str, Any]:
+    """Read a TOML file; a missing file or bad TOML gives a one-line error naming it."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {str(path)!r} not found")
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+
+
 def load_scenario(path: str | Path) -> ScenarioSpec:
     """Parse a scenario TOML file; unknown tables raise ``ValueError`` naming them."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"scenario file {str(path)!r} not found")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+    data = read_toml(path, "scenario file")
     check_unknown_keys(str(path), data, _TABLES)
     if "scenario" not in data:
         raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(SCENARIO_NAMES)})")
@@ -83,7 +89,9 @@ def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict
     return d
 
 
-def _build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
+def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
+    """Keyword arguments of :func:`run_annulus` (robot, camera, task, config, controller
+    options) from a scenario's tables, validated."""
     t = spec.tables
     robot = WIPParams.from_dict(t.get("robot", {})) if "robot" in t else WIPParams()
     cam_d = dict(t.get("camera", {}))
@@ -128,7 +136,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
                           "controller"}
         if extra:
             raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
-        res = run_annulus(plant, **_build_annulus(spec))
+        res = run_annulus(plant, **build_annulus(spec))
         summary = {"scenario": name, "plant": plant, "status": res.status,
                    "message": res.message, "metrics": res.meta["metrics"]}
         if out is not None:

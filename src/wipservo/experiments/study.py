@@ -44,7 +44,6 @@ import json
 import math
 import sys
 import time
-import tomllib
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -421,7 +420,7 @@ def _offset_state(s0: np.ndarray, values: Mapping[str, Any]) -> np.ndarray:
 def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[str, Any],
            sim_seed: int) -> dict[str, Any]:
     """The components of one run (validates everything; runs nothing)."""
-    from .scenarios import ScenarioSpec, _build_annulus
+    from .scenarios import ScenarioSpec, build_annulus
 
     if scenario not in STUDY_SCENARIOS:
         raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(STUDY_SCENARIOS)}")
@@ -438,7 +437,7 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
         from .annulus import default_servo, start_state
         from .controllers import make_controller
 
-        b = _build_annulus(ScenarioSpec("annulus", plant, tables))
+        b = build_annulus(ScenarioSpec("annulus", plant, tables))
         robot, camera, task = b["robot"], b["camera"], b["task"]
         vis = {f: values[k] for k, f in _VISION_FIELD.items() if k in values}
         if vis:
@@ -976,14 +975,10 @@ def load_study_file(path: str | Path) -> StudySpec:
     ``[study.perturbations]`` table; the other tables are the scenario's (as for
     ``wipservo run``). Unknown keys raise ``ValueError`` naming them.
     """
+    from .scenarios import read_toml
+
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"study file {str(path)!r} not found")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+    data = read_toml(path, "study file")
     allowed = {"scenario", "plant", "description", "study"} | set().union(*_BASE_TABLES.values())
     check_unknown_keys(str(path), data, allowed)
     if "scenario" not in data:

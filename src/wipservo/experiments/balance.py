@@ -41,7 +41,8 @@ from .controllers import make_controller as build_controller
 
 __all__ = [
     "SCENARIOS", "FRICTION_B_G", "K_RHO_KV1", "K_RHO_KV3", "ROA_RECORDED", "ROA_FALL_LIMIT",
-    "make_controller", "simulate_scenario", "scenario_metrics", "run_balance",
+    "make_controller", "simulate_scenario", "scenario_options", "scenario_params",
+    "scenario_metrics", "run_balance",
     "run_constant_velocity", "recovers", "region_of_attraction", "balance_claims",
     "criterion_c1", "criterion_c2", "criterion_c3", "criterion_c4", "criterion_c5", "criterion_c6",
 ]
@@ -108,7 +109,10 @@ def _plants(plant: str) -> list[str]:
     raise ValueError(f"plant = {plant!r}: allowed 'lqr', 'pfl', 'both'")
 
 
-def _options(scenario: str, friction: bool, overrides: Mapping[str, Any]) -> dict[str, Any]:
+def scenario_options(scenario: str, friction: bool, overrides: Mapping[str, Any]
+                     ) -> dict[str, Any]:
+    """The full option set of a scenario: its defaults, friction, then ``overrides``
+    (unknown names raise ``ValueError``)."""
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(SCENARIOS)}")
     check_unknown_keys(f"{scenario} scenario", dict(overrides), _OVERRIDES)
@@ -119,7 +123,7 @@ def _options(scenario: str, friction: bool, overrides: Mapping[str, Any]) -> dic
     return o
 
 
-def _params_for(o: Mapping[str, Any]) -> tuple[WIPParams, WIPParams]:
+def scenario_params(o: Mapping[str, Any]) -> tuple[WIPParams, WIPParams]:
     """(plant params, controller-model params) for scenario options."""
     base = o.get("params") or WIPParams.segway_rmp200()
     plant_p = base.replace(ground_damping=float(o["ground_damping"]))
@@ -144,8 +148,8 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         ``controller_friction`` and the controller options of :func:`make_controller`.
         Unknown names raise ``ValueError``.
     """
-    o = _options(scenario, friction, overrides)
-    plant_p, ctrl_p = _params_for(o)
+    o = scenario_options(scenario, friction, overrides)
+    plant_p, ctrl_p = scenario_params(o)
     cfg = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
                     fall_limit=o["fall_limit"])
     out: dict[str, SimResult] = {}
@@ -252,7 +256,7 @@ def _summary(scenario: str, o: Mapping[str, Any], results: Mapping[str, SimResul
 
 def _run(scenario: str, plant: str, out_dir: str | Path | None, friction: bool,
          overrides: Mapping[str, Any]) -> dict[str, Any]:
-    o = _options(scenario, friction, overrides)
+    o = scenario_options(scenario, friction, overrides)
     results = simulate_scenario(scenario, plant, friction=friction, **overrides)
     summary = _summary(scenario, o, results)
     if out_dir is not None:

@@ -472,8 +472,8 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
     friction = bool(opts.pop("friction", False))
     if "robot" in tables:
         opts["params"] = WIPParams.from_dict(tables["robot"])
-    o = balance._options(scenario, friction, opts)
-    nominal_plant, ctrl_p = balance._params_for(o)
+    o = balance.scenario_options(scenario, friction, opts)
+    nominal_plant, ctrl_p = balance.scenario_params(o)
     ctrl = balance.make_controller(plant, ctrl_p, o)
     config = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
                        fall_limit=o["fall_limit"], seed=sim_seed)

@@ -193,12 +193,14 @@ def test_batch_annulus_lanes():
 
 
 def test_packed_rows_can_be_edited():
-    ip, fp = pack_episode(WIPPlant(P), PFLController(P), (0.5, 0.0), SimConfig(duration=2.0))
-    from wipservo.sim import _kernel as kern
+    ep = pack_episode(WIPPlant(P), PFLController(P), (0.5, 0.0), SimConfig(duration=2.0))
+    from dataclasses import replace
 
-    FP = np.repeat(fp[None], 2, axis=0)
-    FP[1, kern.F_CONST_V] = -0.5
-    out = run_batch_packed(np.repeat(ip[None], 2, axis=0), FP, np.zeros((2, 9)))
+    from wipservo.sim import layout as lay
+
+    back = replace(ep, P=ep.P.copy())
+    back.P[lay.P_CONST_V] = -0.5
+    out = run_batch_packed([ep, back], np.zeros((2, 9)), [0, 0])
     assert out.final_state[0, 4] > 0.2 > -0.2 > out.final_state[1, 4]
 
 
@@ -212,7 +214,7 @@ def test_unsupported_components_are_named():
         run_compiled(WIPPlant(P), user_ctrl)
     res = simulate(WIPPlant(P), user_ctrl, WIPState(rho=0.05), engine="auto",
                    config=SimConfig(duration=0.5))
-    assert "engine" not in res.meta
+    assert res.meta["engine"] == "python"
     with pytest.raises(ValueError, match="engine"):
         simulate(WIPPlant(P), user_ctrl, engine="fast")
 
@@ -225,16 +227,16 @@ def test_simulate_engine_compiled():
 
 def test_python_functions_stay_plain_python():
     """Registering for numba does not change what the Python path calls."""
-    import wipservo.sim._kernel as kern
-    from wipservo.dynamics import integrate
+    import wipservo.sim._jit as jit
+    from wipservo.sim import episode, stages
 
-    assert integrate.wip_rk4_inplace is kern.wip_rk4_inplace
-    assert type(integrate.wip_rk4_inplace).__name__ == "function"
-    assert all(type(f).__name__ == "function" for f in kern.JITABLE_FUNCTIONS)
+    assert episode.tick in jit.JITABLE_FUNCTIONS and stages.sense in jit.JITABLE_FUNCTIONS
+    assert type(episode.tick).__name__ == "function"
+    assert all(type(f).__name__ == "function" for f in jit.JITABLE_FUNCTIONS)
 
 
 def test_cpython_hypot_port():
-    from wipservo.sim._kernel import py_hypot
+    from wipservo.sim._jit import cpython_hypot as py_hypot
 
     rng = np.random.default_rng(0)
     xs = rng.uniform(-10, 10, (2000, 2)) * 10.0 ** rng.integers(-300, 300, (2000, 1))

@@ -141,7 +141,7 @@ def test_npz_round_trip_is_lossless(tmp_path):
 
 
 @pytest.mark.parametrize(("field", "value"), [("dt", 0.0), ("dt", math.nan), ("duration", -1.0),
-                                              ("control_dt", 0.0015), ("record_every", 0),
+                                              ("control_dt", 0.0005), ("record_every", 0),
                                               ("frame_dt", "fast"), ("seed", -3)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):

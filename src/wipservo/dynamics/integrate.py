@@ -9,15 +9,18 @@ kernel's step. The array forms below call them.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from ..params.robot import P_R, P_W
+from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX, P_R, P_W
 from .state import N_STATE
 from .trig import sincos
 from .wip import xi_accel_sc
 
 __all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace", "wip_deriv_scalar",
-           "wip_rk4_scalar"]
+           "wip_rk4_scalar", "wip_rk4_dist_scalar", "wip_deriv_dist_scalar",
+           "disturbance_forces"]
 
 
 def wip_deriv_scalar(
@@ -40,23 +43,76 @@ def wip_deriv(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, out: np
         out[i] = d[i]
 
 
-def wip_rk4_scalar(
+def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float,
+                       push_height: float, slope: float, slope_heading: float
+                       ) -> tuple[float, float]:
+    """Extra generalized forces (Q_v [N], Q_rho [N m]) of a push and a ground slope.
+
+    A horizontal push ``push_force`` along the heading at ``push_height`` along the body
+    above the axle does the virtual work of ``F`` at ``x + h sin(rho)``: ``Q_v = F``,
+    ``Q_rho = F h cos(rho)``. A plane rising by ``slope`` towards the world azimuth
+    ``slope_heading`` inclines the heading by ``gamma_e``, ``tan(gamma_e) = tan(slope)
+    cos(psi - slope_heading)``; gravity then adds ``Q_v = -(M_b + 2 M_w) g sin(gamma_e)``
+    and, with rho from the ground normal, ``Q_rho = M_b g L [(cos(gamma_e) - 1) sin(rho)
+    - sin(gamma_e) cos(rho)]`` (a small-slope model: the camera still sees flat ground).
+    """
+    s, c = sincos(rho)
+    q_v = push_force
+    q_rho = push_force * push_height * c
+    if slope != 0.0:
+        ge = math.atan(math.tan(slope) * sincos(psi - slope_heading)[1])
+        sg, cg = sincos(ge)
+        g = pa[P_G]
+        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * sg
+        q_rho += pa[P_MB] * g * pa[P_L] * ((cg - 1.0) * s - sg * c)
+    return q_v, q_rho
+
+
+def wip_deriv_dist_scalar(
+    pa: np.ndarray, psi: float, rho: float, v: float, omega: float, rhodot: float,
+    tau_l: float, tau_r: float, push_force: float, push_height: float, slope: float,
+    slope_heading: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """:func:`wip_deriv_scalar` plus the accelerations of :func:`disturbance_forces`.
+
+    With no push and no slope this is :func:`wip_deriv_scalar` bit for bit.
+    """
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_scalar(pa, psi, rho, v, omega, rhodot,
+                                                          tau_l, tau_r)
+    if push_force != 0.0 or slope != 0.0:
+        q_v, q_rho = disturbance_forces(pa, rho, psi, push_force, push_height, slope,
+                                        slope_heading)
+        if q_v != 0.0 or q_rho != 0.0:  # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
+            m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
+            mx, ip = pa[P_MX], pa[P_IP]
+            det = mx * ip - m12 * m12
+            d4 += (ip * q_v - m12 * q_rho) / det
+            d6 += (mx * q_rho - m12 * q_v) / det
+    return d0, d1, d2, d3, d4, d5, d6, d7, d8
+
+
+def wip_rk4_dist_scalar(
     pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
     rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
+    push_force: float, push_height: float, slope: float, slope_heading: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """One classical RK4 step of ``dt`` with torques held; the new 9-state as a tuple."""
+    """One classical RK4 step of ``dt`` with torques and disturbances held; the new state.
+
+    The plant's one RK4: :func:`wip_rk4_scalar` is this with the disturbances off.
+    """
     h = 0.5 * dt
-    a0, a1, a2, a3, a4, a5, a6, a7, a8 = wip_deriv_scalar(pa, psi, rho, v, omega, rhodot,
-                                                          tau_l, tau_r)
-    b0, b1, b2, b3, b4, b5, b6, b7, b8 = wip_deriv_scalar(
+    f, hp, sl, sh = push_force, push_height, slope, slope_heading
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = wip_deriv_dist_scalar(
+        pa, psi, rho, v, omega, rhodot, tau_l, tau_r, f, hp, sl, sh)
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = wip_deriv_dist_scalar(
         pa, psi + h * a2, rho + h * a3, v + h * a4, omega + h * a5, rhodot + h * a6,
-        tau_l, tau_r)
-    c0, c1, c2, c3, c4, c5, c6, c7, c8 = wip_deriv_scalar(
+        tau_l, tau_r, f, hp, sl, sh)
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = wip_deriv_dist_scalar(
         pa, psi + h * b2, rho + h * b3, v + h * b4, omega + h * b5, rhodot + h * b6,
-        tau_l, tau_r)
-    d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_scalar(
+        tau_l, tau_r, f, hp, sl, sh)
+    d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_dist_scalar(
         pa, psi + dt * c2, rho + dt * c3, v + dt * c4, omega + dt * c5, rhodot + dt * c6,
-        tau_l, tau_r)
+        tau_l, tau_r, f, hp, sl, sh)
     g = dt / 6.0
     return (x + g * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
             y + g * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
@@ -67,6 +123,15 @@ def wip_rk4_scalar(
             rhodot + g * (a6 + 2.0 * b6 + 2.0 * c6 + d6),
             th_l + g * (a7 + 2.0 * b7 + 2.0 * c7 + d7),
             th_r + g * (a8 + 2.0 * b8 + 2.0 * c8 + d8))
+
+
+def wip_rk4_scalar(
+    pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
+    rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """One classical RK4 step of ``dt`` with torques held; the new 9-state as a tuple."""
+    return wip_rk4_dist_scalar(pa, x, y, psi, rho, v, omega, rhodot, th_l, th_r, tau_l,
+                               tau_r, dt, 0.0, 0.0, 0.0, 0.0)
 
 
 def wip_rk4_inplace(

@@ -41,12 +41,15 @@ ENV_IDS = ("wipservo/WIPBalance-v0", "wipservo/WIPServo-v0")
 
 def register_envs() -> None:
     """Register the environments with gymnasium (idempotent; done on import)."""
-    entry = {"wipservo/WIPBalance-v0": "wipservo.envs.wip_env:WIPBalanceEnv",
-             "wipservo/WIPServo-v0": "wipservo.envs.wip_env:WIPServoEnv"}
-    for env_id, entry_point in entry.items():
+    entry = {"wipservo/WIPBalance-v0": ("wipservo.envs.wip_env:WIPBalanceEnv", 500),
+             "wipservo/WIPServo-v0": ("wipservo.envs.wip_env:WIPServoEnv", 4000)}
+    for env_id, (entry_point, steps) in entry.items():
         if env_id not in _gym.registry:
-            # episodes are truncated by the environments themselves (max_episode_steps)
-            _gym.register(id=env_id, entry_point=entry_point)
+            # the environments truncate (and close their record) at their own
+            # max_episode_steps; the registered value is the same default, so gym's
+            # TimeLimit wrapper and spec.max_episode_steps agree with them
+            _gym.register(id=env_id, entry_point=entry_point, max_episode_steps=steps,
+                          kwargs={"max_episode_steps": steps})
 
 
 register_envs()

@@ -93,6 +93,14 @@ def _check_positive(name: str, value: Any) -> float:
     return x
 
 
+def _check_multiple(name: str, value: float, dt: float) -> None:
+    """An action interval must be a whole number of plant steps (it is held over them)."""
+    ratio = value / dt
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+        raise ValueError(f"{name} = {value!r}: must be a positive integer multiple of "
+                         f"dt = {dt!r}")
+
+
 def _check_steps(value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"max_episode_steps = {value!r}: must be an integer >= 1")
@@ -120,6 +128,10 @@ class _SimEnv(gym.Env):  # type: ignore[misc]
 
     def _sim_seed(self) -> int:
         return int(self.np_random.integers(0, 2**31 - 1))
+
+    def _require_reset(self) -> None:
+        if not getattr(self, "_was_reset", False):
+            raise RuntimeError(f"{type(self).__name__}.step() called before reset()")
 
     def _advance(self) -> str | None:
         """Run one action interval (``_n_sub`` plant steps); the end status or None."""
@@ -264,6 +276,7 @@ class WIPBalanceEnv(_SimEnv):
         super().__init__()
         self.params = params or WIPParams.segway_rmp200()
         self.action_dt = _check_positive("action_dt", action_dt)
+        _check_multiple("action_dt", self.action_dt, dt)
         self.max_episode_steps = _check_steps(max_episode_steps)
         self.rho0_max = float(rho0_max)
         if not (0.0 <= self.rho0_max < fall_limit):
@@ -333,6 +346,7 @@ class WIPBalanceEnv(_SimEnv):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode (see the class notes for ``options``)."""
         super().reset(seed=seed)
+        self._was_reset = True
         opts = dict(options or {})
         unknown = set(opts) - {"rho0", "state", "command"}
         if unknown:
@@ -363,6 +377,7 @@ class WIPBalanceEnv(_SimEnv):
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Hold the torques for ``action_dt``; returns (obs, reward, terminated, truncated,
         info)."""
+        self._require_reset()
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action: expected 2 finite torques [tau_l, tau_r], got {action!r}")
@@ -396,23 +411,6 @@ class _CommandServo:
 
     def __call__(self, meas: ServoMeasurement) -> ServoOutput:
         return ServoOutput(self.v_d, self.omega_d, "AGENT", {})
-
-
-class _CachedVisualSource(VisualServoSource):
-    """The visual loop whose frame reuses the image the environment has just observed
-    (one camera image per frame: the same noise sample for the agent and the loop)."""
-
-    def reset(self, rng: np.random.Generator) -> None:
-        super().reset(rng)
-        self._cache: tuple[float, Any] | None = None
-
-    def measure(self, t: float, s: np.ndarray) -> tuple[ServoMeasurement, dict[str, float]]:
-        c = self._cache
-        if c is not None and c[0] == t:
-            return c[1][0], dict(c[1][1])
-        out = super().measure(t, s)
-        self._cache = (t, (out[0], dict(out[1])))
-        return out
 
 
 class WIPServoEnv(_SimEnv):
@@ -500,6 +498,7 @@ class WIPServoEnv(_SimEnv):
                              f"below the camera's half field of view "
                              f"{self.camera.half_fov_h:.4f} rad")
         self.action_dt = _check_positive("action_dt", action_dt)
+        _check_multiple("action_dt", self.action_dt, dt)
         self.max_episode_steps = _check_steps(max_episode_steps)
         self.randomize_start = bool(randomize_start)
         self.start_jitter = tuple(float(x) for x in start_jitter)
@@ -528,7 +527,7 @@ class WIPServoEnv(_SimEnv):
                                 record_every=max(1, int(round(self.action_dt / dt)) // 2))
         self._n_sub = self.config.frame_every
         self._servo = _CommandServo()
-        self._source = _CachedVisualSource(
+        self._source = VisualServoSource(
             self._servo, self.camera, self.task.landmark, self.robot,
             **self.task.source_options())
         if plant == "kinematic":
@@ -559,7 +558,9 @@ class WIPServoEnv(_SimEnv):
         return self.camera.mount_height
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
-        meas, finfo = self._source.measure(self._sim.t, self._sim.state)
+        # the frame the loop takes at this instant (computed on a copy of the episode
+        # state: the same noise draw, one image for the agent and the loop)
+        meas, finfo = self._sim.observe_frame()
         self._last = (meas, finfo)
         vis = np.asarray(meas.visible, dtype=bool)
         h = np.where(vis, meas.h, 0.0)
@@ -578,6 +579,7 @@ class WIPServoEnv(_SimEnv):
         """Start an episode; ``options={"task": AnnulusTask}`` replaces the start pose and
         scene of this episode (no randomization then)."""
         super().reset(seed=seed)
+        self._was_reset = True
         opts = dict(options or {})
         unknown = set(opts) - {"task"}
         if unknown:
@@ -590,7 +592,7 @@ class WIPServoEnv(_SimEnv):
                                 beta0=float(np.clip(task.beta0 + jb * u[2], -math.pi,
                                                     math.pi)))
         if task.landmark != self._task_now.landmark:
-            self._source = _CachedVisualSource(
+            self._source = VisualServoSource(
                 self._servo, self.camera, task.landmark, self.robot, **task.source_options())
         self._task_now = task
         self._sim = self._make_sim(task)
@@ -604,6 +606,7 @@ class WIPServoEnv(_SimEnv):
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Hold (v_d, omega_d) for one frame; returns (obs, reward, terminated, truncated,
         info)."""
+        self._require_reset()
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action: expected 2 finite values [v_d, omega_d], got {action!r}")

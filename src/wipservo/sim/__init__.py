@@ -4,20 +4,20 @@ from ..dynamics.state import STATE_NAMES, WIPState
 from .actuators import ActuatedWIPPlant, MotorLag, Push
 from .config import SimConfig
 from .plants import UnicyclePlant, WIPPlant
-from .result import FAILURE_STATUSES, STATUSES, SimResult
-from .sensors import NoisySensors, SensorNoise
-from .simulator import (
+from .protocols import (
     ConstantReference,
+    FunctionReference,
     IdealSensors,
     ReferenceSource,
     ReferenceUpdate,
-    Simulator,
-    simulate,
 )
+from .result import FAILURE_STATUSES, STATUSES, SimResult
+from .sensors import NoisySensors, SensorNoise
+from .simulator import ENGINES, Simulator, simulate
 from .visual import FEATURE_METHODS, ThetaTracking, VisionNoise, VisualServoSource
 
 __all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
            "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",
            "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES", "VisualServoSource",
            "VisionNoise", "ThetaTracking", "FEATURE_METHODS", "NoisySensors", "SensorNoise",
-           "ActuatedWIPPlant", "MotorLag", "Push"]
+           "ActuatedWIPPlant", "MotorLag", "Push", "FunctionReference", "ENGINES"]

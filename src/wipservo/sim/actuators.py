@@ -31,21 +31,25 @@ clears; use a fresh plant (or call ``reset``) for each run.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..dynamics.integrate import wip_deriv, wip_rk4_inplace
-from ..dynamics.state import N_STATE, S_RHO
-from ..dynamics.trig import sincos
+from ..dynamics.integrate import disturbance_forces
+from ..dynamics.state import S_RHO
 from ..params import WIPParams
 from ..params._validate import check_real, check_unknown_keys
-from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX
 
 __all__ = ["MotorLag", "Push", "ActuatedWIPPlant", "disturbance_forces"]
+
+
+class _NoController:
+    """Placeholder controller for packing a plant on its own."""
+
+    def __call__(self, t: float, s: np.ndarray, v_d: float, omega_d: float) -> tuple:
+        return 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -123,41 +127,6 @@ class Push:
         return cls(**data)
 
 
-def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float,
-                       push_height: float, slope: float, slope_heading: float
-                       ) -> tuple[float, float]:
-    """Extra generalized forces (Q_v [N], Q_rho [N m]) of a push and a ground slope.
-
-    See the module docstring for the model.
-    """
-    # sin/cos by trig.sincos, the plant's one trigonometry (as in wip_deriv); only the
-    # slope's atan/tan stay on math (no branch-free form, and this plant is Python-only)
-    s, c = sincos(rho)
-    q_v = push_force
-    q_rho = push_force * push_height * c
-    if slope:
-        ge = math.atan(math.tan(slope) * sincos(psi - slope_heading)[1])
-        sg, cg = sincos(ge)
-        g = pa[P_G]
-        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * sg
-        q_rho += pa[P_MB] * g * pa[P_L] * ((cg - 1.0) * s - sg * c)
-    return q_v, q_rho
-
-
-def _deriv_ext(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, f_push: float,
-               h_push: float, slope: float, slope_heading: float, out: np.ndarray) -> None:
-    """ds/dt of the WIP (``wip_deriv``) plus the push and slope accelerations."""
-    wip_deriv(pa, s, tau_l, tau_r, out)
-    rho = s[3]
-    q_v, q_rho = disturbance_forces(pa, rho, s[2], f_push, h_push, slope, slope_heading)
-    if q_v or q_rho:  # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
-        m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
-        mx, ip = pa[P_MX], pa[P_IP]
-        det = mx * ip - m12 * m12
-        out[4] += (ip * q_v - m12 * q_rho) / det
-        out[6] += (mx * q_rho - m12 * q_v) / det
-
-
 class ActuatedWIPPlant:
     """The nonlinear WIP with motor lag, an extra torque limit, pushes and a slope.
 
@@ -201,7 +170,7 @@ class ActuatedWIPPlant:
         if self.motor.torque_limit is not None:
             lim = min(lim, self.motor.torque_limit)
         self.limit = lim
-        self._work = np.empty((5, N_STATE))
+        self._episode: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -215,44 +184,31 @@ class ActuatedWIPPlant:
         return np.clip(u, -self.limit, self.limit)
 
     def step(self, s: np.ndarray, u: np.ndarray, dt: float) -> None:
-        """Advance ``s`` in place by ``dt`` with the command ``u`` held."""
-        ul, ur = float(u[0]), float(u[1])
-        tau_m = self.motor.tau
-        if tau_m > 0.0:
-            a = math.exp(-dt / tau_m)
-            frac = tau_m / dt * (1.0 - a)  # mean of exp(-t / tau_m) over the step
-            l0, r0 = self.applied[0], self.applied[1]
-            self.applied[0] = ul + (l0 - ul) * a
-            self.applied[1] = ur + (r0 - ur) * a
-            ul, ur = ul + (l0 - ul) * frac, ur + (r0 - ur) * frac
-        else:
-            self.applied[0], self.applied[1] = ul, ur
-        t0 = self._k * dt
-        f_push, h_push = 0.0, self.params.com_height
-        for p in self.pushes:
-            f = p.mean_force(t0, dt)
-            if f:
-                f_push += f
-                h_push = p.height if p.height is not None else self.params.com_height
-        if f_push == 0.0 and self.slope == 0.0:
-            wip_rk4_inplace(self.pa, s, ul, ur, dt, self._work)
-        else:
-            self._rk4_ext(s, ul, ur, dt, f_push, h_push)
+        """Advance ``s`` in place by ``dt`` with the command ``u`` held.
+
+        The closed loop's own plant stage (:func:`wipservo.sim.stages.plant_step`) on
+        this plant's packed parameters; the plant keeps the lagged torques and its clock
+        between calls (for use outside a simulator).
+        """
+        from . import layout as lay
+        from .pack import build_episode
+        from .stages import plant_step
+
+        if self._episode is None or self._episode[0][lay.P_DT] != dt:
+            from .config import SimConfig
+
+            ep = build_episode(self, _NoController(), (0.0, 0.0), SimConfig(dt=dt))
+            self._episode = (ep.P, ep.I, np.zeros(lay.x_size(0)))
+        P, I, X = self._episode
+        X[lay.X_S:lay.X_S + 9] = s
+        X[lay.X_U], X[lay.X_U + 1] = float(u[0]), float(u[1])
+        X[lay.X_K] = self._k
+        X[lay.X_APPLIED:lay.X_APPLIED + 2] = self.applied
+        plant_step(P, I, X, dt)
+        s[:] = X[lay.X_S:lay.X_S + 9]
+        self.applied[:] = X[lay.X_APPLIED:lay.X_APPLIED + 2]
         self._k += 1
         self.t = self._k * dt
-
-    def _rk4_ext(self, s: np.ndarray, ul: float, ur: float, dt: float, f_push: float,
-                 h_push: float) -> None:
-        k1, k2, k3, k4, tmp = self._work
-        args = (f_push, h_push, self.slope, self.slope_heading)
-        _deriv_ext(self.pa, s, ul, ur, *args, k1)
-        tmp[:] = s + 0.5 * dt * k1
-        _deriv_ext(self.pa, tmp, ul, ur, *args, k2)
-        tmp[:] = s + 0.5 * dt * k2
-        _deriv_ext(self.pa, tmp, ul, ur, *args, k3)
-        tmp[:] = s + dt * k3
-        _deriv_ext(self.pa, tmp, ul, ur, *args, k4)
-        s += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     def fell(self, s: np.ndarray, fall_limit: float) -> bool:
         """True when the body is past the fall limit."""

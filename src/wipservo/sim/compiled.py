@@ -1,24 +1,20 @@
-"""The compiled engine: the closed loop of :class:`~wipservo.sim.Simulator` as one numba
-kernel, and a parallel batch of independent episodes.
+"""The compiled drivers of the one tick: a single recorded run and a parallel batch.
 
-Supported components (anything else stays on the Python path):
+Both drive :func:`wipservo.sim.episode.tick` compiled by numba (:mod:`wipservo.sim._jit`),
+the same source the interpreted :class:`~wipservo.sim.Simulator` runs, so the results
+are the same bits, noise included (the generator's state is part of the episode state).
 
-* plant: :class:`~wipservo.sim.WIPPlant`, :class:`~wipservo.sim.UnicyclePlant`;
-* controller: :class:`~wipservo.control.lqr.LQRController` (references integrated,
-  velocity, literal; CARE or DARE gains), :class:`~wipservo.control.pfl.PFLController`
-  (velocity / zero_input, exact / paper_literal), or ``None`` for the unicycle;
-* reference: a constant ``(v_d, omega_d)`` or :class:`~wipservo.sim.ConstantReference`,
-  or :class:`~wipservo.sim.VisualServoSource` with the
-  :class:`~wipservo.control.servo.SwitchedServoController` (FINAL variant A), feature
-  methods ``exact``, ``first_order``, ``raw``/``h_only``, theta from the image or true,
-  with or without :class:`~wipservo.sim.VisionNoise`;
-* sensors: ideal.
-
-Without noise the compiled run equals the Python run bit for bit (states, inputs,
-references, diagnostics, frames, status, message). With noise the kernel draws from
-numba's generator seeded with ``config.seed``: the same seed gives the same bits in the
-compiled engine (single run and batch alike), but a different realisation from the
-Python engine's ``numpy.random.Generator``.
+Compiled components: the plants :class:`~wipservo.sim.WIPPlant`,
+:class:`~wipservo.sim.ActuatedWIPPlant` (motor lag, torque limit, pushes, slope) and
+:class:`~wipservo.sim.UnicyclePlant`; the controllers
+:class:`~wipservo.control.lqr.LQRController` (all reference variants, CARE or DARE
+gains), :class:`~wipservo.control.pfl.PFLController` (all modes and variants) and any
+numba-jitted function ``(t, measured_state, v_d, omega_d) -> (tau_l, tau_r)``; the
+sensors :class:`~wipservo.sim.IdealSensors` and :class:`~wipservo.sim.NoisySensors`;
+the references: constants and :class:`~wipservo.sim.VisualServoSource` with the
+:class:`~wipservo.control.servo.SwitchedServoController` (FINAL variants A and B, every
+feature method, the theta_tilde tracker, every :class:`~wipservo.sim.VisionNoise`
+option). Anything else runs interpreted (``engine="auto"`` falls back to it).
 
 Examples
 --------
@@ -36,7 +32,6 @@ Examples
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -44,207 +39,61 @@ from typing import Any
 
 import numpy as np
 
-from ..control.lqr import REFERENCE_VARIANTS, LQRController
-from ..control.pfl import PFLController
-from ..control.servo import MODE_NAMES, SwitchedServoController
-from ..dynamics.state import N_STATE, STATE_NAMES, WIPState
+from ..control.servo import M_MODE, M_SWITCHES, MODE_NAMES
+from ..dynamics.state import N_STATE, WIPState
+from . import layout as lay
 from .config import SimConfig
-from .plants import UnicyclePlant, WIPPlant
+from .episode import end_message, init_state, new_records
+from .pack import Episode, NotCompilableError, build_episode
 from .result import STATUSES, SimResult
-from .simulator import ConstantReference, IdealSensors, ReferenceSource
+from .simulator import ENGINES, result_from_arrays, state_array
 
 __all__ = ["NotCompilableError", "compile_reason", "supports_compiled", "pack_episode",
-           "run_compiled", "run_batch", "run_batch_packed", "simd_reason", "BatchResult", "warmup",
+           "run_compiled", "run_batch", "run_batch_packed", "BatchResult", "warmup",
            "ENGINES"]
 
-ENGINES = ("python", "compiled", "auto")
 
-_LQR_INFO = ("rho_d", "saturated", "theta_r_ref", "theta_l_ref", "tau_sum_raw")
-_PFL_INFO = ("rho_d", "alpha", "h21", "h22", "h21_guard", "saturated", "tau_sum_raw")
-_FRAME_BASE = ("beta", "beta_true", "r", "r_true", "theta_err", "theta_err_true",
-               "n_visible", "rho_meas") + tuple(
-    f"{p}{i}" for i in range(5) for p in ("h", "n", "hc", "nc"))
-_FRAME_SERVO = ("mode", "beta_t", "d", "v_d", "omega_d")
+def _jit() -> Any:
+    """The compiled kernels (numba is loaded on first use)."""
+    from . import _jit
 
-
-class NotCompilableError(TypeError):
-    """The components of a run are outside what the compiled kernel implements."""
-
-
-def _k():
-    """The kernel module (imported on first use: numba is only loaded when needed)."""
-    from . import _kernel
-
-    return _kernel
-
-
-# --------------------------------------------------------------------------- packing
-def _reference_source(reference: Any) -> Any:
-    if isinstance(reference, ReferenceSource):
-        return reference
-    if callable(reference):
-        raise NotCompilableError("reference: a function of time runs on the Python engine only")
-    v, w = reference
-    return ConstantReference(v, w)
+    return _jit
 
 
 def compile_reason(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
                    sensors: Any = None) -> str | None:
     """Why a run cannot use the compiled engine, or ``None`` when it can."""
-    try:
-        pack_episode(plant, controller, reference, SimConfig(), sensors=sensors)
-    except NotCompilableError as exc:
-        return str(exc)
-    return None
+    return build_episode(plant, controller, reference, SimConfig(), sensors).compile_reason()
 
 
 def supports_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
                       sensors: Any = None, meta: Any = None) -> bool:
-    """True when :func:`run_compiled` implements these components (see :func:`compile_reason`)."""
+    """True when every component has a compiled form (see :func:`compile_reason`)."""
     return compile_reason(plant, controller, reference, sensors) is None
 
 
 def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
-                 config: SimConfig | None = None, *, sensors: Any = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """The flat (int64, float64) description of one episode for the kernels.
-
-    Parameters
-    ----------
-    plant, controller, reference, config, sensors
-        As for :class:`~wipservo.sim.Simulator`.
-
-    Returns
-    -------
-    ip : ndarray of int64, shape (``_kernel.N_I``,)
-    fp : ndarray of float64, shape (``_kernel.N_F``,)
-        Layouts: the ``I_*`` and ``F_*`` constants of :mod:`wipservo.sim._kernel`. Rows
-        of these may be edited (e.g. gains) and stacked for :func:`run_batch_packed`.
+                 config: SimConfig | None = None, *, sensors: Any = None) -> Episode:
+    """The packed episode of a run, for the compiled engine.
 
     Raises
     ------
     NotCompilableError
-        When a component is not one the kernel implements (the message says which).
+        When a component has no compiled form (the message names it).
     """
-    K = _k()
-    cfg = config or SimConfig()
-    if sensors is not None and type(sensors) is not IdealSensors:
-        raise NotCompilableError("sensors: only ideal sensors are compiled")
-    ip = np.zeros(K.N_I, dtype=np.int64)
-    fp = np.zeros(K.N_F)
-    # plant
-    if type(plant) is WIPPlant:
-        ip[K.I_PLANT] = K.PLANT_WIP
-        fp[K.F_PA:K.F_PA + K.N_PA] = plant.pa
-        fp[K.F_TAU_PLANT] = float(plant.limit)
-        fp[K.F_UNI:K.F_UNI + 4] = (1.0, 1.0, math.inf, math.inf)
-    elif type(plant) is UnicyclePlant:
-        ip[K.I_PLANT] = K.PLANT_UNICYCLE
-        fp[K.F_UNI:K.F_UNI + 4] = (plant.R, plant.W, plant.v_limit, plant.omega_limit)
-        fp[K.F_TAU_PLANT] = math.inf
-    else:
-        raise NotCompilableError(f"plant: {type(plant).__name__} is not compiled "
-                            "(WIPPlant and UnicyclePlant are)")
-    # controller
-    fp[K.F_CPA:K.F_CPA + K.N_PA] = fp[K.F_PA:K.F_PA + K.N_PA]
-    if controller is None:
-        if plant.needs_controller:
-            raise ValueError(f"controller: plant {plant.name!r} needs a balance controller")
-        ip[K.I_CTRL] = K.CTRL_NONE
-    elif type(plant) is not WIPPlant:
-        raise NotCompilableError("controller: the compiled unicycle takes no balance controller")
-    elif type(controller) is LQRController:
-        ip[K.I_CTRL] = K.CTRL_LQR
-        ip[K.I_LQR_REF] = REFERENCE_VARIANTS.index(controller.reference)
-        fp[K.F_CPA:K.F_CPA + K.N_PA] = controller._pa
-        fp[K.F_K:K.F_K + 12] = np.asarray(controller.K, dtype=float).reshape(12)
-        fp[K.F_TAU_CTRL] = controller._tau_max
-    elif type(controller) is PFLController:
-        ip[K.I_CTRL] = K.CTRL_PFL
-        ip[K.I_PFL_ZERO] = int(controller._zero)
-        ip[K.I_PFL_LITERAL] = int(controller._literal)
-        fp[K.F_CPA:K.F_CPA + K.N_PA] = controller._pa
-        fp[K.F_TAU_CTRL] = controller._tau_max
-        fp[K.F_K1:K.F_KOMEGA + 1] = (controller.K1, controller.K2, controller.k_rho,
-                                     controller.rho_max, controller.k_omega)
-    else:
-        raise NotCompilableError(f"controller: {type(controller).__name__} is not compiled "
-                            "(LQRController and PFLController are); use engine='python'")
-    # reference
-    src = _reference_source(reference)
-    from .visual import VisualServoSource
-
-    if type(src) is ConstantReference:
-        ip[K.I_REF] = K.REF_CONSTANT
-        fp[K.F_CONST_V], fp[K.F_CONST_W] = src.v_d, src.omega_d
-    elif type(src) is VisualServoSource:
-        servo = src.servo
-        if type(servo) is not SwitchedServoController or servo.params.final != "A":
-            raise NotCompilableError("reference: the compiled visual servo needs "
-                                "SwitchedServoController with FINAL variant A")
-        ip[K.I_REF] = K.REF_VISUAL
-        ip[K.I_METHOD] = {"exact": K.METHOD_EXACT, "first_order": K.METHOD_FIRST_ORDER,
-                          "raw": K.METHOD_RAW, "h_only": K.METHOD_RAW}[src.method]
-        ip[K.I_THETA_TRUE] = int(src.theta_source == "true")
-        nz = src.noise
-        ip[K.I_LATENCY] = nz.latency_frames
-        ip[K.I_NOISE] = int(bool(nz.pixel_std or nz.range_std or nz.pitch_std or nz.dropout))
-        fp[K.F_G:K.F_G + 12] = servo.g
-        fp[K.F_PTS:K.F_PTS + 15] = np.asarray(src.points, dtype=float).reshape(15)
-        cam, lm = src.camera, src.landmark
-        fp[K.F_LAM], fp[K.F_AXLE], fp[K.F_MOUNT] = (cam.focal_px, src.robot.wheel_radius,
-                                                    cam.mount_height)
-        fp[K.F_HMIN], fp[K.F_HMAX] = src.h_lim
-        fp[K.F_NMIN], fp[K.F_NMAX] = src.n_lim
-        fp[K.F_LX], fp[K.F_LY] = lm.position_xy
-        fp[K.F_FACING], fp[K.F_SIZE] = lm.facing, lm.size
-        fp[K.F_LOST_TIMEOUT] = src.lost_timeout
-        fp[K.F_PIX_STD], fp[K.F_RANGE_STD] = nz.pixel_std, nz.range_std
-        fp[K.F_PITCH_STD], fp[K.F_DROPOUT] = nz.pitch_std, nz.dropout
-        tr = src.theta_tracking
-        fp[K.F_TR_ON] = float(tr.enabled)
-        fp[K.F_TR_SIGMA_B] = tr.bearing_std(nz, cam.focal_px)
-        fp[K.F_TR_PROC], fp[K.F_TR_QMIN] = tr.process_std, tr.min_quality
-        fp[K.F_TR_GATE], fp[K.F_TR_LLR] = tr.gate, tr.llr_lock
-        fp[K.F_TR_MAXACQ] = float(tr.max_acquire_frames)
-    else:
-        raise NotCompilableError(f"reference: {type(src).__name__} is not compiled "
-                            "(constants and VisualServoSource are)")
-    ip[K.I_HAS_GOAL] = int(bool(src.has_goal))
-    # configuration
-    ip[K.I_N_STEPS] = cfg.n_steps
-    ip[K.I_CONTROL_EVERY] = cfg.control_every
-    ip[K.I_FRAME_EVERY] = cfg.frame_every
-    ip[K.I_RECORD_EVERY] = cfg.record_every
-    ip[K.I_SEED] = cfg.seed
-    fp[K.F_DT] = cfg.dt
-    fp[K.F_FALL] = cfg.fall_limit
-    return ip, fp
+    ep = build_episode(plant, controller, reference, config, sensors)
+    reason = ep.compile_reason()
+    if reason is not None:
+        raise NotCompilableError(reason)
+    return ep
 
 
-def _state_array(state0: WIPState | np.ndarray | None) -> np.ndarray:
-    s = state0.to_array() if isinstance(state0, WIPState) else (
-        np.zeros(N_STATE) if state0 is None else np.array(state0, dtype=float))
-    if s.shape != (N_STATE,) or not np.all(np.isfinite(s)):
-        raise ValueError(f"state0: expected {N_STATE} finite values {STATE_NAMES}, got {s}")
-    return s
-
-
-# --------------------------------------------------------------------------- one run
 def run_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
                  config: SimConfig | None = None,
                  state0: WIPState | np.ndarray | None = None, *, sensors: Any = None,
                  meta: dict[str, Any] | None = None) -> SimResult:
-    """Run one closed loop in the compiled kernel; the same :class:`SimResult` as
-    ``Simulator(plant, controller, reference, config).run(state0)``.
-
-    Parameters
-    ----------
-    plant, controller, reference, config, sensors, meta
-        As for :class:`~wipservo.sim.Simulator` (see the module docstring for what is
-        supported).
-    state0 : WIPState or ndarray, optional
-        Initial state (zeros by default).
+    """Run one closed loop compiled; the same :class:`SimResult`, bit for bit, as
+    ``Simulator(plant, controller, reference, config, sensors).run(state0)``.
 
     Returns
     -------
@@ -254,101 +103,39 @@ def run_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
     Raises
     ------
     NotCompilableError
-        For components the kernel does not implement.
+        For a component without a compiled form (the message names it).
     """
-    K = _k()
     cfg = config or SimConfig()
-    ip, fp = pack_episode(plant, controller, reference, cfg, sensors=sensors)
-    s0 = _state_array(state0)
-    if hasattr(controller, "reset"):
-        controller.reset()
-    nrec = cfg.n_steps // cfg.record_every + 2
-    nfr = cfg.n_steps // cfg.frame_every + 2
-    rec_t = np.empty(nrec)
-    rec_s = np.empty((nrec, N_STATE))
-    rec_ucmd = np.empty((nrec, 2))
-    rec_u = np.empty((nrec, 2))
-    rec_ref = np.empty((nrec, 2))
-    rec_info = np.empty((nrec, K.N_INFO))
-    frames = np.empty((nfr, K.N_FRAME_COLS))
-    summ = np.empty(K.N_SUMMARY)
-    s_out = np.empty(N_STATE)
-    diag = np.empty(K.N_DIAG)
-    K.run_episode(ip, fp, s0, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_info, frames, summ,
-                  s_out, diag)
-    n, nf = int(summ[K.S_N_REC]), int(summ[K.S_N_FRAMES])
-    status = STATUSES[int(summ[K.S_STATUS])]
-    info: dict[str, np.ndarray] = {}
-    if summ[K.S_INFO_SEEN]:
-        names = {K.CTRL_LQR: _LQR_INFO, K.CTRL_PFL: _PFL_INFO}.get(int(ip[K.I_CTRL]), ())
-        info = {name: rec_info[:n, i].copy() for i, name in enumerate(names)}
-    frame_cols = {"t": frames[:nf, 0].copy()}
-    if ip[K.I_REF] == K.REF_VISUAL:
-        names = _FRAME_BASE + (_FRAME_SERVO if summ[K.S_SERVO_RAN] else ())
-        frame_cols.update({name: frames[:nf, 1 + i].copy() for i, name in enumerate(names)})
-    src = _reference_source(reference)
-    _sync_objects(controller, src, summ)
-    res_meta = dict(meta or {})
-    res_meta.setdefault("config", cfg.to_dict())
-    res_meta.setdefault("plant", plant.name)
-    if hasattr(plant, "params"):
-        res_meta.setdefault("robot", plant.params.to_dict())
-    res_meta["engine"] = "compiled"
-    return SimResult(status=status, message=_message(status, plant, src, cfg, rec_s[:n],
-                                                     diag),
-                     t=rec_t[:n].copy(), states=rec_s[:n].copy(), u_cmd=rec_ucmd[:n].copy(),
-                     u=rec_u[:n].copy(), ref=rec_ref[:n].copy(), info=info,
-                     frames=frame_cols, meta=res_meta, input_names=tuple(plant.input_names))
+    ep = pack_episode(plant, controller, reference, cfg, sensors=sensors)
+    X = init_state(ep.P, ep.I, state_array(state0), cfg.seed)
+    rec, frames = new_records(ep.P, ep.I)
+    for obj in (plant, controller):
+        if hasattr(obj, "reset") and not hasattr(obj, "py_func"):
+            obj.reset()
+    J = _jit()
+    if ep.jit_controller is not None:
+        J.call_kernel(J.run_episode_kernel_ctrl, ep.P, ep.I, X, rec, frames,
+                      ep.jit_controller)
+    else:
+        J.call_kernel(J.run_episode_kernel, ep.P, ep.I, X, rec, frames)
+    _leave_servo(ep, X)
+    res = result_from_arrays(ep, X, rec, frames, cfg, dict(meta or {}), plant)
+    res.meta["engine"] = "compiled"
+    return res
 
 
-def _sync_objects(controller: Any, src: Any, summ: np.ndarray) -> None:
-    """Leave the servo controller in its end mode, as the Python run does."""
-    K = _k()
+def _leave_servo(ep: Episode, X: np.ndarray) -> None:
+    """Leave the servo controller object in its end mode, as an interactive user expects."""
+    src = ep.components["reference"]
     servo = getattr(src, "servo", None)
-    if type(servo) is SwitchedServoController and summ[K.S_SERVO_RAN]:
-        servo.m[:] = 0.0
-        servo.m[K.M_MODE] = summ[K.S_MODE]
-        servo.m[K.M_SWITCHES] = summ[K.S_SWITCHES]
-
-
-def _message(status: str, plant: Any, src: Any, cfg: SimConfig, states: np.ndarray,
-             diag: np.ndarray) -> str:
-    """The Python engine's message for the end status."""
-    K = _k()
-    k = int(diag[K.D_K])
-    t = k * cfg.dt
-    if status == "completed":
-        return f"ran {cfg.duration:g} s"
-    if status == "timeout":
-        return f"goal not reached in {cfg.duration:g} s"
-    if status == "done":
-        return f"goal reached at t = {t:.2f} s"
-    if status == "lost_landmark":
-        return (f"landmark centre out of view at t = {t:.2f} s (beta = "
-                f"{diag[K.D_VALUE]:.3f} rad, half FOV {src.camera.half_fov_h:.3f})")
-    if status == "fell":
-        return (f"|rho| = {abs(states[-1, 3]):.3f} rad > fall_limit {cfg.fall_limit} at "
-                f"t = {t:.3f} s")
-    if diag[K.D_CAUSE] == K.CAUSE_CONTROLLER:
-        bad = plant.input_names[int(diag[K.D_INDEX])]
-        return f"controller returned non-finite {bad} at t = {t:.6g} s"
-    # plant step: Python raises on math.sin(inf) where numba returns nan; replay the step
-    s = diag[K.D_SPRE:K.D_SPRE + N_STATE].copy()
-    u = diag[K.D_UAPP:K.D_UAPP + 2].copy()
-    try:
-        plant.step(s, u, cfg.dt)
-    except (ValueError, OverflowError):
-        pre = diag[K.D_SPRE:K.D_SPRE + N_STATE]
-        big = np.flatnonzero(~(np.abs(pre) < 1e100))
-        bad = STATE_NAMES[int(big[0])] if len(big) else "state"
-        return f"non-finite {bad} at t = {t:.6g} s (overflow in the plant step)"
-    return f"non-finite {STATE_NAMES[int(diag[K.D_INDEX])]} at t = {t:.6g} s"
+    if X[lay.X_SERVO_RAN] != 0.0 and hasattr(servo, "m"):
+        servo.m[:] = X[lay.X_SERVO:lay.X_SERVO + len(servo.m)]
 
 
 # --------------------------------------------------------------------------- batch
 @dataclass
 class BatchResult:
-    """Outcome of N compiled episodes (no time series; use :func:`run_compiled` to replay).
+    """Outcome of N compiled episodes (no time series; replay one with :func:`run_compiled`).
 
     Attributes
     ----------
@@ -356,6 +143,8 @@ class BatchResult:
         End status of each episode (one of ``STATUSES``).
     status_code : ndarray of int, shape (N,)
         Index of the status in ``STATUSES``.
+    message : ndarray of str, shape (N,)
+        The end message of each episode (as :class:`SimResult` has it).
     t_end : ndarray, shape (N,)
         Time of the last record [s] (``SimResult.t_end``).
     max_abs_rho, rms_rho, max_abs_tau : ndarray, shape (N,)
@@ -368,12 +157,18 @@ class BatchResult:
         Mode switches of the servo controller (nan without one).
     n_steps : ndarray of int, shape (N,)
         Plant steps taken.
+    final_frame : ndarray, shape (N, 8)
+        The last frame's (beta, beta_true, r, r_true, theta_err, theta_err_true,
+        n_visible, rho_meas) (nan without a camera).
+    episode_state : ndarray, shape (N, n_x)
+        The final episode states ``X`` (:mod:`wipservo.sim.layout`).
     wall_s : float
         Kernel wall time [s].
     """
 
     status: np.ndarray
     status_code: np.ndarray
+    message: np.ndarray
     t_end: np.ndarray
     max_abs_rho: np.ndarray
     rms_rho: np.ndarray
@@ -382,6 +177,8 @@ class BatchResult:
     servo_mode: np.ndarray
     switches: np.ndarray
     n_steps: np.ndarray
+    final_frame: np.ndarray
+    episode_state: np.ndarray
     wall_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -398,25 +195,21 @@ class BatchResult:
         return float(self.n_steps.sum()) / self.wall_s if self.wall_s > 0 else math.nan
 
 
-def _per_episode(x: Any, n: int, name: str) -> list[Any]:
-    if isinstance(x, (list, tuple)) and len(x) == n and name != "reference":
-        return list(x)
-    if name == "reference" and isinstance(x, list) and len(x) == n:
-        return list(x)
-    return [x] * n
+def _per_episode(x: Any, n: int, is_list: bool) -> list[Any]:
+    return list(x) if is_list else [x] * n
 
 
 def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
               config: SimConfig | None = None,
               states0: np.ndarray | Sequence[WIPState] | None = None, *,
               n: int | None = None, seeds: Sequence[int] | None = None,
-              parallel: bool = True, layout: str = "episode") -> BatchResult:
-    """Run N independent compiled episodes in parallel.
+              sensors: Any = None, parallel: bool = True) -> BatchResult:
+    """Run N independent compiled episodes (lanes) in parallel.
 
     Parameters
     ----------
-    plant, controller, config : object or list of N objects
-        One for all episodes, or one per episode (parameter or gain sweeps).
+    plant, controller, config, sensors : object or list of N objects
+        One for all episodes, or a list with one per episode (parameter or gain sweeps).
     reference : tuple, source, or list of N
         As for :class:`~wipservo.sim.Simulator`; a *list* of N gives one per episode (a
         tuple is one constant command).
@@ -425,161 +218,112 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
     n : int, optional
         Number of episodes when no argument has one entry per episode.
     seeds : sequence of int, optional
-        Per-episode seeds (override ``config.seed``; used by the noise models).
+        Per-episode seeds (override ``config.seed``): lane i draws the noise of a single
+        run with ``config.seed = seeds[i]``.
     parallel : bool
         ``prange`` over the episodes (all cores); ``False`` runs them on one thread.
-    layout : {"episode", "simd", "auto"}
-        Kernel layout, see :func:`run_batch_packed` (``"simd"``: the vectorized lockstep
-        kernel for balance batches with shared parameters).
 
     Returns
     -------
     BatchResult
-        Episode i equals ``run_compiled`` with episode i's inputs.
+        Episode i equals ``run_compiled`` with episode i's inputs and seed.
     """
+    lists = {name: isinstance(x, list) for name, x in
+             (("plant", plant), ("controller", controller), ("reference", reference),
+              ("config", config), ("sensors", sensors))}
     if states0 is not None:
-        S0 = np.array([_state_array(s) for s in states0]) if not isinstance(
+        S0 = np.array([state_array(s) for s in states0]) if not isinstance(
             states0, np.ndarray) else np.array(states0, dtype=float)
         if S0.ndim != 2 or S0.shape[1] != N_STATE or not np.all(np.isfinite(S0)):
             raise ValueError(f"states0: expected shape (N, {N_STATE}) finite, got {S0.shape}")
         n_ep = S0.shape[0]
     else:
-        lens = [len(x) for x in (plant, controller, config, seeds) if isinstance(x, list)]
-        lens += [len(reference)] if isinstance(reference, list) else []
+        lens = [len(x) for x, is_list in zip((plant, controller, reference, config, sensors),
+                                             lists.values(), strict=True) if is_list]
+        lens += [len(seeds)] if seeds is not None else []
         n_ep = n if n is not None else (lens[0] if lens else 1)
         S0 = np.zeros((n_ep, N_STATE))
-    plants = _per_episode(plant, n_ep, "plant")
-    ctrls = _per_episode(controller, n_ep, "controller")
-    refs = _per_episode(reference, n_ep, "reference")
-    cfgs = _per_episode(config or SimConfig(), n_ep, "config")
-    packed: dict[tuple[int, int, int, int], tuple[np.ndarray, np.ndarray]] = {}
-    K = _k()
-    IP = np.empty((n_ep, K.N_I), dtype=np.int64)
-    FP = np.empty((n_ep, K.N_F))
+    plants = _per_episode(plant, n_ep, lists["plant"])
+    ctrls = _per_episode(controller, n_ep, lists["controller"])
+    refs = _per_episode(reference, n_ep, lists["reference"])
+    cfgs = _per_episode(config or SimConfig(), n_ep, lists["config"])
+    sens = _per_episode(sensors, n_ep, lists["sensors"])
+    if seeds is not None and len(seeds) != n_ep:
+        raise ValueError(f"seeds: expected {n_ep} seeds, got {len(seeds)}")
+    packed: dict[tuple[int, ...], Episode] = {}
+    eps: list[Episode] = []
     for i in range(n_ep):
-        key = (id(plants[i]), id(ctrls[i]), id(refs[i]), id(cfgs[i]))
+        key = (id(plants[i]), id(ctrls[i]), id(refs[i]), id(cfgs[i]), id(sens[i]))
         if key not in packed:
-            packed[key] = pack_episode(plants[i], ctrls[i], refs[i], cfgs[i])
-        IP[i], FP[i] = packed[key]
-    if seeds is not None:
-        seeds_arr = np.asarray(seeds, dtype=np.int64)
-        if seeds_arr.shape != (n_ep,):
-            raise ValueError(f"seeds: expected {n_ep} seeds, got shape {seeds_arr.shape}")
-        IP[:, K.I_SEED] = seeds_arr
-    return run_batch_packed(IP, FP, S0, parallel=parallel, layout=layout)
+            packed[key] = pack_episode(plants[i], ctrls[i], refs[i], cfgs[i], sensors=sens[i])
+        eps.append(packed[key])
+    seed_list = [cfgs[i].seed if seeds is None else int(seeds[i]) for i in range(n_ep)]
+    return run_batch_packed(eps, S0, seed_list, durations=[c.duration for c in cfgs],
+                            parallel=parallel)
 
 
-def _simd_call(kernel: Any, *args: Any) -> None:
-    """Call a SIMD kernel; its first compilation in a process uses 8-wide vectors.
-
-    LLVM picks 256-bit vectors on this AVX-512 CPU ("prefer-vector-width"); 512-bit ones
-    are ~1.25x faster for the lockstep kernel. The vector width changes no result (the
-    lanes are independent, every operation is the same IEEE operation), so it is set
-    only while numba compiles the kernel (LLVM's ``-force-vector-width``, reset to 0 =
-    LLVM's own choice afterwards). ``WIPSERVO_SIMD_VECTOR_WIDTH`` overrides the width
-    (0: LLVM's choice). A kernel loaded from numba's cache keeps the width it was
-    compiled with.
-    """
-    width = int(os.environ.get("WIPSERVO_SIMD_VECTOR_WIDTH", "8"))
-    if kernel.signatures or width <= 0:
-        kernel(*args)
-        return
-    import warnings
-
-    import llvmlite.binding as ll
-    from numba.core.errors import NumbaIRAssumptionWarning
-
-    ll.set_option("", f"-force-vector-width={width}")
-    try:
-        with warnings.catch_warnings():
-            # the forced IR inlining of the per-lane statistics is intended
-            warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
-            kernel(*args)
-    finally:
-        ll.set_option("", "-force-vector-width=0")
-
-
-def simd_reason(IP: np.ndarray, FP: np.ndarray) -> str | None:
-    """Why the stacked episodes cannot run on the SIMD lockstep kernel (None: they can).
-
-    The lockstep kernel runs the balance loop: WIP plant, LQR/PFL/no controller, a
-    constant reference, no noise, and every row equal except the constant command.
-    """
-    K = _k()
-    IP = np.asarray(IP)
-    FP = np.asarray(FP)
-    if IP.shape[0] == 0:
-        return "no episodes"
-    ip = IP[0]
-    if ip[K.I_PLANT] != K.PLANT_WIP:
-        return "the SIMD kernel runs the WIP plant only"
-    if ip[K.I_REF] != K.REF_CONSTANT:
-        return "the SIMD kernel takes constant references only (no visual servo)"
-    if ip[K.I_NOISE] != 0:
-        return "the SIMD kernel has no noise models"
-    if not np.all(IP == ip):
-        return "the SIMD kernel needs the same integer episode row for all episodes"
-    rest = np.delete(FP, [K.F_CONST_V, K.F_CONST_W], axis=1)
-    if not np.array_equal(rest, np.broadcast_to(rest[0], rest.shape)):
-        return ("the SIMD kernel needs the same plant, controller and config for all "
-                "episodes (only the initial state and the constant command may differ)")
-    return None
-
-
-def run_batch_packed(IP: np.ndarray, FP: np.ndarray, S0: np.ndarray, *,
-                     parallel: bool = True, layout: str = "episode") -> BatchResult:
-    """Run the episodes given as stacked :func:`pack_episode` rows.
+def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequence[int], *,
+                     durations: Sequence[float] | None = None,
+                     parallel: bool = True) -> BatchResult:
+    """Run packed episodes (lanes with their own parameters, states and seeds).
 
     Parameters
     ----------
-    IP : ndarray of int64, shape (N, N_I)
-    FP : ndarray of float64, shape (N, N_F)
+    episodes : sequence of Episode
+        One per lane (:func:`pack_episode`); their ``P`` rows may be edited (gains).
     S0 : ndarray, shape (N, 9)
+    seeds : sequence of int
+        The lanes' run seeds.
+    durations : sequence of float, optional
+        For the end messages (default: from the step count).
     parallel : bool
         Use all cores (``prange``).
-    layout : {"episode", "simd", "auto"}
-        ``"episode"``: one scalar episode per lane (any episode). ``"simd"``: the
-        lockstep kernel (robots in the inner loop, vectorized; :func:`simd_reason` says
-        which batches qualify: the balance loop with shared parameters), with the same
-        bits per episode. ``"auto"``: ``"simd"`` where it qualifies.
     """
-    K = _k()
-    IP = np.ascontiguousarray(IP, dtype=np.int64)
-    FP = np.ascontiguousarray(FP, dtype=float)
+    n = len(episodes)
     S0 = np.ascontiguousarray(S0, dtype=float)
-    n = IP.shape[0]
-    if FP.shape != (n, K.N_F) or IP.shape != (n, K.N_I) or S0.shape != (n, N_STATE):
-        raise ValueError(f"run_batch_packed: shapes IP {IP.shape}, FP {FP.shape}, "
-                         f"S0 {S0.shape} do not match")
-    if layout not in ("episode", "simd", "auto"):
-        raise ValueError(f"layout: expected 'episode', 'simd' or 'auto', got {layout!r}")
-    SUMM = np.empty((n, K.N_SUMMARY))
-    S_OUT = np.empty((n, N_STATE))
-    DIAG = np.empty((n, K.N_DIAG))
-    simd = False
-    if layout != "episode":
-        reason = simd_reason(IP, FP)
-        if reason is not None and layout == "simd":
-            raise ValueError(f"layout='simd': {reason}")
-        simd = reason is None
+    if S0.shape != (n, N_STATE) or len(seeds) != n:
+        raise ValueError(f"run_batch_packed: {n} episodes, S0 {S0.shape}, {len(seeds)} seeds")
+    jits = {id(ep.jit_controller) for ep in episodes}
+    if len(jits) > 1:
+        raise ValueError("run_batch_packed: all lanes must share the jitted controller")
+    n_p = max(len(ep.P) for ep in episodes)
+    xs = [init_state(ep.P, ep.I, S0[i], seeds[i]) for i, ep in enumerate(episodes)]
+    n_x = max(len(x) for x in xs)
+    PP = np.zeros((n, n_p))
+    II = np.stack([ep.I for ep in episodes])
+    XX = np.zeros((n, n_x))
+    for i, ep in enumerate(episodes):
+        PP[i, :len(ep.P)] = ep.P
+        XX[i, :len(xs[i])] = xs[i]
+    J = _jit()
     t0 = time.perf_counter()
-    if simd:
-        REF = np.ascontiguousarray(FP[:, [K.F_CONST_V, K.F_CONST_W]])
-        kernel = K.run_batch_simd_kernel if parallel else K.run_batch_simd_serial
-        _simd_call(kernel, IP[0].copy(), FP[0].copy(), REF, S0, SUMM, S_OUT, DIAG)
+    ctrl = episodes[0].jit_controller if n else None
+    if ctrl is not None:
+        J.call_kernel(J.run_batch_kernel_ctrl, PP, II, XX, ctrl)
     else:
-        kernel = K.run_batch_kernel if parallel else K.run_batch_serial
-        kernel(IP, FP, S0, SUMM, S_OUT, DIAG)
+        J.call_kernel(J.run_batch_kernel if parallel else J.run_batch_serial, PP, II, XX)
     wall = time.perf_counter() - t0
-    codes = SUMM[:, K.S_STATUS].astype(int)
-    modes = np.array([MODE_NAMES[int(m)] if math.isfinite(m) else ""
-                      for m in SUMM[:, K.S_MODE]])
+    codes = XX[:, lay.X_STATUS].astype(int)
+    nrec = XX[:, lay.X_NREC]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.where(nrec > 0, np.sqrt(XX[:, lay.X_SUM_RHO2] / np.maximum(nrec, 1)), 0.0)
+    ran = XX[:, lay.X_SERVO_RAN] != 0.0
+    modes = np.array([MODE_NAMES[int(m)] if r else "" for m, r in
+                      zip(XX[:, lay.X_SERVO + M_MODE], ran, strict=True)])
+    switches = np.where(ran, XX[:, lay.X_SERVO + M_SWITCHES], np.nan)
+    durs = durations if durations is not None else [
+        float(ep.I[lay.I_N_STEPS] * ep.P[lay.P_DT]) for ep in episodes]
+    msgs = np.array([end_message(ep.P, ep.I, XX[i], durs[i], ep.input_names)
+                     for i, ep in enumerate(episodes)])
     return BatchResult(status=np.array([STATUSES[c] for c in codes]), status_code=codes,
-                       t_end=SUMM[:, K.S_T_END].copy(), max_abs_rho=SUMM[:, K.S_MAX_RHO].copy(),
-                       rms_rho=SUMM[:, K.S_RMS_RHO].copy(),
-                       max_abs_tau=SUMM[:, K.S_MAX_TAU].copy(), final_state=S_OUT,
-                       servo_mode=modes, switches=SUMM[:, K.S_SWITCHES].copy(),
-                       n_steps=SUMM[:, K.S_K_END].astype(np.int64), wall_s=wall)
+                       message=msgs,
+                       t_end=np.where(nrec > 0, XX[:, lay.X_LAST_T], 0.0),
+                       max_abs_rho=XX[:, lay.X_MAX_RHO].copy(), rms_rho=rms,
+                       max_abs_tau=XX[:, lay.X_MAX_TAU].copy(),
+                       final_state=XX[:, lay.X_S:lay.X_S + 9].copy(), servo_mode=modes,
+                       switches=switches, n_steps=XX[:, lay.X_K].astype(np.int64),
+                       final_frame=XX[:, lay.X_FMEAS:lay.X_FMEAS + 8].copy(), episode_state=XX,
+                       wall_s=wall)
 
 
 # --------------------------------------------------------------------------- compilation
@@ -589,22 +333,22 @@ def warmup() -> dict[str, float]:
     With numba's on-disk cache (``cache=True``, in ``__pycache__`` or ``NUMBA_CACHE_DIR``)
     a second process only loads them.
     """
+    from ..control.pfl import PFLController
     from ..params import WIPParams
+    from .plants import WIPPlant
 
     out: dict[str, float] = {}
     t0 = time.perf_counter()
-    _k()
+    _jit()
     out["import"] = time.perf_counter() - t0
     p = WIPParams()
     cfg = SimConfig(duration=0.01)
     t0 = time.perf_counter()
     run_compiled(WIPPlant(p), PFLController(p), (0.0, 0.0), cfg)
     out["run_episode"] = time.perf_counter() - t0
-    ip, fp = pack_episode(WIPPlant(p), PFLController(p), (0.0, 0.0), cfg)
-    t0 = time.perf_counter()
-    run_batch_packed(ip[None], fp[None], np.zeros((1, N_STATE)))
-    out["run_batch_kernel"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    run_batch_packed(ip[None], fp[None], np.zeros((1, N_STATE)), parallel=False)
-    out["run_batch_serial"] = time.perf_counter() - t0
+    ep = pack_episode(WIPPlant(p), PFLController(p), (0.0, 0.0), cfg)
+    for name, par in (("run_batch_kernel", True), ("run_batch_serial", False)):
+        t0 = time.perf_counter()
+        run_batch_packed([ep], np.zeros((1, N_STATE)), [0], parallel=par)
+        out[name] = time.perf_counter() - t0
     return out

@@ -20,9 +20,12 @@ class SimConfig:
     dt : float
         Plant integration step (fixed-step RK4) [s].
     control_dt : float
-        Balance-controller period [s]; an integer multiple of ``dt`` (zero-order hold).
+        Balance-controller period [s], at least ``dt`` (zero-order hold).
     frame_dt : float
-        Camera / servo-controller period [s]; an integer multiple of ``dt``.
+        Camera / servo-controller period [s], at least ``dt``. Neither period needs to
+        be a multiple of ``dt`` (a 30 Hz camera on a 1 ms plant): event j of a period T
+        is taken at the first plant step at or after ``j T`` (a due instant within 1e-9
+        relative of a step counts as that step), and held until the next.
     duration : float
         Run length [s] (a run may end earlier with a failure or ``done``).
     fall_limit : float
@@ -54,21 +57,37 @@ class SimConfig:
         set_(self, "seed", check_int(o, "seed", self.seed, low=0))
         for name in ("control_dt", "frame_dt"):
             ratio = getattr(self, name) / self.dt
-            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            if ratio < 1.0 - 1e-9:
                 raise ValueError(
-                    f"SimConfig.{name} = {getattr(self, name)!r}: must be a positive integer "
-                    f"multiple of dt = {self.dt!r}"
+                    f"SimConfig.{name} = {getattr(self, name)!r}: must be at least dt = "
+                    f"{self.dt!r} (one update per plant step at most)"
                 )
+
+    @staticmethod
+    def _ratio(period: float, dt: float) -> float:
+        ratio = period / dt
+        r = round(ratio)
+        return float(r) if abs(ratio - r) <= 1e-9 * max(1.0, ratio) else ratio
+
+    @property
+    def control_ratio(self) -> float:
+        """Control period in plant steps (an exact integer when it is one)."""
+        return self._ratio(self.control_dt, self.dt)
+
+    @property
+    def frame_ratio(self) -> float:
+        """Frame period in plant steps (an exact integer when it is one)."""
+        return self._ratio(self.frame_dt, self.dt)
 
     @property
     def control_every(self) -> int:
-        """Plant steps per controller update."""
-        return int(round(self.control_dt / self.dt))
+        """Plant steps per controller update (rounded when not an integer)."""
+        return max(1, int(round(self.control_dt / self.dt)))
 
     @property
     def frame_every(self) -> int:
-        """Plant steps per camera frame."""
-        return int(round(self.frame_dt / self.dt))
+        """Plant steps per camera frame (rounded when not an integer)."""
+        return max(1, int(round(self.frame_dt / self.dt)))
 
     @property
     def n_steps(self) -> int:

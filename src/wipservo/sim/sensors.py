@@ -28,9 +28,10 @@ Models (the 9-state layout of :mod:`wipservo.dynamics.state`):
 * Position and yaw (x, y, psi) are passed through: the balance controllers do not use
   them and the camera (:class:`~wipservo.sim.VisualServoSource`) has its own noise.
 
-The noise stream is a child generator spawned from the run's generator at ``reset``
-(``rng.spawn(1)``), so switching sensor noise on does not change the camera's noise
-realisation.
+In a simulation the models are the sensor stage of the closed loop's tick
+(:func:`wipservo.sim.stages.sense`, interpreted and compiled alike); they draw from the
+run's second generator stream (:mod:`wipservo.sim.rng`), so switching sensor noise on
+does not change the camera's noise realisation.
 """
 
 from __future__ import annotations
@@ -42,7 +43,6 @@ from typing import Any
 
 import numpy as np
 
-from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_THL, S_THR, S_V
 from ..params import WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
 
@@ -160,8 +160,7 @@ class NoisySensors:
         self.noise = base.replace(**fields) if fields else base
         self.R = check_real("NoisySensors", "wheel_radius", wheel_radius, low=0.0)
         self.W = check_real("NoisySensors", "track_width", track_width, low=0.0)
-        self.rng: np.random.Generator | None = None
-        self._t_prev: float | None = None
+        self._episode: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def for_robot(cls, robot: WIPParams, noise: SensorNoise | None = None,
@@ -170,72 +169,47 @@ class NoisySensors:
         return cls(noise, wheel_radius=robot.wheel_radius, track_width=robot.track_width,
                    **fields)
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """New run: a child noise stream of ``rng`` and fresh filter states."""
-        try:
-            self.rng = rng.spawn(1)[0]
-        except (AttributeError, TypeError, ValueError):  # a generator without a SeedSequence
-            self.rng = rng
-        self._t_prev = None
-        self._rho_hat = 0.0
-        self._gyro_prev = 0.0
-        self._th_prev = (0.0, 0.0)
+    def reset(self, rng: np.random.Generator | int | None = None) -> None:
+        """New run for stand-alone use of :meth:`measure`: fresh filter states and a
+        noise stream seeded from ``rng`` (a generator or an integer seed).
 
-    def _normal(self) -> float:
-        if self.rng is None:
-            raise RuntimeError("NoisySensors.reset(rng) must be called before measure()")
-        return float(self.rng.standard_normal())
+        Inside a simulation the sensors are a stage of the closed loop's tick
+        (:func:`wipservo.sim.stages.sense`), whose noise comes from the run's own
+        generator stream (seeded by ``SimConfig.seed``); this method is not used there.
+        """
+        from . import layout as lay
+        from .rng import seed_state
+
+        if rng is None:
+            seed = 0
+        elif isinstance(rng, (int, np.integer)):
+            seed = int(rng)
+        else:  # a child of the generator: the parent's own stream stays untouched
+            seed = int(rng.spawn(1)[0].integers(0, 2**63))
+        P = np.zeros(lay.N_P_FIXED)
+        I = np.zeros(lay.N_I, dtype=np.int64)
+        from .pack import PACKERS
+
+        PACKERS[NoisySensors](self, P, I, None)
+        X = np.zeros(lay.x_size(0))
+        X[lay.X_RNG_SENS:lay.X_RNG_SENS + 6] = seed_state(seed, 2)[6:]
+        self._episode = (P, I, X)
 
     def measure(self, t: float, state: np.ndarray) -> np.ndarray:
-        """The measured state at controller time ``t`` [s] (a new array)."""
-        nz = self.noise
-        m = state.copy()
-        first = self._t_prev is None
-        h = 0.0 if first else t - self._t_prev  # type: ignore[operator]
-        # gyro
-        gyro = state[S_RHODOT] + nz.gyro_bias
-        if nz.gyro_std:
-            gyro += nz.gyro_std * self._normal()
-        if nz.gyro_bias or nz.gyro_std:
-            m[S_RHODOT] = gyro
-        # pitch
-        incl = state[S_RHO]
-        if nz.pitch_std:
-            incl += nz.pitch_std * self._normal()
-        if nz.pitch_from_gyro:
-            if first:
-                self._rho_hat = float(state[S_RHO])
-            else:
-                pred = self._rho_hat + 0.5 * h * (self._gyro_prev + gyro)
-                if nz.tilt_filter_tau > 0.0:
-                    a = nz.tilt_filter_tau / (nz.tilt_filter_tau + h)
-                    pred = a * pred + (1.0 - a) * incl
-                self._rho_hat = pred
-            m[S_RHO] = self._rho_hat
-        else:
-            m[S_RHO] = incl
-        self._gyro_prev = gyro
-        # encoders
-        if nz.encoder_counts_per_rev:
-            m[S_THL] = quantize_angle(state[S_THL], nz.encoder_counts_per_rev)
-            m[S_THR] = quantize_angle(state[S_THR], nz.encoder_counts_per_rev)
-        # odometry
-        if nz.rates_from_encoders or nz.odometry_std:
-            R, W = self.R, self.W
-            v, w = state[S_V], state[S_OMEGA]
-            if nz.rates_from_encoders and not first and h > 0.0:
-                dl = (m[S_THL] - self._th_prev[0]) / h
-                dr = (m[S_THR] - self._th_prev[1]) / h
-            else:
-                dl, dr = (v - 0.5 * W * w) / R, (v + 0.5 * W * w) / R
-            if nz.odometry_std:
-                dl += nz.odometry_std * self._normal()
-                dr += nz.odometry_std * self._normal()
-            m[S_V] = 0.5 * R * (dl + dr)
-            m[S_OMEGA] = R * (dr - dl) / W
-        self._th_prev = (float(m[S_THL]), float(m[S_THR]))
-        self._t_prev = t
-        return m
+        """The measured state at controller time ``t`` [s] (a new array).
+
+        Runs the loop's sensor stage (:func:`wipservo.sim.stages.sense`) on this
+        object's own memory; call :meth:`reset` first.
+        """
+        if self._episode is None:
+            raise RuntimeError("NoisySensors.reset(rng) must be called before measure()")
+        from . import layout as lay
+        from .stages import sense
+
+        P, I, X = self._episode
+        X[lay.X_S:lay.X_S + 9] = state
+        sense(P, I, X, t)
+        return X[lay.X_MEAS:lay.X_MEAS + 9].copy()
 
     def __repr__(self) -> str:
         return f"NoisySensors({self.noise!r}, wheel_radius={self.R}, track_width={self.W})"

@@ -2,114 +2,118 @@
 ``control_dt`` and reference source (camera + servo controller) at ``frame_dt``, each
 held between updates (zero-order hold).
 
-One data flow per tick: plant state -> sensors -> (frame times: reference source ->
-v_d, omega_d) -> balance controller -> torques -> saturation -> plant.
+:class:`Simulator` is the steppable driver of the one tick of
+:mod:`wipservo.sim.episode` (interpreted: plain Python calling the same stage functions
+that the compiled engine compiles); :func:`simulate` runs it to the end on the engine
+asked for.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-from collections.abc import Callable
-from typing import Any, NamedTuple, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
+from ..control.servo import ServoMeasurement
 from ..dynamics.state import N_STATE, STATE_NAMES, WIPState
+from . import layout as lay
 from .config import SimConfig
+from .episode import end_message, init_state, new_records, record_row, tick
+from .pack import Episode, NotCompilableError, build_episode
+from .protocols import (
+    ConstantReference,
+    FunctionReference,
+    IdealSensors,
+    ReferenceSource,
+    ReferenceUpdate,
+)
 from .result import STATUSES, SimResult
+from .stages import measure_frame
 
 __all__ = ["Simulator", "ReferenceSource", "ReferenceUpdate", "ConstantReference",
-           "IdealSensors", "simulate"]
+           "FunctionReference", "IdealSensors", "simulate", "ENGINES", "state_array",
+           "result_from_arrays"]
+
+ENGINES = ("auto", "compiled", "python")
+_log = logging.getLogger("wipservo")
 
 
-class ReferenceUpdate(NamedTuple):
-    """What a reference source returns at a frame.
-
-    ``status`` ends the run when not ``None`` (e.g. ``"done"``, ``"lost_landmark"``).
-    """
-
-    v_d: float
-    omega_d: float
-    status: str | None = None
-    message: str = ""
-    info: dict[str, float] | None = None
+def state_array(state0: WIPState | np.ndarray | None) -> np.ndarray:
+    """The 9-state array of an initial state (zeros for ``None``), validated."""
+    s = state0.to_array() if isinstance(state0, WIPState) else (
+        np.zeros(N_STATE) if state0 is None else np.array(state0, dtype=float))
+    if s.shape != (N_STATE,) or not np.all(np.isfinite(s)):
+        raise ValueError(f"state0: expected {N_STATE} finite values {STATE_NAMES}, got {s}")
+    return s
 
 
-@runtime_checkable
-class ReferenceSource(Protocol):
-    """Produces (v_d, omega_d) at the camera frame rate from the true plant state.
-
-    The visual-servo loop (camera, features, servo controller) is one such source; it
-    owns the camera as its sensor. ``has_goal = True`` makes a run that ends by time
-    ``timeout`` instead of ``completed``.
-    """
-
-    has_goal: bool
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Prepare for a new run."""
-
-    def update(self, t: float, state: np.ndarray) -> ReferenceUpdate:
-        """Command for the frame at time ``t``."""
-
-
-class ConstantReference:
-    """A fixed velocity command (v_d [m/s], omega_d [rad/s])."""
-
-    has_goal = False
-
-    def __init__(self, v_d: float = 0.0, omega_d: float = 0.0) -> None:
-        self.v_d, self.omega_d = float(v_d), float(omega_d)
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Nothing to reset."""
-
-    def update(self, t: float, state: np.ndarray) -> ReferenceUpdate:
-        """The constant command."""
-        return ReferenceUpdate(self.v_d, self.omega_d)
-
-
-class _FunctionReference(ConstantReference):
-    def __init__(self, fn: Callable[[float], tuple[float, float]]) -> None:
-        super().__init__()
-        self.fn = fn
-
-    def update(self, t: float, state: np.ndarray) -> ReferenceUpdate:
-        v, w = self.fn(t)
-        return ReferenceUpdate(float(v), float(w))
-
-
-class IdealSensors:
-    """Measured state = true state (the noise models plug in here)."""
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Nothing to reset."""
-
-    def measure(self, t: float, state: np.ndarray) -> np.ndarray:
-        """A copy of the true state."""
-        return state.copy()
+def result_from_arrays(ep: Episode, X: np.ndarray, rec: np.ndarray, frames: np.ndarray,
+                       config: SimConfig, meta: dict[str, Any], plant: Any,
+                       message: str | None = None, info_cols: dict[str, np.ndarray] | None = None,
+                       hook_frames: dict[str, list[float]] | None = None) -> SimResult:
+    """The :class:`SimResult` of an episode from its state and record arrays."""
+    n, nf = int(X[lay.X_NREC]), int(X[lay.X_NFR])
+    code = int(X[lay.X_STATUS])
+    status = STATUSES[code] if code >= 0 else "running"
+    if message is None:
+        message = end_message(ep.P, ep.I, X, config.duration, ep.input_names)
+    info: dict[str, np.ndarray] = {}
+    if info_cols is not None:
+        info = {k: v[:n].copy() for k, v in info_cols.items()}
+    elif X[lay.X_INFO_SEEN] != 0.0:
+        names = lay.INFO_NAMES.get(int(ep.I[lay.I_CTRL]), ())
+        info = {name: rec[:n, lay.R_INFO + i].copy() for i, name in enumerate(names)}
+    fr: dict[str, np.ndarray] = {"t": frames[:nf, 0].copy()}
+    if ep.frame_kind == "visual":
+        cols = lay.FRAME_BASE + (lay.FRAME_SERVO if X[lay.X_SERVO_RAN] != 0.0 else ())
+        fr.update({c: frames[:nf, 1 + i].copy() for i, c in enumerate(cols)})
+    if hook_frames:
+        fr.update({k: np.asarray(v, dtype=float) for k, v in hook_frames.items()})
+    res_meta = dict(meta)
+    res_meta.setdefault("config", config.to_dict())
+    res_meta.setdefault("plant", plant.name)
+    if hasattr(plant, "params"):
+        res_meta.setdefault("robot", plant.params.to_dict())
+    return SimResult(status=status, message=message, t=rec[:n, lay.R_T].copy(),
+                     states=rec[:n, lay.R_S:lay.R_S + 9].copy(),
+                     u_cmd=rec[:n, lay.R_UCMD:lay.R_UCMD + 2].copy(),
+                     u=rec[:n, lay.R_U:lay.R_U + 2].copy(),
+                     ref=rec[:n, lay.R_REF:lay.R_REF + 2].copy(),
+                     info=info, frames=fr, meta=res_meta, input_names=tuple(ep.input_names))
 
 
 class Simulator:
-    """Steppable multi-rate closed loop.
+    """Steppable multi-rate closed loop (the interpreted driver of the one tick).
 
     Parameters
     ----------
-    plant : WIPPlant or UnicyclePlant
-        The plant (see :mod:`wipservo.sim.plants`).
+    plant : WIPPlant, ActuatedWIPPlant or UnicyclePlant
+        The plant (see :mod:`wipservo.sim.plants`, :mod:`wipservo.sim.actuators`).
     controller : callable, optional
-        Balance controller ``(t, measured_state, v_d, omega_d) -> ControlOutput`` (or any
-        pair of torques). Required for the WIP; ``None`` for the unicycle, whose input is
-        the velocity command itself.
+        Balance controller: a built-in one (:class:`~wipservo.control.lqr.LQRController`,
+        :class:`~wipservo.control.pfl.PFLController`), any Python callable ``(t,
+        measured_state, v_d, omega_d) -> (tau_l, tau_r[, info])`` or a numba-jitted one
+        returning ``(tau_l, tau_r)``. Required for the WIP; ``None`` for the unicycle,
+        whose input is the velocity command itself.
     reference : tuple, callable or ReferenceSource
         Velocity command: a constant ``(v_d, omega_d)``, a function of time (evaluated at
-        frame times) or a source object updated at the frame rate.
+        frame times) or a source (:class:`~wipservo.sim.VisualServoSource`, or any object
+        with ``has_goal``, ``reset(rng)`` and ``update(t, state) -> ReferenceUpdate``).
     config : SimConfig
-        Rates, duration, fall limit, recording.
+        Rates, duration, fall limit, recording, seed.
     sensors : object, optional
-        ``reset(rng)`` and ``measure(t, state) -> measured state``; ideal by default.
+        :class:`~wipservo.sim.NoisySensors`, or any ``reset(rng)`` / ``measure(t, state)
+        -> measured state`` object; ideal by default.
     meta : dict, optional
         Stored in the result (scenario description, parameters).
+
+    Notes
+    -----
+    Every component runs inside :func:`wipservo.sim.episode.tick`; the built-in ones
+    from their packed parameters (the same bits as the compiled engine), user ones as
+    Python hooks. ``config`` may be replaced before :meth:`reset`.
     """
 
     def __init__(self, plant: Any, controller: Any = None,
@@ -122,206 +126,245 @@ class Simulator:
         if isinstance(reference, ReferenceSource):
             self.reference = reference
         elif callable(reference):
-            self.reference = _FunctionReference(reference)
+            self.reference = FunctionReference(reference)
         else:
             v, w = reference
             self.reference = ConstantReference(v, w)
         self.config = config or SimConfig()
         self.sensors = sensors or IdealSensors()
         self.meta = dict(meta or {})
-        self._state: np.ndarray | None = None
+        self._X: np.ndarray | None = None
+        self.status: str | None = None
+        self.message = ""
 
     # ------------------------------------------------------------------ stepping
     def reset(self, state0: WIPState | np.ndarray | None = None) -> np.ndarray:
         """Start a run from ``state0``; returns a copy of the initial state."""
         cfg = self.config
-        s = state0.to_array() if isinstance(state0, WIPState) else (
-            np.zeros(N_STATE) if state0 is None else np.array(state0, dtype=float))
-        if s.shape != (N_STATE,) or not np.all(np.isfinite(s)):
-            raise ValueError(f"state0: expected {N_STATE} finite values {STATE_NAMES}, got {s}")
-        self._state = s
-        self._rng = np.random.default_rng(cfg.seed)
-        if hasattr(self.plant, "reset"):  # plants with memory (motor lag, pushes)
-            self.plant.reset()
-        if hasattr(self.controller, "reset"):
-            self.controller.reset()
-        self.reference.reset(self._rng)
-        self.sensors.reset(self._rng)
-        self._k = 0
-        self._ref = np.zeros(2)
-        self._u_cmd = np.zeros(2)
-        self._u = np.zeros(2)
-        self._ctrl_info: dict[str, float] = {}
-        nrec = cfg.n_steps // cfg.record_every + 2
-        self._rec_t = np.empty(nrec)
-        self._rec_s = np.empty((nrec, N_STATE))
-        self._rec_ucmd = np.empty((nrec, 2))
-        self._rec_u = np.empty((nrec, 2))
-        self._rec_ref = np.empty((nrec, 2))
-        self._rec_info: dict[str, np.ndarray] = {}
-        self._nrec = 0
-        self._frames: dict[str, list[float]] = {"t": []}
-        self.status: str | None = None
+        s = state_array(state0)
+        self._ep = ep = build_episode(self.plant, self.controller, self.reference, cfg,
+                                      self.sensors)
+        self._X = init_state(ep.P, ep.I, s, cfg.seed)
+        self._rec, self._frames = new_records(ep.P, ep.I)
+        rng = np.random.default_rng(cfg.seed)  # for user components' own draws
+        for obj in (self.plant, self.controller):
+            if hasattr(obj, "reset"):
+                obj.reset()
+        self.reference.reset(rng)
+        if hasattr(self.sensors, "reset") and ep.hooks[1] is not None:
+            self.sensors.reset(rng)
+        self._ctrl_hook, self._sens_hook, self._ref_hook, self._servo_hook = ep.hooks
+        self._tick_hooks = ep.hooks
+        self._user_info = hasattr(self._ctrl_hook, "info")
+        self._info_cols: dict[str, np.ndarray] = {}
+        self._hook_frames: dict[str, list[float]] = {}
+        self.status = None
         self.message = ""
         return s.copy()
 
     @property
     def t(self) -> float:
         """Current simulation time [s]."""
-        return self._k * self.config.dt
+        self._check()
+        return float(self._X[lay.X_K] * self._ep.P[lay.P_DT])
 
     @property
     def state(self) -> np.ndarray:
         """A copy of the current true plant state."""
-        if self._state is None:
+        self._check()
+        return self._X[lay.X_S:lay.X_S + 9].copy()
+
+    @property
+    def episode(self) -> Episode:
+        """The packed description of the current run."""
+        self._check()
+        return self._ep
+
+    @property
+    def episode_state(self) -> np.ndarray:
+        """A copy of the current episode state ``X`` (:mod:`wipservo.sim.layout`)."""
+        self._check()
+        return self._X.copy()
+
+    def _check(self) -> None:
+        if self._X is None:
             raise RuntimeError("Simulator.reset() must be called before stepping")
-        return self._state.copy()
 
     def step(self) -> str | None:
         """Advance one plant step; returns the end status once the run has ended."""
-        if self._state is None:
-            raise RuntimeError("Simulator.reset() must be called before stepping")
+        self._check()
         if self.status is not None:
             return self.status
-        cfg, s, k = self.config, self._state, self._k
-        t = k * cfg.dt
-        if k % cfg.frame_every == 0:
-            upd = self.reference.update(t, s)
-            self._ref[0], self._ref[1] = upd.v_d, upd.omega_d
-            self._record_frame(t, upd)
-            if upd.status is not None:
-                return self._finish(upd.status, upd.message or f"{upd.status} at t = {t:.3f} s")
-        if k % cfg.control_every == 0:
-            self._control(t, s)
-            if self.status is not None:
-                return self.status
-        if k % cfg.record_every == 0:
-            self._record(t, s)
+        X, ep = self._X, self._ep
+        nrec, nfr = X[lay.X_NREC], X[lay.X_NFR]
         try:
-            self.plant.step(s, self._u, cfg.dt)
-        except (ValueError, OverflowError):  # math.sin(inf) and the like: the step blew up
-            big = np.flatnonzero(~(np.abs(s) < 1e100))  # s is still the pre-step state
-            bad = STATE_NAMES[int(big[0])] if len(big) else "state"
-            return self._finish("diverged", f"non-finite {bad} at t = {(k + 1) * cfg.dt:.6g} s "
-                                "(overflow in the plant step)", record=False)
-        self._k = k = k + 1
-        t = k * cfg.dt
-        if not np.isfinite(s).all():
-            bad = STATE_NAMES[int(np.flatnonzero(~np.isfinite(s))[0])]
-            return self._finish("diverged", f"non-finite {bad} at t = {t:.6g} s", record=False)
-        if self.plant.fell(s, cfg.fall_limit):
-            return self._finish("fell", f"|rho| = {abs(s[3]):.3f} rad > fall_limit "
-                                f"{cfg.fall_limit} at t = {t:.3f} s")
-        if k >= cfg.n_steps:
-            if self.reference.has_goal:
-                return self._finish("timeout", f"goal not reached in {cfg.duration:g} s")
-            return self._finish("completed", f"ran {cfg.duration:g} s")
-        return None
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                code = tick(ep.P, ep.I, X, self._rec, self._frames, True, *self._tick_hooks)
+        except (ValueError, OverflowError, ZeroDivisionError):
+            # a Python math function raised where the compiled mode gets inf/nan: the
+            # plant step blew up
+            if self._ref_hook is not None or self._servo_hook is not None or \
+                    self._ctrl_hook is not None or self._sens_hook is not None:
+                raise
+            code = self._plant_overflow()
+        if X[lay.X_NFR] != nfr and (self._ref_hook is not None or self._servo_hook is not None):
+            self._hook_frame(int(nfr))
+        if self._user_info and X[lay.X_NREC] != nrec:
+            self._record_user_info(int(nrec), int(X[lay.X_NREC]))
+        if code == lay.ST_RUNNING:
+            return None
+        return self._finish(code)
+
+    def _plant_overflow(self) -> int:
+        X = self._X
+        X[lay.X_S_PRE:lay.X_S_PRE + 9] = X[lay.X_S:lay.X_S + 9]
+        X[lay.X_S:lay.X_S + 9] = math.nan
+        X[lay.X_K] += 1.0
+        X[lay.X_CAUSE] = lay.CAUSE_OVERFLOW
+        X[lay.X_DINDEX] = 0.0
+        X[lay.X_STATUS] = lay.ST_DIVERGED
+        return lay.ST_DIVERGED
+
+    def _hook_frame(self, i: int) -> None:
+        """Frame columns a Python reference source or servo reported (by key)."""
+        info = (self._ref_hook.info if self._ref_hook is not None else
+                self._servo_hook.info if self._servo_hook is not None else None)
+        if self._servo_hook is not None:
+            self._servo_hook.info = None
+        if self._ref_hook is not None:
+            self._ref_hook.info = None
+        fr = self._hook_frames
+        for key, val in (info or {}).items():
+            if key in lay.FRAME_COLUMNS and self._ep.frame_kind == "visual":
+                self._frames[i, lay.FRAME_COLUMNS.index(key)] = val
+                continue
+            col = fr.get(key)
+            if col is None:
+                col = fr[key] = [math.nan] * i
+            col.append(float(val))
+        for col in fr.values():
+            while len(col) < i + 1:
+                col.append(math.nan)
+
+    def _record_user_info(self, lo: int, hi: int) -> None:
+        info = self._ctrl_hook.info if self._X[lay.X_CTRL_RAN] != 0.0 else {}
+        cap = len(self._rec)
+        for key, val in (info or {}).items():
+            arr = self._info_cols.get(key)
+            if arr is None:
+                arr = self._info_cols[key] = np.full(cap, np.nan)
+            arr[lo:hi] = val
 
     def run(self, state0: WIPState | np.ndarray | None = None) -> SimResult:
         """Reset, step to an end status, and return the result."""
         self.reset(state0)
         step = self.step
-        # a diverging run ends with status "diverged" naming the field; numpy's overflow
-        # warnings on the way there would only repeat that
-        with np.errstate(over="ignore", invalid="ignore"):
-            while step() is None:
-                pass
+        while step() is None:
+            pass
         return self.result()
-
-    # ------------------------------------------------------------------ internals
-    def _control(self, t: float, s: np.ndarray) -> None:
-        v_d, w_d = self._ref
-        if self.controller is None:
-            u_cmd = (v_d, w_d)
-            info: dict[str, float] = {}
-        else:
-            out = self.controller(t, self.sensors.measure(t, s), v_d, w_d)
-            u_cmd = (out[0], out[1])
-            info = out[2] if len(out) > 2 else {}
-        self._u_cmd[0], self._u_cmd[1] = u_cmd
-        if not (math.isfinite(self._u_cmd[0]) and math.isfinite(self._u_cmd[1])):
-            bad = self.plant.input_names[0 if not math.isfinite(self._u_cmd[0]) else 1]
-            self._record(t, s)
-            self._finish("diverged", f"controller returned non-finite {bad} at t = {t:.6g} s",
-                         record=False)
-            return
-        self._u = self.plant.saturate(self._u_cmd)
-        self._ctrl_info = info
-
-    def _record(self, t: float, s: np.ndarray) -> None:
-        i = self._nrec
-        self._rec_t[i] = t
-        self._rec_s[i] = s
-        self._rec_ucmd[i] = self._u_cmd
-        self._rec_u[i] = self._u
-        self._rec_ref[i] = self._ref
-        for key, val in self._ctrl_info.items():
-            arr = self._rec_info.get(key)
-            if arr is None:
-                arr = self._rec_info[key] = np.full(len(self._rec_t), np.nan)
-            arr[i] = val
-        self._nrec = i + 1
-
-    def _record_frame(self, t: float, upd: ReferenceUpdate) -> None:
-        fr = self._frames
-        n = len(fr["t"])
-        fr["t"].append(t)
-        for key, val in (upd.info or {}).items():
-            col = fr.get(key)
-            if col is None:
-                col = fr[key] = [math.nan] * n
-            col.append(val)
-        for col in fr.values():
-            if len(col) < n + 1:
-                col.append(math.nan)
 
     def end(self, status: str, message: str) -> str:
         """End the run now with ``status`` (e.g. an environment's own goal test), recording
         the current state; later :meth:`step` calls return this status."""
         if status not in STATUSES:
             raise ValueError(f"status = {status!r}: allowed {', '.join(STATUSES)}")
+        self._check()
         if self.status is None:
-            self._finish(status, message)
+            X = self._X
+            nrec = int(X[lay.X_NREC])
+            record_row(X, self._rec, True, self.t)
+            if self._user_info:
+                self._record_user_info(nrec, nrec + 1)
+            X[lay.X_STATUS] = lay.STATUS_CODES[status]
+            self.status, self.message = status, message
         return self.status
 
-    def _finish(self, status: str, message: str, record: bool = True) -> str:
-        if record:
-            self._record(self._k * self.config.dt, self._state)
-        self.status, self.message = status, message
-        return status
+    def _finish(self, code: int) -> str:
+        self.status = STATUSES[code]
+        if self._ref_hook is not None and self._ref_hook.message:
+            self.message = self._ref_hook.message
+        else:
+            self.message = end_message(self._ep.P, self._ep.I, self._X, self.config.duration,
+                                       self._ep.input_names)
+        return self.status
+
+    def observe_frame(self) -> tuple[ServoMeasurement, dict[str, float]]:
+        """The camera measurement the visual loop takes at the current instant.
+
+        Computed on a copy of the episode state, so it draws exactly the noise the loop
+        draws at its frame at this time (one image per frame for an agent and the loop
+        alike) and leaves the run unchanged.
+        """
+        self._check()
+        if self._ep.frame_kind != "visual":
+            raise ValueError("observe_frame: the reference source is not a VisualServoSource")
+        X = self._X.copy()
+        P = self._ep.P
+        measure_frame(P, self._ep.I, X, self.t)
+        f = lay.X_FMEAS
+        vis = X[lay.X_FVIS:lay.X_FVIS + 5] != 0.0
+        meas = ServoMeasurement(self.t, X[lay.X_FHC:lay.X_FHC + 5].copy(),
+                                X[lay.X_FNC:lay.X_FNC + 5].copy(), vis, float(X[f + 2]),
+                                float(X[lay.X_S + 4]), float(X[f + 4]), float(X[f]))
+        info = {name: float(X[f + i]) for i, name in enumerate(lay.FRAME_BASE[:8])}
+        for i in range(5):
+            info[f"h{i}"], info[f"n{i}"] = float(X[lay.X_FH + i]), float(X[lay.X_FN + i])
+            info[f"hc{i}"], info[f"nc{i}"] = float(X[lay.X_FHC + i]), float(X[lay.X_FNC + i])
+        return meas, info
 
     def result(self) -> SimResult:
         """The record so far (complete once :meth:`step` has returned a status)."""
-        n = self._nrec
-        frames = {k: np.asarray(v, dtype=float) for k, v in self._frames.items()}
-        meta = dict(self.meta)
-        meta.setdefault("config", self.config.to_dict())
-        meta.setdefault("plant", self.plant.name)
-        if hasattr(self.plant, "params"):
-            meta.setdefault("robot", self.plant.params.to_dict())
-        return SimResult(status=self.status or "running", message=self.message,
-                         t=self._rec_t[:n].copy(), states=self._rec_s[:n].copy(),
-                         u_cmd=self._rec_ucmd[:n].copy(), u=self._rec_u[:n].copy(),
-                         ref=self._rec_ref[:n].copy(),
-                         info={k: v[:n].copy() for k, v in self._rec_info.items()},
-                         frames=frames, meta=meta, input_names=tuple(self.plant.input_names))
+        self._check()
+        res = result_from_arrays(self._ep, self._X, self._rec, self._frames, self.config,
+                                 self.meta, self.plant, message=self.message,
+                                 info_cols=self._info_cols if self._user_info else None,
+                                 hook_frames=self._hook_frames)
+        if self.status is None:
+            res.status = "running"
+        res.meta.setdefault("engine", "python")
+        return res
 
 
 def simulate(plant: Any, controller: Any = None, state0: WIPState | np.ndarray | None = None,
              reference: Any = (0.0, 0.0), config: SimConfig | None = None,
-             engine: str = "python", **kwargs: Any) -> SimResult:
-    """Run one closed loop to its end status (a shorthand for ``Simulator(...).run``).
+             engine: str = "auto", **kwargs: Any) -> SimResult:
+    """Run one closed loop to its end status.
 
-    ``engine="compiled"`` runs the same loop in the numba kernel of
-    :mod:`wipservo.sim.compiled` (built-in plants, controllers and references only);
-    ``"auto"`` uses it when the components allow and the Python loop otherwise.
+    Parameters
+    ----------
+    plant, controller, reference, config
+        As for :class:`Simulator`.
+    state0 : WIPState or ndarray, optional
+        Initial state (zeros by default).
+    engine : {"auto", "compiled", "python"}
+        ``"python"``: the interpreted tick (:class:`Simulator`); ``"compiled"``: the
+        same tick compiled by numba (:func:`wipservo.sim.compiled.run_compiled`; a
+        component without a compiled form raises
+        :class:`~wipservo.sim.pack.NotCompilableError` naming it); ``"auto"``: compiled
+        when every component compiles, otherwise interpreted (logged once per reason).
+        Both give the same bits.
+    **kwargs
+        ``sensors``, ``meta`` (as for :class:`Simulator`).
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
     if engine != "python":
-        from .compiled import run_compiled, supports_compiled
+        from .compiled import run_compiled
 
-        if engine not in ("compiled", "auto"):
-            raise ValueError(f"engine = {engine!r}: allowed 'python', 'compiled', 'auto'")
-        if engine == "compiled" or supports_compiled(plant, controller, reference, **kwargs):
+        try:
             return run_compiled(plant, controller, reference, config, state0, **kwargs)
+        except NotCompilableError as exc:
+            if engine == "compiled":
+                raise
+            _note_interpreted(str(exc))
     return Simulator(plant, controller, reference, config, **kwargs).run(state0)
+
+
+_NOTED: set[str] = set()
+
+
+def _note_interpreted(reason: str) -> None:
+    """Say once per reason why ``engine='auto'`` runs interpreted."""
+    if reason not in _NOTED:
+        _NOTED.add(reason)
+        _log.info("engine='auto' runs interpreted: %s", reason)

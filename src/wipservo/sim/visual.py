@@ -11,34 +11,16 @@ simulator's true value when ``theta_source="true"``).
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..control.servo import ServoMeasurement
-from ..dynamics.state import S_PSI, S_RHO, S_V, S_X, S_Y
 from ..params import CameraParams, WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
 from ..params.landmark import LandmarkParams
-from ..vision import (
-    CENTRE,
-    MINUS_COLUMN,
-    PLUS_COLUMN,
-    bearing_point,
-    in_image,
-    landmark_points,
-    pitch_correct_exact_point,
-    pitch_correct_first_order_point,
-    project_point,
-    track_theta_error,
-    triangulate_theta_candidates,
-    triangulate_theta_error,
-    wrap_angle,
-)
-from .simulator import ReferenceUpdate
+from ..vision import landmark_points
+from .protocols import ReferenceUpdate
 
 __all__ = ["VisionNoise", "ThetaTracking", "VisualServoSource", "FEATURE_METHODS"]
 
@@ -230,110 +212,16 @@ class VisualServoSource:
         self.points = landmark_points(landmark, camera, robot)
         self.h_lim, self.n_lim = camera.h_limits, camera.n_limits
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """New run: fresh controller mode, noise stream and latency buffer."""
-        self.rng = rng
-        self.servo.reset()
-        self._lost_since: float | None = None
-        self._theta_est = math.nan
-        # tracker state (est, var, llr, phase, n_acq, t_prev): track_theta_error
-        self._track = (math.nan, math.nan, 0.0, 0.0, 0.0, math.nan)
-        self._queue: deque[ServoMeasurement] = deque()
-
-    def measure(self, t: float, s: np.ndarray) -> tuple[ServoMeasurement, dict[str, float]]:
-        """Image, range and pose-error measurement of state ``s`` (and diagnostics)."""
-        cam, nz, lam = self.camera, self.noise, self.camera.focal_px
-        x, y, psi, rho = s[S_X], s[S_Y], s[S_PSI], s[S_RHO]
-        npt = len(self.points)
-        h = np.empty(npt)
-        n = np.empty(npt)
-        hc = np.empty(npt)
-        nc = np.empty(npt)
-        vis = np.zeros(npt, dtype=bool)
-        rho_meas = rho + (nz.pitch_std * self.rng.standard_normal() if nz.pitch_std else 0.0)
-        for i in range(npt):
-            px, py, pz = self.points[i]
-            hi, ni, zc = project_point(px, py, pz, x, y, psi, rho, self.robot.wheel_radius,
-                                       cam.mount_height, lam)
-            if nz.pixel_std and zc > 0.0:
-                hi += nz.pixel_std * self.rng.standard_normal()
-                ni += nz.pixel_std * self.rng.standard_normal()
-            vis[i] = zc > 0.0 and in_image(hi, ni, *self.h_lim, *self.n_lim)
-            if nz.dropout and self.rng.random() < nz.dropout:
-                vis[i] = False
-            h[i], n[i] = hi, ni
-            if self.method == "exact":
-                hc[i], nc[i] = pitch_correct_exact_point(hi, ni, rho_meas, lam)
-            elif self.method == "first_order":
-                hc[i], nc[i] = pitch_correct_first_order_point(hi, ni, rho_meas, lam)
-            else:
-                hc[i], nc[i] = hi, ni
-        lx, ly = self.landmark.position_xy
-        r_true = math.hypot(x - lx, y - ly)
-        r = r_true + (nz.range_std * self.rng.standard_normal() if nz.range_std else 0.0)
-        theta_true = wrap_angle(math.atan2(y - ly, x - lx) - self.landmark.facing)
-        beta_true = wrap_angle(math.atan2(y - ly, x - lx) + math.pi - psi)
-        beta = bearing_point(hc[CENTRE], lam) if vis[CENTRE] else math.nan
-        if self.theta_source == "true":
-            theta = theta_true
-        else:
-            cols_ok = vis[CENTRE] and all(vis[i] for i in PLUS_COLUMN + MINUS_COLUMN)
-            tr = self.theta_tracking
-            if tr.enabled:
-                cand = (math.nan, math.nan, math.nan, math.nan, math.nan)
-                if cols_ok:
-                    b_plus = bearing_point(float(np.mean(hc[list(PLUS_COLUMN)])), lam)
-                    b_minus = bearing_point(float(np.mean(hc[list(MINUS_COLUMN)])), lam)
-                    cand = triangulate_theta_candidates(
-                        beta, b_plus, b_minus, r, self.landmark.size,
-                        cam.mount_height * math.sin(rho_meas))
-                *track, out = track_theta_error(
-                    *self._track, t, float(s[S_V]), beta, r, self.landmark.size, *cand[:4],
-                    tr.bearing_std(nz, lam), tr.process_std, tr.min_quality, tr.gate, tr.llr_lock,
-                    float(tr.max_acquire_frames))
-                self._track = tuple(track)
-                self._theta_est = out
-            elif cols_ok:
-                b_plus = bearing_point(float(np.mean(hc[list(PLUS_COLUMN)])), lam)
-                b_minus = bearing_point(float(np.mean(hc[list(MINUS_COLUMN)])), lam)
-                est = triangulate_theta_error(beta, b_plus, b_minus, r, self.landmark.size,
-                                              cam.mount_height * math.sin(rho_meas))
-                if math.isfinite(est):
-                    self._theta_est = est
-            theta = self._theta_est
-        meas = ServoMeasurement(t, hc, nc, vis, r, float(s[S_V]), theta, beta)
-        info = {"beta": beta, "beta_true": beta_true, "r": r, "r_true": r_true,
-                "theta_err": theta, "theta_err_true": theta_true,
-                "n_visible": float(vis.sum()), "rho_meas": rho_meas}
-        for i in range(npt):
-            info[f"h{i}"], info[f"n{i}"] = h[i], n[i]
-            info[f"hc{i}"], info[f"nc{i}"] = hc[i], nc[i]
-        return meas, info
+    def reset(self, rng: np.random.Generator | None = None) -> None:
+        """New run: the servo controller forgets its mode (the loop state lives in the
+        episode state of :mod:`wipservo.sim.layout`)."""
+        if hasattr(self.servo, "reset"):
+            self.servo.reset()
 
     def update(self, t: float, state: np.ndarray) -> ReferenceUpdate:
-        """One frame: measure, (delay), run the servo controller, check the end rules."""
-        meas, info = self.measure(t, state)
-        visible = bool(meas.visible[CENTRE])
-        if not visible:
-            if self._lost_since is None:
-                self._lost_since = t
-            if t - self._lost_since >= self.lost_timeout:
-                return ReferenceUpdate(0.0, 0.0, "lost_landmark",
-                                       f"landmark centre out of view at t = {t:.2f} s "
-                                       f"(beta = {info['beta_true']:.3f} rad, half FOV "
-                                       f"{self.camera.half_fov_h:.3f})", info)
-        else:
-            self._lost_since = None
-        self._queue.append(meas)
-        if len(self._queue) <= self.noise.latency_frames:
-            return ReferenceUpdate(0.0, 0.0, None, "", info)
-        used = self._queue.popleft()
-        if not visible or not math.isfinite(used.beta) or not math.isfinite(used.theta_err):
-            # landmark momentarily missing (within lost_timeout): stop and wait
-            return ReferenceUpdate(0.0, 0.0, None, "", info)
-        out = self.servo(used)
-        info.update(out.info)
-        info["v_d"], info["omega_d"] = out.v_d, out.omega_d
-        status = "done" if out.mode == "DONE" else None
-        return ReferenceUpdate(out.v_d, out.omega_d, status,
-                               f"goal reached at t = {t:.2f} s" if status else "", info)
+        """Not a stand-alone step: the visual loop runs inside the closed loop's tick
+        (:func:`wipservo.sim.stages.camera_frame`); use :class:`~wipservo.sim.Simulator`
+        or :func:`~wipservo.sim.simulate`, and :meth:`~wipservo.sim.Simulator.
+        observe_frame` for a measurement."""
+        raise TypeError("VisualServoSource.update: the visual loop runs inside the "
+                        "simulator's tick; use Simulator / simulate")

@@ -353,3 +353,22 @@ def track_theta_error(
                     phase = 2.0
     out = est if phase == 2.0 else _NAN
     return est, var, llr, phase, n_acq, t_prev, out
+
+
+def ibvs_two_dots(h1: float, h2: float, h1_star: float, h2_star: float, z1: float,
+                  z2: float, lam: float, gain: float) -> tuple[float, float, bool]:
+    """The h-only IBVS law on two dots, [v, omega] = -k L_h^-1 (h - h*) (5.5).
+
+    ``L_h`` rows are ``[h_i / Z_i, (lambda^2 + h_i^2) / lambda]``
+    (:func:`wipservo.vision.h_only_interaction_matrix`); the 2 x 2 system is solved by
+    Cramer's rule. Returns ``(v, omega, ok)``; ``ok`` is False (and the command zero)
+    where L_h is singular (equal h of the two dots, or h1 h2 = lambda^2).
+    """
+    a, b = h1 / z1, (lam * lam + h1 * h1) / lam
+    c, d = h2 / z2, (lam * lam + h2 * h2) / lam
+    det = a * d - b * c
+    scale = abs(a * d) + abs(b * c)
+    if not abs(det) > 1e-12 * scale:
+        return 0.0, 0.0, False
+    e1, e2 = h1 - h1_star, h2 - h2_star
+    return -gain * (d * e1 - b * e2) / det, -gain * (a * e2 - c * e1) / det, True

@@ -1,0 +1,292 @@
+"""The compiled mode: the one tick of :mod:`wipservo.sim.episode`, compiled by numba.
+
+Nothing here re-implements the loop. The package's functions that the tick calls
+(stages, plant RK4, control laws, camera, servo, generator) are registered with
+:func:`numba.extending.register_jitable` *at import of this module*: they stay the very
+same Python function objects, so the interpreted mode keeps calling them as plain
+Python, and numba compiles those same sources when the kernels below call them. The
+only substitution is :func:`wipservo.sim.stages.py_hypot`, overloaded with a port of
+CPython's correctly rounded ``math.hypot`` (numba's calls the C library, which differs in
+the last bit for about 0.5 % of arguments).
+
+Kernels: :func:`run_episode_kernel` (one recorded episode) and :func:`run_batch_kernel`
+(episodes in parallel, ``prange`` over the lanes, summaries only).
+
+The on-disk cache (``cache=True``) is stamped with a digest of every compiled source
+(:func:`_install_cache_locator`); a corrupted cache file is detected on load, removed
+and rebuilt with one warning (:func:`call_kernel`). Where the package directory is not
+writable numba keeps the cache in its user-wide directory (``NUMBA_CACHE_DIR``
+overrides both).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import pickle
+import sys
+import warnings
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+from numba.extending import overload, register_jitable
+
+from ..control import base as _base
+from ..control import lqr as _lqr
+from ..control import pfl as _pfl
+from ..control import servo as _servo
+from ..dynamics import integrate as _integrate
+from ..dynamics import kinematics as _kinematics
+from ..dynamics import trig as _trig
+from ..dynamics import wip as _wip
+from ..vision import _kernels as _vk
+from . import episode as _episode
+from . import rng as _rng
+from . import stages as _stages
+from .layout import N_FRAME_COLS, N_REC_COLS
+
+# --------------------------------------------------------------------------- one source
+#: The package functions compiled into the kernels (registered, not copied).
+JITABLE_FUNCTIONS = (
+    _trig.sincos,
+    _wip.generalized_forces, _wip.xi_bias, _wip.xi_bias_sc, _wip.yaw_inertia, _wip.xi_accel,
+    _wip.xi_accel_sc, _wip.torque_free_row, _wip.torque_free_row_sc,
+    _integrate.wip_deriv_scalar, _integrate.wip_deriv, _integrate.wip_rk4_scalar,
+    _integrate.wip_rk4_inplace, _integrate.disturbance_forces,
+    _integrate.wip_deriv_dist_scalar, _integrate.wip_rk4_dist_scalar,
+    _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
+    _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
+    _pfl.pfl_outer_loop, _servo._sat, _servo._enter, _servo.servo_law,
+    _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
+    _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
+    _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
+    _vk.ibvs_two_dots,
+    _rng.mrg32k3a_next, _rng.rng_uniform, _rng.rng_normal,
+    _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
+    _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
+    _stages.balance_control, _stages.plant_step,
+    _episode.record_row, _episode.tick, _episode.run_episode,
+)
+for _fn in JITABLE_FUNCTIONS:
+    register_jitable(_fn)
+
+_NAN = math.nan
+_DBL_MIN = 2.2250738585072014e-308
+
+
+@register_jitable
+def _two_prod(x: float, y: float) -> tuple[float, float]:
+    """Exact product x y = p + e (Dekker / Veltkamp split)."""
+    p = x * y
+    c = 134217729.0 * x
+    xh = c - (c - x)
+    xl = x - xh
+    c = 134217729.0 * y
+    yh = c - (c - y)
+    yl = y - yh
+    return p, ((xh * yh - p) + xh * yl + xl * yh) + xl * yl
+
+
+@register_jitable
+def _vector_norm2(x0: float, x1: float, mx: float) -> float:
+    """CPython's ``vector_norm`` for two finite, non-negative entries, max ``mx`` > 0."""
+    e = math.frexp(mx)[1]
+    scale = math.ldexp(1.0, -e)
+    csum, f1, f2 = 1.0, 0.0, 0.0
+    for x in (x0 * scale, x1 * scale):
+        hi, lo = _two_prod(x, x)
+        s = csum + hi
+        f2 += (csum - s) + hi
+        csum = s
+        f1 += lo
+    h = math.sqrt(csum - 1.0 + (f1 + f2))
+    hi, lo = _two_prod(-h, h)
+    s = csum + hi
+    f2 += (csum - s) + hi
+    csum = s
+    f1 += lo
+    x = csum - 1.0 + (f1 + f2)
+    h += x / (2.0 * h)
+    return h / scale
+
+
+@register_jitable
+def cpython_hypot(a: float, b: float) -> float:
+    """CPython's ``math.hypot`` (its correctly rounded ``vector_norm``) bit for bit."""
+    x0, x1 = abs(a), abs(b)
+    if math.isinf(x0) or math.isinf(x1):
+        return math.inf
+    if x0 != x0 or x1 != x1:
+        return _NAN
+    mx = x0 if x0 > x1 else x1
+    if mx == 0.0:
+        return mx
+    if math.frexp(mx)[1] < -1023:  # subnormal: scale up first, as CPython does
+        return _DBL_MIN * _vector_norm2(x0 / _DBL_MIN, x1 / _DBL_MIN, mx / _DBL_MIN)
+    return _vector_norm2(x0, x1, mx)
+
+
+@overload(_stages.py_hypot)
+def _ol_py_hypot(a, b):  # noqa: ANN001, ANN202 - numba overload protocol
+    return lambda a, b: cpython_hypot(a, b)
+
+
+# --------------------------------------------------------------------------- cache stamp
+_THIS_FILE = os.path.abspath(__file__)
+
+
+def _dependency_digest() -> bytes:
+    """sha256 over the sources of every module whose functions the kernels compile."""
+    h = hashlib.sha256()
+    mods = sorted({fn.__module__ for fn in JITABLE_FUNCTIONS} | {__name__})
+    for name in mods:
+        path = getattr(sys.modules[name], "__file__", None)
+        if path and os.path.exists(path):
+            with open(path, "rb") as fh:
+                h.update(fh.read())
+    h.update(np.__version__.encode())
+    return h.digest()
+
+
+def _install_cache_locator() -> None:
+    """Make numba's on-disk cache of these kernels depend on all compiled sources.
+
+    numba keys a cached kernel on its own file only; the physics and control functions
+    it inlines live in other files. This prepends a locator (numba's documented
+    extension point, ``CacheImpl._locator_classes``) that behaves like the default ones
+    for this file but stamps the cache with a digest of every dependency, so editing,
+    e.g., ``dynamics/wip.py`` recompiles instead of loading a stale kernel.
+    """
+    try:
+        from numba.core import caching
+    except ImportError:  # pragma: no cover - numba internals moved
+        return
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    if impl is None or not hasattr(impl, "_locator_classes"):  # pragma: no cover
+        return
+    if any(getattr(c, "_wipservo", False) for c in impl._locator_classes):
+        return
+    defaults = list(impl._locator_classes)
+    digest = _dependency_digest()
+
+    class _DependencyStampedLocator:
+        _wipservo = True
+
+        @classmethod
+        def from_function(cls, py_func, py_file):  # noqa: ANN001, ANN206 - numba API
+            if os.path.abspath(py_file) != _THIS_FILE:
+                return None
+            for base in defaults:
+                loc = base.from_function(py_func, py_file)
+                if loc is not None:
+                    stamp = loc.get_source_stamp()
+                    loc.get_source_stamp = lambda stamp=stamp: (stamp, digest)
+                    return loc
+            return None
+
+    impl._locator_classes = [_DependencyStampedLocator] + defaults
+
+
+_install_cache_locator()
+
+#: Errors a damaged cache file raises while numba loads it.
+_CACHE_ERRORS = (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError,
+                 ImportError, IndexError, KeyError, OSError)
+
+
+def call_kernel(kernel: Any, *args: Any) -> Any:
+    """Call a cached kernel; a damaged cache entry is removed, rebuilt, and warned about.
+
+    numba loads a cached kernel at its first call with new argument types; a truncated
+    or corrupted index or data file then raises (``UnpicklingError``, ``EOFError``, ...)
+    on every call until someone deletes it. Here the kernel's cache is flushed and the
+    call compiles afresh (and saves a good entry).
+    """
+    try:
+        return kernel(*args)
+    except _CACHE_ERRORS as exc:
+        cache = getattr(kernel, "_cache", None)
+        if cache is None or not _is_cache_error(exc):
+            raise
+        path = getattr(getattr(cache, "_cache_path", None), "__str__", lambda: "?")()
+        warnings.warn(f"wipservo: the compiled-kernel cache in {path} was damaged "
+                      f"({type(exc).__name__}); rebuilding it", RuntimeWarning, stacklevel=2)
+        _purge_cache(cache)
+        return kernel(*args)
+
+
+def _is_cache_error(exc: BaseException) -> bool:
+    """True when the traceback passes through numba's cache loading."""
+    tb = exc.__traceback__
+    while tb is not None:
+        if "numba/core/caching" in tb.tb_frame.f_code.co_filename.replace("\\", "/"):
+            return True
+        tb = tb.tb_next
+    return False
+
+
+def _purge_cache(cache: Any) -> None:
+    """Remove every cache file of ``cache``'s function (index and data)."""
+    cache_path = getattr(cache, "_cache_path", None)
+    impl = getattr(cache, "_impl", None)
+    prefix = getattr(impl, "filename_base", None) if impl is not None else None
+    if cache_path and prefix:
+        stem = prefix
+        for name in os.listdir(cache_path):
+            if name.startswith(stem):
+                try:
+                    os.remove(os.path.join(cache_path, name))
+                except OSError:
+                    pass
+    try:
+        cache.flush()
+    except Exception:  # noqa: BLE001 - the files are gone either way
+        pass
+
+
+# --------------------------------------------------------------------------- kernels
+@njit(cache=True, error_model="numpy")
+def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
+    """One recorded episode with the built-in components; its end status code."""
+    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None)
+
+
+@njit(error_model="numpy")
+def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
+    """One recorded episode with a jitted user balance controller ``ctrl``."""
+    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def run_batch_kernel(PP, II, XX):  # noqa: ANN001, ANN201
+    """Episodes in parallel (``prange`` over the rows of P, I, X), summaries only."""
+    n = XX.shape[0]
+    for e in prange(n):
+        rec = np.empty((1, N_REC_COLS))
+        frames = np.empty((1, N_FRAME_COLS))
+        _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
+                             None)
+
+
+@njit(cache=True, error_model="numpy")
+def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
+    """:func:`run_batch_kernel` on one thread (for timing and checks)."""
+    n = XX.shape[0]
+    for e in range(n):
+        rec = np.empty((1, N_REC_COLS))
+        frames = np.empty((1, N_FRAME_COLS))
+        _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
+                             None)
+
+
+@njit(error_model="numpy")
+def run_batch_kernel_ctrl(PP, II, XX, ctrl):  # noqa: ANN001, ANN201
+    """:func:`run_batch_serial` with a jitted user controller."""
+    n = XX.shape[0]
+    for e in range(n):
+        rec = np.empty((1, N_REC_COLS))
+        frames = np.empty((1, N_FRAME_COLS))
+        _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, ctrl, None, None,
+                             None)

@@ -1,0 +1,312 @@
+"""The closed loop's one tick, and the episode loop around it (``ENGINE.md``).
+
+:func:`tick` is the only place where the order of operations of the closed loop is
+written (SPEC.md 2):
+
+1. at a frame instant: the reference source (constant, the visual loop: camera ->
+   features -> correction -> estimation -> latency -> servo, or a user source);
+2. at a control instant: sensors -> balance controller -> saturation;
+3. the record row (every ``record_every`` plant steps, and at the end);
+4. actuators and disturbances -> the plant's RK4 (or the unicycle arc);
+5. the end rules: non-finite state (``diverged``), ``|rho| > fall_limit`` (``fell``),
+   the duration (``completed``, or ``timeout`` for a source with a goal).
+
+It runs interpreted (plain Python: :class:`~wipservo.sim.Simulator`, ``engine=
+"python"``) and compiled by numba (:mod:`wipservo.sim._jit`: ``engine="compiled"`` and
+:func:`~wipservo.sim.compiled.run_batch`) from this source; the interpreted mode may pass
+Python hooks (a user controller, sensor model, reference source or servo), which numba
+prunes (they are ``None`` there, or a jitted user controller).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..dynamics.state import STATE_NAMES
+from .layout import (
+    CAUSE_CONTROLLER,
+    CAUSE_OVERFLOW,
+    CAUSE_PLANT,
+    I_HAS_GOAL,
+    I_LATENCY,
+    I_N_STEPS,
+    I_PLANT,
+    I_RECORD_EVERY,
+    LOST_BEHIND,
+    LOST_DROPOUT,
+    LOST_H,
+    LOST_N,
+    N_DOTS,
+    N_FRAME_COLS,
+    N_REC_COLS,
+    P_CTRL_RATIO,
+    P_DT,
+    P_FALL,
+    P_FRAME_RATIO,
+    P_HMAX,
+    P_HMIN,
+    P_LAM,
+    P_NMAX,
+    P_NMIN,
+    PLANT_WIP,
+    R_INFO,
+    R_REF,
+    R_S,
+    R_U,
+    R_UCMD,
+    ST_COMPLETED,
+    ST_DIVERGED,
+    ST_DONE,
+    ST_FELL,
+    ST_LOST,
+    ST_RUNNING,
+    ST_TIMEOUT,
+    X_CAUSE,
+    X_CTRL_J,
+    X_CTRL_NEXT,
+    X_CTRL_RAN,
+    X_DINDEX,
+    X_DVALUE,
+    X_FMEAS,
+    X_FRAME_J,
+    X_FRAME_NEXT,
+    X_INFO,
+    X_INFO_SEEN,
+    X_K,
+    X_LAST_T,
+    X_LOST_NMAX,
+    X_LOST_NV,
+    X_LOST_WHY,
+    X_MAX_RHO,
+    X_MAX_TAU,
+    X_NFR,
+    X_NREC,
+    X_RCOUNT,
+    X_REF,
+    X_RNG_CAM,
+    X_S,
+    X_S_PRE,
+    X_STATUS,
+    X_SUM_RHO2,
+    X_TRACK,
+    X_U,
+    X_UCMD,
+    X_VIS,
+    x_size,
+)
+from .rng import N_RNG, seed_state
+from .stages import balance_control, next_event_k, plant_step, reference
+
+__all__ = ["tick", "run_episode", "init_state", "record_row", "end_message",
+           "record_capacity", "frame_capacity"]
+
+
+def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
+    """Append the record row at time ``t`` (when ``record``) and update the statistics."""
+    if record:
+        row = rec[int(X[X_NREC])]
+        row[0] = t
+        for i in range(9):
+            row[R_S + i] = X[X_S + i]
+        row[R_UCMD], row[R_UCMD + 1] = X[X_UCMD], X[X_UCMD + 1]
+        row[R_U], row[R_U + 1] = X[X_U], X[X_U + 1]
+        row[R_REF], row[R_REF + 1] = X[X_REF], X[X_REF + 1]
+        for i in range(7):
+            row[R_INFO + i] = X[X_INFO + i]
+    if X[X_CTRL_RAN] != 0.0:
+        X[X_INFO_SEEN] = 1.0
+    X[X_LAST_T] = t
+    rho, u0, u1 = X[X_S + 3], X[X_U], X[X_U + 1]
+    ar = abs(rho)
+    if ar > X[X_MAX_RHO]:
+        X[X_MAX_RHO] = ar
+    X[X_SUM_RHO2] += rho * rho
+    if abs(u0) > X[X_MAX_TAU]:
+        X[X_MAX_TAU] = abs(u0)
+    if abs(u1) > X[X_MAX_TAU]:
+        X[X_MAX_TAU] = abs(u1)
+    X[X_NREC] += 1.0
+
+
+def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: np.ndarray,
+         record: bool, ctrl_hook, sens_hook, ref_hook, servo_hook) -> int:  # noqa: ANN001
+    """Advance the closed loop by one plant step; the status code after it.
+
+    Parameters
+    ----------
+    P, I, X : ndarray
+        Parameters, codes and episode state (:mod:`wipservo.sim.layout`); ``X`` is
+        updated in place.
+    rec, frames : ndarray
+        Record rows (``layout.REC_COLUMNS``) and frame rows (``layout.FRAME_COLUMNS``),
+        written at ``X[X_NREC]`` and ``X[X_NFR]`` when ``record``.
+    record : bool
+        Keep the time series (a batch keeps only the summary statistics in ``X``).
+    ctrl_hook, sens_hook, ref_hook, servo_hook : callable or None
+        User components of the interpreted mode (``None``: the built-in ones of
+        ``I``/``P``); ``ctrl_hook`` may be a jitted function in the compiled mode.
+
+    Returns
+    -------
+    int
+        ``ST_RUNNING`` (-1) while the run goes on, else the end status code (an index
+        into :data:`wipservo.sim.result.STATUSES`).
+    """
+    status = int(X[X_STATUS])
+    if status != ST_RUNNING:
+        return status
+    dt = P[P_DT]
+    k = X[X_K]
+    t = k * dt
+    do_record = False
+    if k == X[X_FRAME_NEXT]:
+        fi = int(X[X_NFR]) if record else 0
+        st = reference(P, I, X, t, frames[fi], record, ref_hook, servo_hook)
+        X[X_NFR] += 1.0
+        j = X[X_FRAME_J] + 1.0
+        X[X_FRAME_J] = j
+        X[X_FRAME_NEXT] = next_event_k(j, P[P_FRAME_RATIO])
+        if st != ST_RUNNING:
+            status = st
+            do_record = True
+    if status == ST_RUNNING and k == X[X_CTRL_NEXT]:
+        st = balance_control(P, I, X, t, ctrl_hook, sens_hook)
+        j = X[X_CTRL_J] + 1.0
+        X[X_CTRL_J] = j
+        X[X_CTRL_NEXT] = next_event_k(j, P[P_CTRL_RATIO])
+        if st != ST_RUNNING:
+            status = st
+            do_record = True
+    if status == ST_RUNNING and X[X_RCOUNT] == 0.0:
+        do_record = True
+    if do_record:
+        record_row(X, rec, record, t)
+    if status != ST_RUNNING:
+        X[X_STATUS] = status
+        return status
+    # ------------------------------------------------------------------ plant step
+    plant_step(P, I, X, dt)
+    k += 1.0
+    X[X_K] = k
+    t = k * dt
+    rc = X[X_RCOUNT] + 1.0
+    X[X_RCOUNT] = 0.0 if rc == I[I_RECORD_EVERY] else rc
+    for i in range(9):
+        if not math.isfinite(X[X_S + i]):
+            X[X_CAUSE] = CAUSE_PLANT
+            X[X_DINDEX] = i
+            X[X_STATUS] = ST_DIVERGED
+            return ST_DIVERGED
+    if I[I_PLANT] == PLANT_WIP and abs(X[X_S + 3]) > P[P_FALL]:
+        status = ST_FELL
+    elif k >= I[I_N_STEPS]:
+        status = ST_TIMEOUT if I[I_HAS_GOAL] != 0 else ST_COMPLETED
+    if status != ST_RUNNING:
+        record_row(X, rec, record, t)
+        X[X_STATUS] = status
+    return status
+
+
+def run_episode(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
+                frames: np.ndarray, record: bool, ctrl_hook, sens_hook, ref_hook,
+                servo_hook) -> int:  # noqa: ANN001
+    """Tick until the run ends; the end status code."""
+    status = ST_RUNNING
+    while status == ST_RUNNING:
+        status = tick(P, I, X, rec, frames, record, ctrl_hook, sens_hook, ref_hook,
+                      servo_hook)
+    return status
+
+
+# --------------------------------------------------------------------------- set-up
+def init_state(P: np.ndarray, I: np.ndarray, s0: np.ndarray, seed: int) -> np.ndarray:
+    """The episode state ``X`` at t = 0 from the initial plant state and the run seed.
+
+    The camera and the on-board sensors draw from two MRG32k3a streams (children 0 and
+    1 of ``SeedSequence(seed)``), so switching one noise model on leaves the other's
+    draws unchanged.
+    """
+    X = np.zeros(x_size(int(I[I_LATENCY])))
+    X[X_S:X_S + 9] = s0
+    X[X_S_PRE:X_S_PRE + 9] = math.nan
+    X[X_INFO:X_INFO + 7] = math.nan
+    X[X_STATUS] = ST_RUNNING
+    X[X_TRACK:X_TRACK + 6] = (math.nan, math.nan, 0.0, 0.0, 0.0, math.nan)
+    X[X_VIS + 2] = math.nan
+    X[X_FMEAS:X_FMEAS + 8] = math.nan
+    X[X_RNG_CAM:X_RNG_CAM + 2 * N_RNG] = seed_state(seed, 2)
+    return X
+
+
+def record_capacity(I: np.ndarray) -> int:
+    """Record rows a run can write (every ``record_every`` steps, and the end)."""
+    return int(I[I_N_STEPS]) // int(I[I_RECORD_EVERY]) + 2
+
+
+def frame_capacity(P: np.ndarray, I: np.ndarray) -> int:
+    """Frame rows a run can write."""
+    return int(math.floor(int(I[I_N_STEPS]) / P[P_FRAME_RATIO])) + 2
+
+
+def new_records(P: np.ndarray, I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Uninitialised record and frame arrays for one recorded run."""
+    return (np.empty((record_capacity(I), N_REC_COLS)),
+            np.empty((frame_capacity(P, I), N_FRAME_COLS)))
+
+
+# --------------------------------------------------------------------------- messages
+_LOST_BOUND = {
+    LOST_BEHIND: "the landmark is behind the camera",
+    LOST_DROPOUT: "the centre dot was not detected (dropout)",
+}
+
+
+def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
+                input_names: tuple[str, ...]) -> str:
+    """The message of the end status in ``X``: what happened, where and when."""
+    status = int(X[X_STATUS])
+    t = X[X_K] * P[P_DT]
+    if status == ST_COMPLETED:
+        return f"ran {duration:g} s"
+    if status == ST_TIMEOUT:
+        return f"goal not reached in {duration:g} s"
+    if status == ST_DONE:
+        return f"goal reached at t = {t:.2f} s"
+    if status == ST_LOST:
+        why = int(X[X_LOST_WHY])
+        half_fov = min(math.atan(-P[P_HMIN] / P[P_LAM]), math.atan(P[P_HMAX] / P[P_LAM]))
+        if why == LOST_H:
+            bound = (f"it crossed the image's horizontal edge (beta = {X[X_DVALUE]:.3f} rad, "
+                     f"half FOV {half_fov:.3f})")
+        elif why == LOST_N:
+            bound = (f"it crossed the image's vertical edge (n = {X[X_LOST_NMAX]:.1f} px, "
+                     f"image n in [{P[P_NMIN]:g}, {P[P_NMAX]:g}] px)")
+        else:
+            bound = _LOST_BOUND.get(why, "not in the image")
+        msg = (f"landmark centre out of view at t = {t:.2f} s: {bound}; "
+               f"{int(X[X_LOST_NV])} of {N_DOTS} dots in the image")
+        notes = []
+        rho = X[X_S + 3]
+        if I[I_PLANT] == PLANT_WIP and abs(rho) > 0.5 * P[P_FALL]:
+            notes.append(f"the robot was falling (|rho| = {abs(rho):.3f} rad, fall_limit "
+                         f"{P[P_FALL]:g})")
+        if X[X_CTRL_RAN] != 0.0 and (X[X_U] != X[X_UCMD] or X[X_U + 1] != X[X_UCMD + 1]):
+            notes.append("the wheel command was saturated")
+        return msg + "".join(f"; {n}" for n in notes)
+    if status == ST_FELL:
+        return (f"|rho| = {abs(X[X_S + 3]):.3f} rad > fall_limit {P[P_FALL]} at "
+                f"t = {t:.3f} s")
+    if status == ST_DIVERGED:
+        idx = int(X[X_DINDEX])
+        if X[X_CAUSE] == CAUSE_CONTROLLER:
+            return f"controller returned non-finite {input_names[idx]} at t = {t:.6g} s"
+        if X[X_CAUSE] == CAUSE_OVERFLOW:  # a Python math function raised (interpreted)
+            pre = X[X_S_PRE:X_S_PRE + 9]
+            big = np.flatnonzero(~(np.abs(pre) < 1e100))
+            bad = STATE_NAMES[int(big[0])] if len(big) else "state"
+            return f"non-finite {bad} at t = {t:.6g} s (overflow in the plant step)"
+        return f"non-finite {STATE_NAMES[idx]} at t = {t:.6g} s"
+    return "running"
+

@@ -1,0 +1,268 @@
+"""The declared flat layout of one episode of the closed loop (``ENGINE.md``).
+
+Everything the single tick (:mod:`wipservo.sim.episode`) reads or changes lives in four
+flat arrays, whose fields are declared here once, with names and units:
+
+* ``P`` (float64): parameters of every component (plant, controller model and gains,
+  camera, landmark, servo, noise, actuators, disturbances, rates);
+* ``I`` (int64): integer codes (which plant, controller, reference, feature method) and
+  counts;
+* ``X`` (float64): the mutable episode state: plant state, held inputs, every
+  component's memory (motor lag, sensor filters, LQR reference, servo modes, tracker,
+  latency ring, lost timer), the random generator streams, counters and the end status;
+* record rows ``R`` (one row per recorded plant step) and frame rows ``F`` (one per
+  camera frame), whose column names are the result's column names.
+
+The offsets are module constants (numba folds them into the compiled code); the
+variable-length tails (latency ring in ``X``, pushes in ``P``) start at the end of their
+fixed blocks and are sized by ``I``. Column names, info keys and status messages come
+from these declarations only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.servo import N_GAINS, N_MEM
+from ..params.robot import N_PARAMS
+from .rng import N_RNG
+
+__all__ = ["Block", "P_BLOCK", "I_BLOCK", "X_BLOCK", "REC_COLUMNS", "FRAME_COLUMNS",
+           "LQR_INFO", "PFL_INFO", "INFO_NAMES", "STATUS_CODES", "x_size", "p_size"]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One named field of a flat block: offset, length, unit, description."""
+
+    name: str
+    offset: int
+    size: int
+    unit: str
+    doc: str
+
+
+class Block:
+    """A flat array layout built field by field (``add`` returns the offset)."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.fields: dict[str, Field] = {}
+        self.size = 0
+
+    def add(self, name: str, size: int = 1, unit: str = "", doc: str = "") -> int:
+        """Declare a field of ``size`` entries; its offset."""
+        if name in self.fields:
+            raise ValueError(f"{self.name}.{name}: declared twice")
+        off = self.size
+        self.fields[name] = Field(name, off, size, unit, doc)
+        self.size += size
+        return off
+
+    def __getitem__(self, name: str) -> Field:
+        return self.fields[name]
+
+    def describe(self) -> list[tuple[str, int, int, str, str]]:
+        """(name, offset, size, unit, doc) of every field, in offset order."""
+        return [(f.name, f.offset, f.size, f.unit, f.doc) for f in self.fields.values()]
+
+
+# --------------------------------------------------------------------------- codes
+PLANT_WIP, PLANT_UNICYCLE = 0, 1
+CTRL_NONE, CTRL_LQR, CTRL_PFL = 0, 1, 2
+REF_CONSTANT, REF_VISUAL = 0, 1
+METHOD_EXACT, METHOD_FIRST_ORDER, METHOD_RAW = 0, 1, 2
+FINAL_A, FINAL_B = 0, 1
+#: End status codes: index into :data:`wipservo.sim.result.STATUSES` (-1 running).
+ST_RUNNING, ST_COMPLETED, ST_DONE, ST_FELL, ST_LOST, ST_TIMEOUT, ST_DIVERGED = range(-1, 6)
+STATUS_CODES = {"completed": ST_COMPLETED, "done": ST_DONE, "fell": ST_FELL,
+                "lost_landmark": ST_LOST, "timeout": ST_TIMEOUT, "diverged": ST_DIVERGED}
+#: Why a run diverged (for the message).
+CAUSE_NONE, CAUSE_CONTROLLER, CAUSE_PLANT, CAUSE_OVERFLOW = 0, 1, 2, 3
+#: Which image bound a lost landmark crossed (for the message).
+LOST_BEHIND, LOST_H, LOST_N, LOST_DROPOUT = 1, 2, 3, 4
+N_DOTS = 5
+MAX_PUSHES_HINT = 8
+
+# --------------------------------------------------------------------------- I (int64)
+I_BLOCK = Block("I")
+I_PLANT = I_BLOCK.add("plant", doc="PLANT_WIP or PLANT_UNICYCLE")
+I_CTRL = I_BLOCK.add("controller", doc="CTRL_NONE, CTRL_LQR, CTRL_PFL")
+I_LQR_REF = I_BLOCK.add("lqr_reference", doc="index in lqr.REFERENCE_VARIANTS")
+I_PFL_ZERO = I_BLOCK.add("pfl_zero_input", doc="PFL zero-input mode")
+I_PFL_LITERAL = I_BLOCK.add("pfl_paper_literal", doc="PFL paper-literal variant")
+I_REF = I_BLOCK.add("reference", doc="REF_CONSTANT or REF_VISUAL")
+I_METHOD = I_BLOCK.add("feature_method", doc="METHOD_EXACT, METHOD_FIRST_ORDER, METHOD_RAW")
+I_THETA_TRUE = I_BLOCK.add("theta_true", doc="theta_tilde from the simulator (1) or image")
+I_LATENCY = I_BLOCK.add("latency_frames", doc="frames between capture and use")
+I_N_STEPS = I_BLOCK.add("n_steps", doc="plant steps in the duration")
+I_RECORD_EVERY = I_BLOCK.add("record_every", doc="plant steps per record row")
+I_HAS_GOAL = I_BLOCK.add("has_goal", doc="the reference has a goal (timeout at the end)")
+I_FINAL = I_BLOCK.add("servo_final", doc="FINAL_A or FINAL_B")
+I_IBVS_I = I_BLOCK.add("ibvs_dot_i", doc="first dot of FINAL variant B")
+I_IBVS_J = I_BLOCK.add("ibvs_dot_j", doc="second dot of FINAL variant B")
+I_SENSORS = I_BLOCK.add("sensors_on", doc="the noisy sensor models are on")
+I_PITCH_GYRO = I_BLOCK.add("pitch_from_gyro", doc="pitch integrated from the gyro")
+I_RATES_ENC = I_BLOCK.add("rates_from_encoders", doc="wheel rates from encoder differences")
+I_ENC_COUNTS = I_BLOCK.add("encoder_counts", doc="encoder counts per revolution (0 ideal)")
+I_LAG = I_BLOCK.add("motor_lag_on", doc="first-order motor lag on")
+I_N_PUSH = I_BLOCK.add("n_pushes", doc="number of pushes in the P tail")
+I_SLOPE = I_BLOCK.add("slope_on", doc="ground slope on")
+N_I = I_BLOCK.size
+
+# --------------------------------------------------------------------------- P (float64)
+P_BLOCK = Block("P")
+P_PA = P_BLOCK.add("plant", N_PARAMS, doc="true robot (WIPParams.as_array)")
+P_UNI = P_BLOCK.add("unicycle", 4, "m, m, m/s, rad/s", "R, W, v limit, omega limit")
+P_DT = P_BLOCK.add("dt", unit="s", doc="plant step")
+P_CTRL_RATIO = P_BLOCK.add("control_ratio", doc="control period / dt")
+P_FRAME_RATIO = P_BLOCK.add("frame_ratio", doc="frame period / dt")
+P_FALL = P_BLOCK.add("fall_limit", unit="rad")
+P_TAU_PLANT = P_BLOCK.add("plant_torque_limit", unit="N m",
+                          doc="lower of the robot's and the motors' limit")
+P_CONST_V = P_BLOCK.add("const_v", unit="m/s", doc="constant reference")
+P_CONST_W = P_BLOCK.add("const_omega", unit="rad/s", doc="constant reference")
+P_CPA = P_BLOCK.add("controller_model", N_PARAMS, doc="controller's robot model")
+P_K = P_BLOCK.add("lqr_gain", 12, doc="LQR gain (2, 6) row-major")
+P_TAU_CTRL = P_BLOCK.add("controller_torque_limit", unit="N m")
+P_K1 = P_BLOCK.add("pfl_K1", unit="1/s^2")
+P_K2 = P_BLOCK.add("pfl_K2", unit="1/s")
+P_KRHO = P_BLOCK.add("pfl_k_rho", unit="rad s/m")
+P_RHO_MAX = P_BLOCK.add("pfl_rho_max", unit="rad")
+P_KOMEGA = P_BLOCK.add("pfl_k_omega", unit="1/s")
+P_G = P_BLOCK.add("servo_gains", N_GAINS, doc="ServoParams.gains()")
+P_IBVS = P_BLOCK.add("ibvs", 6, "px, px, m, m, 1/s, -",
+                     "FINAL B: goal h (2), goal depths (2), gain, r*")
+P_PTS = P_BLOCK.add("landmark_points", 3 * N_DOTS, "m", "dots (5, 3) in the world")
+P_LAM = P_BLOCK.add("focal_px", unit="px")
+P_AXLE = P_BLOCK.add("axle_height", unit="m")
+P_MOUNT = P_BLOCK.add("mount_height", unit="m")
+P_HMIN = P_BLOCK.add("h_min", unit="px")
+P_HMAX = P_BLOCK.add("h_max", unit="px")
+P_NMIN = P_BLOCK.add("n_min", unit="px")
+P_NMAX = P_BLOCK.add("n_max", unit="px")
+P_LX = P_BLOCK.add("landmark_x", unit="m")
+P_LY = P_BLOCK.add("landmark_y", unit="m")
+P_FACING = P_BLOCK.add("landmark_facing", unit="rad")
+P_SIZE = P_BLOCK.add("landmark_size", unit="m")
+P_LOST_TIMEOUT = P_BLOCK.add("lost_timeout", unit="s")
+P_PIX_STD = P_BLOCK.add("pixel_std", unit="px")
+P_RANGE_STD = P_BLOCK.add("range_std", unit="m")
+P_VPITCH_STD = P_BLOCK.add("vision_pitch_std", unit="rad")
+P_DROPOUT = P_BLOCK.add("dropout", doc="probability a dot is missed")
+P_TRACKER = P_BLOCK.add("tracker", 7, doc="on, sigma_b, process_std, min_quality, gate, "
+                        "llr_lock, max_acquire_frames")
+P_S_PITCH_STD = P_BLOCK.add("sensor_pitch_std", unit="rad")
+P_S_GYRO_STD = P_BLOCK.add("gyro_std", unit="rad/s")
+P_S_GYRO_BIAS = P_BLOCK.add("gyro_bias", unit="rad/s")
+P_S_TILT_TAU = P_BLOCK.add("tilt_filter_tau", unit="s")
+P_S_ODO_STD = P_BLOCK.add("odometry_std", unit="rad/s")
+P_S_R = P_BLOCK.add("sensor_wheel_radius", unit="m")
+P_S_W = P_BLOCK.add("sensor_track_width", unit="m")
+P_LAG_A = P_BLOCK.add("lag_decay", doc="exp(-dt / tau_m)")
+P_LAG_FRAC = P_BLOCK.add("lag_mean", doc="tau_m / dt (1 - exp(-dt / tau_m))")
+P_SLOPE = P_BLOCK.add("slope", unit="rad")
+P_SLOPE_HEADING = P_BLOCK.add("slope_heading", unit="rad")
+P_PUSH_H0 = P_BLOCK.add("push_default_height", unit="m", doc="com_height")
+P_PUSHES = P_BLOCK.add("pushes", 0, "s, N, s, m", "tail: (t, force, duration, height) each")
+N_P_FIXED = P_BLOCK.size
+N_PUSH_FIELDS = 4
+
+# --------------------------------------------------------------------------- X (float64)
+X_BLOCK = Block("X")
+X_S = X_BLOCK.add("state", 9, doc="plant state (STATE_NAMES)")
+X_S_PRE = X_BLOCK.add("state_pre", 9, doc="state before the last plant step")
+X_MEAS = X_BLOCK.add("measured", 9, doc="sensor output of the last control tick")
+X_UCMD = X_BLOCK.add("u_cmd", 2, doc="commanded input")
+X_U = X_BLOCK.add("u", 2, doc="applied (saturated) command, held")
+X_REF = X_BLOCK.add("ref", 2, "m/s, rad/s", "velocity command in force")
+X_INFO = X_BLOCK.add("info", 7, doc="controller diagnostics (INFO_NAMES)")
+X_APPLIED = X_BLOCK.add("motor_torque", 2, "N m", "lagged torques at the wheels")
+X_K = X_BLOCK.add("k", doc="plant steps taken")
+X_CTRL_J = X_BLOCK.add("control_j", doc="control ticks taken")
+X_CTRL_NEXT = X_BLOCK.add("control_next_k", doc="plant step of the next control tick")
+X_FRAME_J = X_BLOCK.add("frame_j", doc="frames taken")
+X_FRAME_NEXT = X_BLOCK.add("frame_next_k", doc="plant step of the next frame")
+X_RCOUNT = X_BLOCK.add("record_count", doc="steps since the last record")
+X_NREC = X_BLOCK.add("n_records")
+X_NFR = X_BLOCK.add("n_frames")
+X_STATUS = X_BLOCK.add("status", doc="ST_* code")
+X_CAUSE = X_BLOCK.add("cause", doc="CAUSE_* code of a divergence")
+X_DINDEX = X_BLOCK.add("d_index", doc="non-finite entry index")
+X_DVALUE = X_BLOCK.add("d_value", doc="value for the end message (beta at loss)")
+X_LOST_WHY = X_BLOCK.add("lost_why", doc="LOST_* code of a lost landmark")
+X_LOST_NV = X_BLOCK.add("lost_n_visible", doc="dots visible at the loss")
+X_LOST_NMAX = X_BLOCK.add("lost_max_abs_n", unit="px", doc="max |n| of the centre at loss")
+X_CTRL_RAN = X_BLOCK.add("controller_ran")
+X_INFO_SEEN = X_BLOCK.add("info_seen")
+X_SERVO_RAN = X_BLOCK.add("servo_ran")
+X_LAST_T = X_BLOCK.add("last_t", unit="s", doc="time of the last record")
+X_MAX_RHO = X_BLOCK.add("max_abs_rho", unit="rad")
+X_SUM_RHO2 = X_BLOCK.add("sum_rho2", unit="rad^2")
+X_MAX_TAU = X_BLOCK.add("max_abs_u")
+X_LQR = X_BLOCK.add("lqr_memory", 6, doc="t_prev ok, t_prev, th_r ref, th_l ref, "
+                    "dth_r ref prev, dth_l ref prev")
+X_SENS = X_BLOCK.add("sensor_memory", 6, doc="t_prev ok, t_prev, rho_hat, gyro_prev, "
+                     "th_l prev, th_r prev")
+X_SERVO = X_BLOCK.add("servo_memory", N_MEM, doc="servo_law mode memory")
+X_SERVO_OUT = X_BLOCK.add("servo_out", 2, "m/s, rad/s", "last servo command")
+X_VIS = X_BLOCK.add("visual_memory", 3, doc="lost flag, lost since [s], theta estimate")
+X_TRACK = X_BLOCK.add("tracker", 6, doc="est, var, llr, phase, n_acq, t_prev")
+X_RNG_CAM = X_BLOCK.add("rng_camera", N_RNG, doc="MRG32k3a stream of the camera")
+X_RNG_SENS = X_BLOCK.add("rng_sensors", N_RNG, doc="MRG32k3a stream of the sensors")
+X_FH = X_BLOCK.add("frame_h", N_DOTS, "px", "raw image h of the last frame")
+X_FN = X_BLOCK.add("frame_n", N_DOTS, "px", "raw image n of the last frame")
+X_FHC = X_BLOCK.add("frame_hc", N_DOTS, "px", "corrected h of the last frame")
+X_FNC = X_BLOCK.add("frame_nc", N_DOTS, "px", "corrected n of the last frame")
+X_FVIS = X_BLOCK.add("frame_visible", N_DOTS, doc="dot visible in the last frame")
+X_FMEAS = X_BLOCK.add("frame_measurement", 8, doc="beta, beta_true, r, r_true, theta, "
+                      "theta_true, n_visible, rho_meas of the last frame")
+X_Q = X_BLOCK.add("latency_queue", 2, doc="head, length")
+X_QUEUE = X_BLOCK.add("latency_ring", 0, doc="tail: per slot t, r, v, theta, beta, "
+                      "hc (5), nc (5), visible (5)")
+N_X_FIXED = X_BLOCK.size
+#: Floats per latency slot: t, r, v, theta, beta, hc (5), nc (5), visible (5).
+Q_T, Q_R, Q_V, Q_THETA, Q_BETA, Q_HC, Q_NC, Q_VIS = 0, 1, 2, 3, 4, 5, 10, 15
+N_Q_FIELDS = 20
+
+
+def x_size(latency_frames: int) -> int:
+    """Length of ``X`` for a latency of ``latency_frames``."""
+    return N_X_FIXED + N_Q_FIELDS * (int(latency_frames) + 1)
+
+
+def p_size(n_pushes: int) -> int:
+    """Length of ``P`` with ``n_pushes`` pushes."""
+    return N_P_FIXED + N_PUSH_FIELDS * int(n_pushes)
+
+
+# --------------------------------------------------------------------------- records
+STATE_COLUMNS = ("x", "y", "psi", "rho", "v", "omega", "rhodot", "theta_lw", "theta_rw")
+#: Record row: t, state (9), u_cmd (2), u (2), ref (2), info (7).
+R_T, R_S, R_UCMD, R_U, R_REF, R_INFO = 0, 1, 10, 12, 14, 16
+N_INFO = 7
+N_REC_COLS = R_INFO + N_INFO
+REC_COLUMNS = (("t",) + STATE_COLUMNS + ("u_cmd_0", "u_cmd_1", "u_0", "u_1", "v_d",
+                                         "omega_d")
+               + tuple(f"info_{i}" for i in range(N_INFO)))
+#: Controller diagnostics: names of the info slots per controller.
+LQR_INFO = ("rho_d", "saturated", "theta_r_ref", "theta_l_ref", "tau_sum_raw")
+PFL_INFO = ("rho_d", "alpha", "h21", "h22", "h21_guard", "saturated", "tau_sum_raw")
+INFO_NAMES = {CTRL_LQR: LQR_INFO, CTRL_PFL: PFL_INFO, CTRL_NONE: ()}
+#: Frame row: t, the measurement, the five dots' raw and corrected coordinates, the servo.
+FRAME_BASE = ("beta", "beta_true", "r", "r_true", "theta_err", "theta_err_true",
+              "n_visible", "rho_meas") + tuple(
+    f"{p}{i}" for i in range(N_DOTS) for p in ("h", "n", "hc", "nc"))
+FRAME_SERVO = ("mode", "beta_t", "d", "v_d", "omega_d", "t_used", "beta_used")
+FRAME_COLUMNS = ("t",) + FRAME_BASE + FRAME_SERVO
+F_MEAS = 1
+F_DOTS = 1 + 8
+F_SERVO = 1 + len(FRAME_BASE)
+N_FRAME_COLS = len(FRAME_COLUMNS)
+
+
+def new_arrays(n_p: int, n_x: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zeroed (P, I, X) arrays of the given lengths."""
+    return np.zeros(n_p), np.zeros(N_I, dtype=np.int64), np.zeros(n_x)

@@ -20,7 +20,6 @@ computes the statuses of C1-C6 by the fixed criteria stated in its docstring.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .._atomic import write_json
 from ..control.lqr import LQRController
 from ..control.pfl import PFLController, pfl_equivalent_kv
 from ..dynamics.state import WIPState
@@ -272,7 +272,7 @@ def _run(scenario: str, plant: str, out_dir: str | Path | None, friction: bool,
         for name, res in results.items():
             files[name] = str(res.save(d / f"{scenario}_{name}.npz"))
         summary["time_series"] = files
-        (d / f"{scenario}.json").write_text(json.dumps(summary, indent=2))
+        write_json(d / f"{scenario}.json", summary)
     return summary
 
 

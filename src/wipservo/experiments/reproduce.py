@@ -3,7 +3,6 @@ numbers and computed statuses, ``metrics.json`` and ``report.md`` (SPEC.md 6).""
 
 from __future__ import annotations
 
-import json
 import platform
 import time
 from collections.abc import Callable, Mapping
@@ -11,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
+from .._atomic import save_figure, write_json, write_text
 from .annulus_claims import annulus_claims
 from .claims import jsonable, validate_claim_dict
 
@@ -72,9 +72,9 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
     claims += task_claims
     for fig, plant in (("fig6.png", "kinematic"), ("fig7.png", "lqr"), ("fig8.png", "pfl")):
         f = plot_annulus_run(results[plant], title=FIGURES[fig])
-        f.savefig(out / fig, dpi=110)
+        save_figure(f, out / fig, dpi=110)
         results[plant].save(out / f"annulus_{plant}.npz")
-    plot_annulus_overlay(results).savefig(out / "fig_annulus_overlay.png", dpi=110)
+    save_figure(plot_annulus_overlay(results), out / "fig_annulus_overlay.png", dpi=110)
     timings["annulus"] = time.perf_counter() - t
 
     claims.sort(key=lambda c: int(c["id"][1:]))
@@ -93,8 +93,8 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         "figures": [f for f in FIGURES if (out / f).exists()],
     }
     metrics = jsonable(metrics)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    (out / "report.md").write_text(render_report(metrics))
+    write_json(out / "metrics.json", metrics)
+    write_text(out / "report.md", render_report(metrics))
     return metrics
 
 

@@ -20,13 +20,13 @@ Unknown tables and keys are errors that name them.
 
 from __future__ import annotations
 
-import json
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._atomic import save_figure, write_json
 from ..control.servo import ServoParams
 from ..params import CameraParams, LandmarkParams, WIPParams
 from ..params._validate import check_unknown_keys
@@ -143,7 +143,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
             from ..viz.annulus_plots import plot_annulus_run
 
             fig = plot_annulus_run(res)
-            fig.savefig(out / f"annulus_{plant}.png", dpi=120)
+            save_figure(fig, out / f"annulus_{plant}.png", dpi=120)
             res.save(out / f"annulus_{plant}.npz")
             summary["files"] = [f"annulus_{plant}.png", f"annulus_{plant}.npz"]
     elif name in ("balance", "constant_velocity"):
@@ -177,5 +177,5 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         summary.setdefault("status", "completed")
     summary = jsonable(summary)
     if out is not None:
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        write_json(out / "summary.json", summary)
     return summary

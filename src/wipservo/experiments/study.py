@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from .._atomic import atomic_path, save_figure, write_json
 from ..dynamics.state import S_PSI, S_RHO, S_X, S_Y, WIPState
 from ..params import WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
@@ -714,7 +715,7 @@ class StudyResult:
             plot_study(self, d / "study.png")
             self.files["figure"] = "study.png"
         self.files["study_json"] = "study.json"
-        (d / "study.json").write_text(json.dumps(self.to_dict(), indent=2))
+        write_json(d / "study.json", self.to_dict())
         return dict(self.files)
 
     def _criterion(self) -> str:
@@ -754,7 +755,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     first = ["index", "seed", "status", "outcome", "success", *_ROW_METRICS, "engine"]
     extra = sorted({k for r in rows for k in r} - set(first) - {"message"})
     cols = first + extra + ["message"]
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for r in rows:
@@ -794,8 +795,7 @@ def plot_study(study: StudyResult, path: str | Path) -> Path:
     ax2.set_title(f"{study.scenario} [{study.plant}], seed {study.seed}")
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def _worst(scenario: str, runs: list[dict[str, Any]], k: int) -> list[int]:

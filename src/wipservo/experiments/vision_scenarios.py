@@ -33,7 +33,6 @@ Claims (fixed criteria, thresholds are module constants)
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from collections.abc import Mapping
@@ -42,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from .._atomic import save_npz, write_json
 from ..control.lqr import Q_DEFAULT, R_DEFAULT, LQRController
 from ..dynamics.state import WIPState
 from ..params.camera import CameraParams
@@ -180,7 +180,7 @@ def run_pitch_correction(
         out.mkdir(parents=True, exist_ok=True)
         fig = plot_fig4(rho, distance, camera, robot, landmark_size, method)
         summary["figure"] = str(save_figure(fig, out / "fig4.png"))
-        (out / "pitch_correction.json").write_text(json.dumps(jsonable(summary), indent=2))
+        write_json(out / "pitch_correction.json", jsonable(summary))
     return jsonable(summary)
 
 
@@ -354,14 +354,13 @@ def run_feature_errors(
         fig = plot_fig5(track, res.t, title=_TITLE_FIG5.format(rho0=rho0, d=distance))
         summary["figure"] = str(save_figure(fig, out / "fig5.png"))
         feat = out / "feature_errors_features.npz"
-        np.savez_compressed(feat, t=res.t, h=track.h, n=track.n, h_corrected=track.h_corrected,
+        save_npz(feat, t=res.t, h=track.h, n=track.n, h_corrected=track.h_corrected,
                             n_corrected=track.n_corrected, h_first_order=first.h_corrected,
-                            n_first_order=first.n_corrected, visible=track.visible,
-                            depth=track.depth, range_m=track.range_m,
-                            labels=np.array(track.labels))
+                 n_first_order=first.n_corrected, visible=track.visible,
+                 depth=track.depth, range_m=track.range_m, labels=np.array(track.labels))
         summary["files"] = {"run": str(res.save(out / "feature_errors.npz")),
                             "features": str(feat)}
-        (out / "feature_errors.json").write_text(json.dumps(jsonable(summary), indent=2))
+        write_json(out / "feature_errors.json", jsonable(summary))
     return jsonable(summary)
 
 

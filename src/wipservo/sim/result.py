@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._atomic import atomic_path, save_npz
 from ..dynamics.state import STATE_NAMES
 
 __all__ = ["SimResult", "STATUSES", "FAILURE_STATUSES"]
@@ -93,8 +94,9 @@ class SimResult:
         header = {"status": self.status, "message": self.message, "meta": self.meta,
                   "state_names": list(self.state_names), "input_names": list(self.input_names)}
         arrays["header_json"] = np.array(json.dumps(header, default=_json_default))
-        np.savez_compressed(path, **arrays)
-        return path
+        if not path.name.endswith(".npz"):  # as numpy.savez_compressed does
+            path = path.with_name(path.name + ".npz")
+        return save_npz(path, **arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
@@ -124,7 +126,9 @@ class SimResult:
         path = Path(path)
         cols = self.columns()
         data = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()])
-        np.savetxt(path, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+        with atomic_path(path) as tmp:
+            np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="",
+                       fmt="%.17g")
         return path
 
     def to_dataframe(self) -> Any:

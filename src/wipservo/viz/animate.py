@@ -32,6 +32,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
+from .._atomic import atomic_path
 from ..control.servo import MODE_NAMES
 from ..dynamics.state import S_PSI, S_RHO, S_THL, S_THR, S_V, S_X, S_Y
 from ..sim.result import SimResult
@@ -316,8 +317,9 @@ class _RunFigure:
 
 
 def _write_gif(frames: list[Any], path: Path, fps: float) -> None:
-    frames[0].save(path, save_all=True, append_images=frames[1:],
-                   duration=max(10, int(round(1000 / fps))), loop=0)
+    with atomic_path(path) as tmp:
+        frames[0].save(tmp, save_all=True, append_images=frames[1:],
+                       duration=max(10, int(round(1000 / fps))), loop=0)
 
 
 def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
@@ -389,7 +391,7 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
         return path
     rf = _RunFigure(result, figsize, dpi, title, blit=False)
     writer = animation.FFMpegWriter(fps=fps, codec="h264", extra_args=["-pix_fmt", "yuv420p"])
-    with writer.saving(rf.fig, str(path), dpi):
+    with atomic_path(path) as tmp, writer.saving(rf.fig, str(tmp), dpi):
         for k, i in enumerate(idx):
             rf.update(int(i), last=k == last)
             writer.grab_frame()

@@ -82,5 +82,6 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix), creating the folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    return path
+    from .._atomic import save_figure as _atomic_save
+
+    return _atomic_save(fig, path, dpi=dpi)

@@ -99,8 +99,8 @@ def test_animate_from_npz(balance_run, tmp_path):
         anim.animate_from_npz(tmp_path / "missing.npz")
     bad = tmp_path / "bad.npz"
     bad.write_text("not a run")
-    with pytest.raises(ValueError, match="not a saved wipservo run"):
+    with pytest.raises(ValueError, match="not a wipservo run; wipservo runs are"):
         anim.animate_from_npz(bad)
     np.savez(tmp_path / "other.npz", a=np.zeros(3))
-    with pytest.raises(ValueError, match="not a saved wipservo run"):
+    with pytest.raises(ValueError, match="not a wipservo run; wipservo runs are"):
         anim.animate_from_npz(tmp_path / "other.npz")

@@ -9,8 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wipservo._atomic import (OutputError, atomic_path, ensure_writable_dir, save_npz,
-                              write_json, write_text)
+from wipservo._atomic import (
+    OutputError,
+    atomic_path,
+    ensure_writable_dir,
+    save_npz,
+    write_json,
+    write_text,
+)
 
 
 def test_write_text_replaces_and_leaves_no_temp(tmp_path: Path) -> None:

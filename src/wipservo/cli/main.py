@@ -1,15 +1,16 @@
 """The ``wipservo`` command (SPEC.md 3).
 
-Exit codes: 0 success, 1 the run ended in a failure status (fell, lost the landmark,
-timeout, diverged), 2 bad input (one line naming the field; never a traceback).
+Exit codes (:mod:`wipservo.cli._errors`): 0 success, 1 a run ended in a failure status
+(fell, lost_landmark, timeout, diverged; with ``--plant both`` the worst decides), 2 bad
+input or an unwritable output (one line naming the file or flag, the field, the value and
+what is allowed; never a traceback), 3 internal error (one line; ``--debug`` shows the
+traceback), 130 interrupted.
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,39 +18,41 @@ import click
 
 from .. import __version__
 from ..params import WIPParams
+from ._errors import (
+    EXIT_BAD_INPUT,
+    EXIT_CODES_EPILOG,
+    EXIT_FAILURE_STATUS,
+    WipservoGroup,
+    exit_for_status,
+    handle_errors,
+    worst_status,
+)
 
-EXIT_FAILURE_STATUS = 1
-EXIT_BAD_INPUT = 2
+__all__ = ["cli", "main", "EXIT_BAD_INPUT", "EXIT_FAILURE_STATUS", "load_robot_toml"]
 
-
-def _user_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn user errors into a one-line message and exit code 2."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return fn(*args, **kwargs)
-        except (ValueError, FileNotFoundError, KeyError) as exc:
-            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-            click.echo(f"wipservo: error: {msg}", err=True)
-            sys.exit(EXIT_BAD_INPUT)
-
-    return wrapper
+_user_errors = handle_errors  # the name the study command used
+_ENGINE_HELP = ("Simulation engine: auto (compiled where the components allow), compiled "
+                "(bad input if a component cannot compile) or python; default auto, or "
+                "$WIPSERVO_ENGINE if set.")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=WipservoGroup, context_settings={"help_option_names": ["-h", "--help"]},
+             epilog=EXIT_CODES_EPILOG)
 @click.version_option(__version__, prog_name="wipservo")
-def cli() -> None:
+@click.option("--debug", is_flag=True, help="Show tracebacks of errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
     """Visual-servo velocity and pose control of a wheeled inverted pendulum."""
+    ctx.obj = {"debug": debug}
 
 
-@cli.command()
+@cli.command(epilog=EXIT_CODES_EPILOG)
 @click.option("--preset", type=click.Choice(["segway_rmp200", "pathak"]),
               default="segway_rmp200", show_default=True, help="Parameter preset.")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False),
               help="TOML file with robot parameters (a [robot] table or top-level keys).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
-@_user_errors
+@handle_errors
 def params(preset: str, config_path: str | None, as_json: bool) -> None:
     """Print robot parameters and derived quantities (m_x, I_p, D, a1..b3, pitch pole)."""
     p = WIPParams.preset(preset)
@@ -70,25 +73,34 @@ def params(preset: str, config_path: str | None, as_json: bool) -> None:
         click.echo(f"  {k:<24s} {v:12.6g}  {units.get(k, '')}")
 
 
-def _parse_set(items: tuple[str, ...]) -> dict[str, dict[str, Any]]:
-    """``--set table.key=value`` overrides (values parsed as TOML scalars)."""
-    import tomllib
+def _parse_set(items: tuple[str, ...], scenario: str | None = None,
+               allowed_tables: tuple[str, ...] | None = None) -> dict[str, dict[str, Any]]:
+    """``--set table.key=value`` overrides, type-checked by the scenario schema.
+
+    Values are TOML, except that a string field takes a bare word
+    (:func:`wipservo.experiments.schema.parse_set_value`).
+    """
+    from ..experiments.schema import check_tables, parse_set_value
 
     out: dict[str, dict[str, Any]] = {}
     for item in items:
-        if "=" not in item or "." not in item.split("=", 1)[0]:
+        key = item.split("=", 1)[0].strip()
+        if "=" not in item or "." not in key or not all(key.split(".", 1)):
             raise ValueError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. servo.v0=0.3")
-        key, raw = item.split("=", 1)
+        raw = item.split("=", 1)[1].strip()
         table, name = key.split(".", 1)
-        try:
-            value = tomllib.loads(f"v = {raw}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = raw  # a bare word: keep it as a string
-        out.setdefault(table, {})[name] = value
+        out.setdefault(table, {})[name] = parse_set_value(table, name, raw)
+    if scenario is not None:
+        check_tables(out, source="--set", scenario=scenario, allowed_tables=allowed_tables)
     return out
 
 
-@cli.command()
+def _check_scenario_name(name: str, names: tuple[str, ...]) -> None:
+    if name not in names:
+        raise ValueError(f"--scenario {name!r}: allowed {', '.join(names)}")
+
+
+@cli.command(epilog=EXIT_CODES_EPILOG)
 @click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", "name", help="Scenario name: balance, constant_velocity, "
               "pitch_correction, feature_errors, annulus.")
@@ -98,49 +110,74 @@ def _parse_set(items: tuple[str, ...]) -> dict[str, dict[str, Any]]:
               help="Write figures, time series (.npz) and summary.json here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the run's summary as JSON.")
 @click.option("--set", "sets", multiple=True, metavar="TABLE.KEY=VALUE",
-              help="Override a scenario value, e.g. --set servo.v0=0.3 (repeatable).")
-@_user_errors
+              help="Override a scenario value, e.g. --set servo.v0=0.3 (repeatable); a "
+              "text field takes a bare word (--set task.theta_source=true).")
+@click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
+              help=_ENGINE_HELP)
+@handle_errors
 def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir: str | None,
-        as_json: bool, sets: tuple[str, ...]) -> None:
+        as_json: bool, sets: tuple[str, ...], engine: str | None) -> None:
     """Run one scenario from a TOML file or by name, on one plant.
 
     Exit code 1 when the run ends in a failure status (fell, lost_landmark, timeout,
-    diverged).
+    diverged); with --plant both the worst of the two decides.
     """
-    from ..experiments.scenarios import ScenarioSpec, load_scenario, run_scenario
+    from .._atomic import ensure_writable_dir
+    from ..experiments._engine import use_engine
+    from ..experiments.scenarios import SCENARIO_NAMES, ScenarioSpec, load_scenario, run_scenario
+    from ..experiments.schema import merge_sets
 
     if (scenario_file is None) == (name is None):
         raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
-    spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name)
-    for table, values in _parse_set(sets).items():
-        spec.tables.setdefault(table, {}).update(values)
-    summary = run_scenario(spec, plant=plant, out_dir=out_dir)
+    if name is not None:
+        _check_scenario_name(name, SCENARIO_NAMES)
+    if out_dir is not None:
+        ensure_writable_dir(out_dir, "--out")
+    spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "")
+    merge_sets(spec.tables, _parse_set(sets, spec.scenario))
+    with use_engine(engine):
+        summary = run_scenario(spec, plant=plant, out_dir=out_dir)
+    results = summary.get("results") or {}
+    status = worst_status([r["status"] for r in results.values()]) if results else (
+        summary["status"])
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
-        plants = summary.get("plant") or summary.get("plants") or plant or ""
-        click.echo(f"{spec.scenario} [{plants}]: "
-                   f"{summary['status']}  {summary.get('message', '')}")
+        plants = summary.get("plant") or ", ".join(summary.get("plants") or []) or plant or ""
+        if results:
+            message = "; ".join(f"{k}: {r['status']} {r.get('message', '')}".strip()
+                                for k, r in results.items())
+        else:
+            message = summary.get("message", "")
+        click.echo(f"{spec.scenario} [{plants}]: {status}  {message}")
         for key in ("completion_time", "switches", "max_abs_beta", "max_abs_rho", "rms_rho"):
             if key in summary.get("metrics", {}):
                 click.echo(f"  {key:<18s} {summary['metrics'][key]}")
         if out_dir:
             click.echo(f"  files in {out_dir}/")
-    if summary["status"] in ("fell", "lost_landmark", "timeout", "diverged"):
-        sys.exit(EXIT_FAILURE_STATUS)
+    sys.stdout.flush()
+    sys.exit(exit_for_status(status))
 
 
-@cli.command()
+@cli.command(epilog=EXIT_CODES_EPILOG)
 @click.option("--out", "out_dir", default="results", show_default=True,
               type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--quick", is_flag=True, help="Skip display-only sensitivity runs (for CI).")
-@_user_errors
-def reproduce(out_dir: str, quick: bool) -> None:
-    """Regenerate the paper figures 2-8, metrics.json and report.md (claims C1-C13)."""
+@click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
+              help=_ENGINE_HELP)
+@handle_errors
+def reproduce(out_dir: str, quick: bool, engine: str | None) -> None:
+    """Regenerate the paper figures 2-8, metrics.json and report.md (claims C1-C13).
+
+    Exit code 0 whatever the claims' statuses.
+    """
+    from .._atomic import ensure_writable_dir
+    from ..experiments._engine import use_engine
     from ..experiments.reproduce import claims_table
     from ..experiments.reproduce import reproduce as run_all
 
-    with click.progressbar(length=100, label="reproducing", file=sys.stderr,
+    ensure_writable_dir(out_dir, "--out")
+    with use_engine(engine), click.progressbar(length=100, label="reproducing", file=sys.stderr,
                            show_eta=False, item_show_func=lambda s: s) as bar:
         stage = {"n": 0}
 
@@ -155,7 +192,7 @@ def reproduce(out_dir: str, quick: bool) -> None:
                f"{out_dir}/ in {metrics['wall_time_s']:.1f} s")
 
 
-@cli.command()
+@cli.command(epilog=EXIT_CODES_EPILOG)
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("--out", "out_path", type=click.Path(dir_okay=False),
               help="Output .gif (or .mp4 with ffmpeg); default: RUN_FILE with .gif.")
@@ -163,11 +200,14 @@ def reproduce(out_dir: str, quick: bool) -> None:
               help="Frames per second.")
 @click.option("--speed", type=click.FloatRange(min=0.0, min_open=True),
               help="Playback speed factor (default: real time up to 20 s of video).")
-@_user_errors
+@handle_errors
 def animate(run_file: str, out_path: str | None, fps: int, speed: float | None) -> None:
     """Animate a saved run (.npz from --out): top view and side view of the body."""
+    from .._atomic import ensure_writable_file
     from ..viz.animate import animate_from_npz
 
+    target = Path(out_path) if out_path else Path(run_file).with_suffix(".gif")
+    ensure_writable_file(target, "--out" if out_path else "output")
     try:
         path = animate_from_npz(run_file, out_path, fps=fps, speed=speed)
     except RuntimeError as exc:  # e.g. no ffmpeg for .mp4
@@ -177,11 +217,12 @@ def animate(run_file: str, out_path: str | None, fps: int, speed: float | None) 
 
 def load_robot_toml(path: Path, base: WIPParams | None = None) -> WIPParams:
     """Robot parameters from a TOML file: its ``[robot]`` table, else its top level."""
-    import tomllib
+    from ..experiments.scenarios import read_toml
+    from ..experiments.schema import check_tables
 
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
+    data = read_toml(Path(path), "--config file")
     data = data.get("robot", data)
+    check_tables({"robot": data}, source=str(path), allowed_tables=("robot",))
     if base is not None and "preset" not in data:
         return base.replace(**data)
     return WIPParams.from_dict(data)

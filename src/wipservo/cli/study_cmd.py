@@ -1,32 +1,21 @@
 """``wipservo study``: many seeded runs of a scenario under perturbations (SPEC.md 7).
 
-Exit codes: 0 when the study ran (whatever its success rate), 2 on bad input (one line
-naming the field).
+Exit codes: 0 when the study ran (whatever its success rate), 2 on bad input or an
+unwritable ``--out`` (one line naming the field), 3 internal error, 130 interrupted
+(:mod:`wipservo.cli._errors`).
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
-from collections.abc import Callable
 from typing import Any
 
 import click
 
+from ._errors import EXIT_CODES_EPILOG, handle_errors
+
 __all__ = ["study", "parse_perturb_flags"]
-
-
-def _errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``cli.main._user_errors`` looked up at call time (no import cycle with main)."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        from .main import _user_errors
-
-        return _user_errors(fn)(*args, **kwargs)
-
-    return wrapper
 
 
 def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
@@ -46,13 +35,13 @@ def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
     return out
 
 
-@click.command("study")
+@click.command("study", epilog=EXIT_CODES_EPILOG)
 @click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", "name", help="Scenario name: annulus, balance, constant_velocity.")
 @click.option("--plant", type=click.Choice(["kinematic", "lqr", "pfl"]),
               help="Plant (default pfl; kinematic for the annulus only).")
 @click.option("--runs", "n_runs", type=int, help="Number of runs (default 20).")
-@click.option("--seed", type=int, help="Study seed (default 0).")
+@click.option("--seed", type=int, help="Study seed (default 0, at most 2^63 - 1).")
 @click.option("--perturb", "perturbs", multiple=True, metavar="KEY=VALUE",
               help="Perturbation, e.g. pixel_std=0.5, latency_frames=[0,2], "
               "gyro_bias='{dist=\"normal\",mean=0,std=0.01}' (repeatable).")
@@ -62,13 +51,15 @@ def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
               help="Write study.json, runs.csv, study.png and the worst runs here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @click.option("--jobs", "n_jobs", type=int, help="Worker processes (default 1).")
-@click.option("--engine", type=click.Choice(["python", "compiled", "auto"]),
-              help="Simulation engine (default python).")
+@click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
+              help="Simulation engine: auto (compiled where the components allow), compiled "
+              "(bad input if a component cannot compile) or python; default auto, or "
+              "$WIPSERVO_ENGINE if set.")
 @click.option("--worst", "n_worst", type=int, help="Worst runs to save (default 3).")
 @click.option("--theta-tol", type=float, help="Annulus success: |final e_theta| bound "
               "[rad] (default 0.1).")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-@_errors
+@handle_errors
 def study(scenario_file: str | None, name: str | None, plant: str | None,
           n_runs: int | None, seed: int | None, perturbs: tuple[str, ...],
           sets: tuple[str, ...], out_dir: str | None, as_json: bool, n_jobs: int | None,
@@ -81,14 +72,20 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
     engine, worst, theta_tol and a [study.perturbations] table); flags override it.
     Exit code 0 whenever the study ran, whatever its success rate.
     """
-    from ..experiments.study import StudySpec, load_study_file, run_study
-    from .main import _parse_set
+    from .._atomic import ensure_writable_dir
+    from ..experiments._engine import default_engine
+    from ..experiments.schema import SCENARIO_TABLES, merge_sets
+    from ..experiments.study import STUDY_SCENARIOS, StudySpec, load_study_file, run_study
+    from .main import _check_scenario_name, _parse_set
 
     if (scenario_file is None) == (name is None):
         raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
+    if name is not None:
+        _check_scenario_name(name, STUDY_SCENARIOS)
+    if out_dir is not None:
+        ensure_writable_dir(out_dir, "--out")
     spec = load_study_file(scenario_file) if scenario_file else StudySpec(name or "")
-    for table, values in _parse_set(sets).items():
-        spec.tables.setdefault(table, {}).update(values)
+    merge_sets(spec.tables, _parse_set(sets, spec.scenario, SCENARIO_TABLES[spec.scenario]))
     pert = dict(spec.perturbations)
     pert.update(parse_perturb_flags(perturbs))
     res = run_study(
@@ -99,7 +96,7 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
         n_worst=n_worst if n_worst is not None else (
             spec.n_worst if spec.n_worst is not None else 3),
         n_jobs=n_jobs if n_jobs is not None else (spec.n_jobs or 1),
-        engine=engine or spec.engine or "python",
+        engine=engine or spec.engine or default_engine(),
         theta_tol=theta_tol if theta_tol is not None else (
             spec.theta_tol if spec.theta_tol is not None else 0.1),
         progress=not no_progress,

@@ -238,8 +238,9 @@ def _summary(scenario: str, o: Mapping[str, Any], results: Mapping[str, SimResul
     out: dict[str, Any] = {
         "scenario": scenario,
         "plants": list(results),
-        "status": ("completed" if all(r.status == "completed" for r in results.values())
-                   else "failed"),
+        # the worst status of the plants decides (wipservo run exits 1 on a failure)
+        "status": next((st for st in ("diverged", "fell", "lost_landmark", "timeout")
+                        if any(r.status == st for r in results.values())), "completed"),
         "friction": bool(o["ground_damping"] > 0.0),
         "parameters": jsonable({k: v for k, v in o.items() if k != "params"}),
         "results": {},

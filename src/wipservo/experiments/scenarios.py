@@ -21,12 +21,13 @@ Unknown tables and keys are errors that name them.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .._atomic import save_figure, write_json
+from .._atomic import ensure_writable_dir, save_figure, write_json
 from ..control.servo import ServoParams
 from ..params import CameraParams, LandmarkParams, WIPParams
 from ..params._validate import check_unknown_keys
@@ -34,6 +35,7 @@ from ..sim import SimConfig, VisionNoise
 from .annulus import PLANTS, AnnulusTask, run_annulus
 from .claims import jsonable
 from .controllers import split_options
+from .schema import SCENARIO_TABLES, check_physics, check_robot, check_tables, toml_line
 
 __all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario", "read_toml",
            "build_annulus"]
@@ -56,26 +58,61 @@ class ScenarioSpec:
 
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:
-    """Read a TOML file; a missing file or bad TOML gives a one-line error naming it."""
+    """Read a TOML file; a missing file, bad TOML or bad UTF-8 gives a one-line error
+    naming the file and the line."""
+    path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{what} {str(path)!r} not found")
+        raise FileNotFoundError(f"{what} {str(path)!r} not found"
+                                + (" (it is a folder)" if path.is_dir() else ""))
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{what} {str(path)!r}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ValueError(f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x}); "
+                         "allowed: a UTF-8 TOML file") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+        msg = str(exc)
+        m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
+        if m:
+            msg = msg[:m.start()].strip()
+            raise ValueError(f"{path}:{m.group(1)}: invalid TOML: {msg} (column "
+                             f"{m.group(2)})") from None
+        raise ValueError(f"{path}: invalid TOML: {msg}") from None
+
+
+def check_document(path: Path, data: dict[str, Any], names: tuple[str, ...],
+                   extra_tables: tuple[str, ...] = ()) -> str:
+    """Check the top level of a scenario or study file; return its scenario name."""
+    if "scenario" not in data:
+        raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(names)})")
+    name = data["scenario"]
+    if not isinstance(name, str) or name not in names:
+        raise ValueError(f"{path}:{toml_line(path, 'scenario') or 1}: scenario = {name!r}: "
+                         f"allowed {', '.join(names)}")
+    for key in ("plant", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise ValueError(f"{path}:{toml_line(path, key) or 1}: {key} = {data[key]!r} "
+                             f"({type(data[key]).__name__}): expected a word")
+    tables = {k: v for k, v in data.items() if k not in ("scenario", "plant", "description")}
+    check_tables(tables, source=str(path), scenario=name,
+                 allowed_tables=SCENARIO_TABLES[name] + extra_tables)
+    return name
 
 
 def load_scenario(path: str | Path) -> ScenarioSpec:
     """Parse a scenario TOML file; unknown tables raise ``ValueError`` naming them."""
     path = Path(path)
     data = read_toml(path, "scenario file")
-    check_unknown_keys(str(path), data, _TABLES)
-    if "scenario" not in data:
-        raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(SCENARIO_NAMES)})")
     # a study file is a scenario file plus [study] (wipservo study); a single run ignores it
+    name = check_document(path, data, SCENARIO_NAMES, ("study",))
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
-    return ScenarioSpec(str(data["scenario"]), data.get("plant"), tables, str(path))
+    return ScenarioSpec(name, data.get("plant"), tables, str(path))
 
 
 def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict[str, Any]:
@@ -100,6 +137,7 @@ def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
     camera = CameraParams.from_dict(cam_d)
     lm = LandmarkParams.from_dict(_angle_fields(t.get("landmark", {}), "landmark", ("facing",)))
     task_d = _angle_fields(t.get("task", {}), "task", ("theta0", "beta0"))
+    task_d.pop("allow_outside_annulus", None)  # checked by schema.check_physics
     check_unknown_keys("task", task_d, {"r0", "theta0", "beta0", "duration", "method",
                                         "theta_source", "lost_timeout", "theta_tracking"})
     servo = ServoParams.from_dict(t.get("servo", {}))
@@ -109,8 +147,10 @@ def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
     if "duration" in sim_d:
         raise ValueError("sim.duration: set the annulus time limit as task.duration")
     config = SimConfig.from_dict(sim_d)
-    return {"robot": robot, "camera": camera, "task": task, "config": config,
-            "controller_options": t.get("controller") or None}
+    out = {"robot": robot, "camera": camera, "task": task, "config": config,
+           "controller_options": t.get("controller") or None}
+    check_physics("annulus", t, out, spec.source)
+    return out
 
 
 def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
@@ -124,10 +164,15 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
     if name not in SCENARIO_NAMES:
         raise ValueError(f"scenario = {name!r}: allowed {', '.join(SCENARIO_NAMES)}")
     plant = plant or spec.plant
+    t = spec.tables
+    check_tables(t, source=spec.source, scenario=name)
+    if name != "annulus":
+        check_physics(name, t, source=spec.source)
+        if "robot" in t:
+            check_robot("", WIPParams.from_dict(t["robot"]))
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-    t = spec.tables
+        ensure_writable_dir(out, "out_dir")
     if name == "annulus":
         plant = plant or "pfl"
         if plant not in PLANTS:

@@ -809,6 +809,24 @@ def _worst(scenario: str, runs: list[dict[str, Any]], k: int) -> list[int]:
 
 
 # --------------------------------------------------------------------------- the study
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C goes to the parent, which ends the workers quietly."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_workers(ex: Any) -> None:
+    """Cancel pending runs and terminate the worker processes of a process pool."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=5)
+
+
 def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
               seed: int = 0, perturbations: Mapping[str, Any] | None = None, *,
               base: Mapping[str, Any] | None = None, out_dir: str | Path | None = None,
@@ -855,11 +873,20 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     t0 = time.perf_counter()
     n_runs = check_int("study", "n_runs", n_runs, low=1)
     seed = check_int("study", "seed", seed, low=0)
+    if seed > 2**63 - 1:
+        raise ValueError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^63 - 1]")
     n_worst = check_int("study", "n_worst", n_worst, low=0)
     n_jobs = check_int("study", "n_jobs", n_jobs, low=1)
     theta_tol = check_real("study", "theta_tol", theta_tol, low=0.0, high=math.pi)
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+    from .schema import check_physics, check_tables
+
+    if scenario in STUDY_SCENARIOS:
+        check_tables(base or {}, scenario=scenario,
+                     allowed_tables=tuple(sorted(_BASE_TABLES[scenario])))
+        if scenario != "annulus":
+            check_physics(scenario, base or {})
     base = {k: dict(v) for k, v in (base or {}).items()}
     dists = parse_perturbations(perturbations)
     _check_applicable(scenario, plant, list(dists))
@@ -882,11 +909,17 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
         else:
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            with ProcessPoolExecutor(max_workers=min(n_jobs, n_runs)) as ex:
+            ex = ProcessPoolExecutor(max_workers=min(n_jobs, n_runs),
+                                     initializer=_ignore_sigint)
+            try:
                 futs = {ex.submit(_run_job, job): job["index"] for job in jobs}
                 for fut in as_completed(futs):
                     rows[futs[fut]] = fut.result()
                     bar.update(1)
+            except BaseException:  # Ctrl-C or a failed run: the workers end with us
+                _stop_workers(ex)
+                raise
+            ex.shutdown()
     runs = [r for r in rows if r is not None]
     study = StudyResult(scenario=scenario, plant=plant, n_runs=n_runs, seed=seed,
                         perturbations={k: d.describe() for k, d in dists.items()},
@@ -975,19 +1008,14 @@ def load_study_file(path: str | Path) -> StudySpec:
     ``[study.perturbations]`` table; the other tables are the scenario's (as for
     ``wipservo run``). Unknown keys raise ``ValueError`` naming them.
     """
-    from .scenarios import read_toml
+    from .scenarios import check_document, read_toml
 
     path = Path(path)
     data = read_toml(path, "study file")
-    allowed = {"scenario", "plant", "description", "study"} | set().union(*_BASE_TABLES.values())
-    check_unknown_keys(str(path), data, allowed)
-    if "scenario" not in data:
-        raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(STUDY_SCENARIOS)})")
+    check_document(path, data, STUDY_SCENARIOS, ("study",))  # the one schema
     st = dict(data.get("study", {}))
     check_unknown_keys(f"{path} [study]", st, _STUDY_KEYS)
     pert = st.get("perturbations", {})
-    if not isinstance(pert, dict):
-        raise ValueError(f"{path} [study].perturbations: expected a table")
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
     return StudySpec(scenario=str(data["scenario"]), plant=data.get("plant"), tables=tables,
                      n_runs=st.get("n_runs"), seed=st.get("seed"), perturbations=dict(pert),

@@ -430,7 +430,11 @@ def animate_from_npz(npz_path: str | Path, out_path: str | Path | None = None,
         raise FileNotFoundError(f"{npz_path}: no such file")
     try:
         result = SimResult.load(npz_path)
-    except (KeyError, ValueError, OSError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"{npz_path}: not a saved wipservo run ({exc})") from None
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile):
+        # no detail from numpy: its hints (allow_pickle) do not apply to a run file
+        raise ValueError(f"{npz_path}: not a wipservo run; wipservo runs are the .npz files "
+                         "that wipservo run --out, wipservo reproduce and wipservo study "
+                         "--out write (e.g. annulus_pfl.npz, balance_lqr.npz, "
+                         "run_0003.npz)") from None
     out = npz_path.with_suffix(".gif") if out_path is None else Path(out_path)
     return animate_run(result, out, fps=fps, speed=speed)

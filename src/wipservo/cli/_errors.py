@@ -1,0 +1,146 @@
+"""Exit codes and error handling shared by every ``wipservo`` command.
+
+========  ==========================================================================
+exit      meaning
+========  ==========================================================================
+0         success
+1         a run ended in a failure status (fell, lost_landmark, timeout, diverged)
+2         bad input or an output that cannot be written: one line naming the file or
+          flag, the field, the value and what is allowed
+3         internal error: one line, plus "run with --debug for the traceback"
+130       interrupted (Ctrl-C); worker processes end with the parent
+========  ==========================================================================
+
+``--debug`` (before or after the command name) prints the traceback as well.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+import click
+
+from .._atomic import OutputError
+
+__all__ = ["EXIT_OK", "EXIT_FAILURE_STATUS", "EXIT_BAD_INPUT", "EXIT_INTERNAL",
+           "EXIT_INTERRUPTED", "EXIT_CODES_EPILOG", "SUCCESS_STATUSES", "handle_errors",
+           "WipservoGroup", "one_line", "worst_status", "exit_for_status"]
+
+EXIT_OK = 0
+EXIT_FAILURE_STATUS = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+
+#: The only statuses that count as success (``wipservo run`` exits 0).
+SUCCESS_STATUSES = ("completed", "done")
+#: Failure statuses from worst to least bad (``--plant both``: the worst decides).
+_FAILURE_ORDER = ("diverged", "fell", "lost_landmark", "timeout")
+
+EXIT_CODES_EPILOG = (
+    "\b\nExit codes: 0 success; 1 a run ended in a failure status (fell, lost_landmark, "
+    "timeout, diverged); 2 bad input or an unwritable output (one line); 3 internal error "
+    "(run with --debug for the traceback); 130 interrupted (Ctrl-C)."
+)
+
+
+def one_line(msg: object) -> str:
+    """``msg`` as a single line (newlines become ``"; "``)."""
+    return "; ".join(part.strip() for part in str(msg).splitlines() if part.strip())
+
+
+def worst_status(statuses: list[str]) -> str:
+    """The worst of several run statuses (a failure beats a success)."""
+    for s in _FAILURE_ORDER:
+        if s in statuses:
+            return s
+    for s in statuses:
+        if s not in SUCCESS_STATUSES:
+            return s
+    return statuses[0] if statuses else "completed"
+
+
+def exit_for_status(status: str) -> int:
+    """Exit code for a run's status: 0 for completed/done, else 1."""
+    return EXIT_OK if status in SUCCESS_STATUSES else EXIT_FAILURE_STATUS
+
+
+def _debug_requested(kwargs: dict[str, Any]) -> bool:
+    debug = bool(kwargs.pop("debug", False))
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None:
+        root = ctx.find_root()
+        debug = debug or bool((root.obj or {}).get("debug"))
+    return debug
+
+
+def _bad_input(exc: BaseException) -> str | None:
+    """The one-line message of a user error, or ``None`` for an internal error."""
+    from ..sim.compiled import NotCompilableError
+
+    if isinstance(exc, NotCompilableError):
+        return f"--engine compiled: {exc} (use --engine auto or python)"
+    if isinstance(exc, KeyError):
+        return str(exc.args[0]) if exc.args else "missing key"
+    if isinstance(exc, OutputError | FileNotFoundError | ValueError):
+        return str(exc)
+    if isinstance(exc, OSError):  # PermissionError, NotADirectoryError, ENOSPC, ...
+        name = f" {exc.filename!r}" if exc.filename else ""
+        return f"cannot write{name}: {exc.strerror or exc}"
+    return None
+
+
+def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Add ``--debug`` to a command and map its errors to the exit codes above."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        debug = _debug_requested(kwargs)
+        try:
+            return fn(*args, **kwargs)
+        except (SystemExit, click.exceptions.Exit, click.ClickException):
+            raise
+        except KeyboardInterrupt:
+            sys.stderr.flush()
+            sys.exit(EXIT_INTERRUPTED)
+        except Exception as exc:
+            msg = _bad_input(exc)
+            if debug:
+                traceback.print_exc()
+            if msg is not None:
+                click.echo(f"wipservo: error: {one_line(msg)}", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            click.echo(f"wipservo: internal error: {type(exc).__name__}: {one_line(exc)} "
+                       "(run with --debug for the traceback)", err=True)
+            sys.exit(EXIT_INTERNAL)
+
+    return click.option("--debug", is_flag=True,
+                        help="Show the traceback of an error.")(wrapper)
+
+
+class WipservoGroup(click.Group):
+    """A group whose usage errors are one line (exit 2) and whose Ctrl-C exits 130."""
+
+    def main(self, args: Any = None, prog_name: str | None = None,
+             complete_var: str | None = None, standalone_mode: bool = True,
+             **extra: Any) -> Any:
+        """Run the command line (as :meth:`click.Group.main`, with the exit codes above)."""
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.exceptions.Abort:  # Ctrl-C outside a command body
+            rv = EXIT_INTERRUPTED
+        except click.ClickException as exc:
+            hint = ""
+            if isinstance(exc, click.UsageError) and exc.ctx is not None:
+                hint = f" (see {exc.ctx.command_path} --help)"
+            click.echo(f"wipservo: error: {one_line(exc.format_message())}{hint}", err=True)
+            rv = EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            rv = EXIT_INTERRUPTED
+        if not standalone_mode:
+            return rv
+        sys.exit(rv if isinstance(rv, int) else EXIT_OK)

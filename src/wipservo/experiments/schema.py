@@ -1,0 +1,444 @@
+"""The one schema of scenario and study values (types, ranges, synonyms, physics).
+
+Every value of a scenario file, a study file and every ``--set`` flag passes through
+:func:`check_tables` (types and ranges, before anything is built) and
+:func:`check_physics` (derived quantities, the start pose, the recording memory) before
+any run. Errors are ``ValueError`` with one line that names where the value came from
+(the file and line, or the flag), the field, the value and what is allowed.
+
+Ranges
+------
+Every real is finite; most have physical bounds (below) so that no overflow or zero
+division is reachable from values that look valid: robot masses in (0, 1e7] kg, lengths
+in [1e-4, 100] m, inertias in (0, 1e8] kg m^2, torque limits in (0, 1e7] N m; other
+reals within +-1e9 unless stated by the field. A run may record at most
+:data:`MAX_RECORD_BYTES` (2 GiB, or ``$WIPSERVO_MAX_RECORD_GIB``); raise
+``sim.record_every`` or shorten the duration for longer runs.
+
+The annulus start (``task.r0``) must lie in [servo.r_min, servo.r_max] unless
+``task.allow_outside_annulus = true``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["Field", "TABLES", "check_tables", "check_table_value", "parse_set_value",
+           "check_physics", "record_bytes", "MAX_RECORD_BYTES", "SYNONYMS", "toml_line",
+           "merge_sets", "INT64_MAX"]
+
+INT64_MAX = 2**63 - 1
+_BIG = 1e9
+
+
+def _max_record_bytes() -> int:
+    raw = os.environ.get("WIPSERVO_MAX_RECORD_GIB")
+    if raw is None:
+        return MAX_RECORD_BYTES
+    try:
+        gib = float(raw)
+    except ValueError:
+        raise ValueError(f"WIPSERVO_MAX_RECORD_GIB = {raw!r}: expected a number of GiB") from None
+    return int(gib * 2**30)
+
+
+#: Default largest recording of one run [bytes] (``$WIPSERVO_MAX_RECORD_GIB`` overrides).
+MAX_RECORD_BYTES = 2 * 2**30
+
+
+@dataclass(frozen=True)
+class Field:
+    """Type and range of one value.
+
+    Parameters
+    ----------
+    kind : {"real", "int", "bool", "str", "reals", "matrix", "pair"}
+        ``reals`` is a list of reals, ``matrix`` a list of equal-length lists of reals,
+        ``pair`` a list of two reals.
+    low, high : float, optional
+        Inclusive bounds (``low_open`` makes the lower one exclusive).
+    choices : tuple of str, optional
+        Allowed words of a ``str`` field.
+    """
+
+    kind: str
+    low: float | None = -_BIG
+    high: float | None = _BIG
+    low_open: bool = False
+    choices: tuple[str, ...] | None = None
+
+    def allowed(self) -> str:
+        """What the field allows, in words."""
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "str":
+            return ("one of " + ", ".join(self.choices)) if self.choices else "a word"
+        rng = ""
+        if self.low is not None or self.high is not None:
+            lo = "-inf" if self.low is None else f"{self.low:g}"
+            hi = "inf" if self.high is None else f"{self.high:g}"
+            rng = f" in {'(' if self.low_open else '['}{lo}, {hi}]"
+        what = {"real": "a finite number", "int": "an integer",
+                "reals": "a list of finite numbers", "matrix": "a list of lists of numbers",
+                "pair": "a list of two numbers"}[self.kind]
+        return what + rng
+
+
+def _r(low: float | None = -_BIG, high: float | None = _BIG, open_: bool = False) -> Field:
+    return Field("real", low, high, open_)
+
+
+_POS = _r(0.0, _BIG, True)
+_NONNEG = _r(0.0, _BIG)
+_MASS = _r(0.0, 1e7, True)
+_LENGTH = _r(1e-4, 100.0)
+_INERTIA = _r(0.0, 1e8, True)
+_TIME = _r(0.0, 1e6, True)
+_ANGLE = _r(-1e3, 1e3)
+
+_ROBOT = {
+    "preset": Field("str", choices=("segway_rmp200", "pathak")),
+    "body_mass": _MASS, "wheel_mass": _MASS, "com_height": _LENGTH, "wheel_radius": _LENGTH,
+    "track_width": _LENGTH, "inertia_roll": _INERTIA, "inertia_pitch": _INERTIA,
+    "inertia_yaw": _INERTIA, "wheel_inertia_axle": _INERTIA,
+    "wheel_inertia_diameter": _INERTIA, "gravity": _r(0.0, 100.0, True),
+    "motor_gain": _r(0.0, 1e3, True), "ground_damping": _r(0.0, 1e6),
+    "motor_damping": _r(0.0, 1e6), "torque_limit": _r(0.0, 1e7, True),
+    "body_height": _LENGTH,
+}
+_CAMERA = {"focal_px": _r(0.0, 1e6, True), "width_px": Field("int", 1, 100_000),
+           "height_px": Field("int", 1, 100_000), "cx": _r(0.0, 100_000.0),
+           "cy": _r(0.0, 100_000.0), "mount_height": _LENGTH}
+_LANDMARK = {"position_xy": Field("pair", -1e4, 1e4), "facing": _ANGLE,
+             "facing_deg": _r(-1e5, 1e5), "size": _r(1e-4, 100.0),
+             "height": _r(0.0, 100.0)}
+_TASK = {"r0": _r(0.0, 1e4, True), "theta0": _ANGLE, "theta0_deg": _r(-1e5, 1e5),
+         "beta0": _r(-math.pi, math.pi), "beta0_deg": _r(-180.0, 180.0),
+         "duration": _TIME,
+         "method": Field("str", choices=("exact", "first_order", "raw", "h_only")),
+         "theta_source": Field("str", choices=("image", "true")),
+         "lost_timeout": _r(0.0, 1e6), "theta_tracking": Field("bool"),
+         "allow_outside_annulus": Field("bool")}
+_SERVO = {"beta_s": _r(0.0, math.pi / 2), "beta_s_deg": _r(0.0, 90.0),
+          "r_min": _r(0.0, 1e4), "r_max": _r(0.0, 1e4), "r_star": _r(0.0, 1e4),
+          "v0": _r(0.0, 1e3), "omega_max": _r(0.0, 1e3), "k_beta": _r(0.0, 1e4),
+          "k_r": _r(0.0, 1e4), "eps_beta": _r(0.0, 10.0), "eps_r": _r(0.0, 100.0),
+          "eps_theta": _r(0.0, 10.0), "dwell": _r(0.0, 1e4),
+          "final": Field("str", choices=("A", "B")), "k_ibvs": _r(0.0, 1e4),
+          "radius_margin": _r(0.0, 1e3)}
+_NOISE = {"pixel_std": _r(0.0, 1e4), "range_std": _r(0.0, 1e3), "pitch_std": _r(0.0, 10.0),
+          "dropout": _r(0.0, 1.0), "latency_frames": Field("int", 0, 10_000)}
+_SIM = {"dt": _r(0.0, 1.0, True), "control_dt": _r(0.0, 10.0, True),
+        "frame_dt": _r(0.0, 10.0, True), "duration": _TIME,
+        "fall_limit": _r(0.0, math.pi, True), "record_every": Field("int", 1, 10**9),
+        "seed": Field("int", 0, INT64_MAX)}
+_CONTROLLER = {"Q": Field("matrix"), "R": Field("matrix"), "Q_diag": Field("reals"),
+               "R_diag": Field("reals"), "weights": Field("str", choices=("default", "mild")),
+               "reference": Field("str", choices=("integrated", "velocity", "literal")),
+               "discrete": Field("bool"),
+               "K1": _r(), "K2": _r(), "k_rho": _r(), "rho_max": _r(0.0, math.pi),
+               "k_omega": _r(), "mode": Field("str", choices=("velocity", "zero_input")),
+               "variant": Field("str", choices=("exact", "paper_literal"))}
+_BALANCE_OPTIONS = {
+    "friction": Field("bool"), "rho0": _r(-math.pi, math.pi), "duration": _TIME,
+    "v_d": _r(-1e3, 1e3), "omega_d": _r(-1e3, 1e3), "dt": _r(0.0, 1.0, True),
+    "control_dt": _r(0.0, 10.0, True), "ground_damping": _r(0.0, 1e6),
+    "controller_friction": Field("bool"), "fall_limit": _r(0.0, math.pi, True),
+    **{f"lqr_{k}": v for k, v in _CONTROLLER.items() if k in
+       ("Q", "R", "Q_diag", "R_diag", "weights", "reference", "discrete")},
+    **{f"pfl_{k}": v for k, v in _CONTROLLER.items() if k in
+       ("K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant")},
+}
+_PITCH_OPTIONS = {"rho": _r(-1.5, 1.5), "distance": _r(0.0, 1e3, True),
+                  "landmark_size": _r(1e-4, 100.0), "method": _TASK["method"]}
+_FEATURE_OPTIONS = {"rho0": _r(-1.5, 1.5), "distance": _r(0.0, 1e3, True),
+                    "method": _TASK["method"], "duration": _TIME,
+                    "landmark_size": _r(1e-4, 100.0), "lqr_Q": Field("matrix"),
+                    "lqr_R": Field("matrix"), "dt": _r(0.0, 1.0, True)}
+_STUDY = {"n_runs": Field("int", 1, 10**7), "seed": Field("int", 0, INT64_MAX),
+          "jobs": Field("int", 1, 4096),
+          "engine": Field("str", choices=("auto", "compiled", "python")),
+          "worst": Field("int", 0, 10**7), "theta_tol": _r(0.0, math.pi),
+          "perturbations": Field("table")}
+
+#: Table name -> key -> :class:`Field` (``options`` depends on the scenario).
+TABLES: dict[str, dict[str, Field]] = {
+    "robot": _ROBOT, "camera": _CAMERA, "landmark": _LANDMARK, "task": _TASK,
+    "servo": _SERVO, "noise": _NOISE, "sim": _SIM, "controller": _CONTROLLER,
+    "options": {**_BALANCE_OPTIONS, **_PITCH_OPTIONS, **_FEATURE_OPTIONS}, "study": _STUDY,
+}
+_OPTIONS = {"balance": _BALANCE_OPTIONS, "constant_velocity": _BALANCE_OPTIONS,
+            "pitch_correction": _PITCH_OPTIONS, "feature_errors": _FEATURE_OPTIONS}
+#: Tables each scenario takes (``study`` only in study files).
+SCENARIO_TABLES = {
+    "annulus": ("robot", "camera", "landmark", "task", "servo", "noise", "sim", "controller"),
+    "balance": ("robot", "options", "controller"),
+    "constant_velocity": ("robot", "options", "controller"),
+    "pitch_correction": ("options",), "feature_errors": ("options",),
+}
+#: (table, key) pairs that name the same value; at most one may be given.
+SYNONYMS = {("landmark", "facing"): "facing_deg", ("task", "theta0"): "theta0_deg",
+            ("task", "beta0"): "beta0_deg", ("servo", "beta_s"): "beta_s_deg"}
+
+
+def _fields(table: str, scenario: str | None) -> dict[str, Field]:
+    if table == "options" and scenario in _OPTIONS:
+        return _OPTIONS[scenario]
+    return TABLES[table]
+
+
+def toml_line(path: str | Path, table: str, key: str | None = None) -> int | None:
+    """Line (1-based) of ``key`` in ``[table]`` of a TOML file (or of the table), if found."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    current = ""
+    header = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
+    for i, line in enumerate(lines, 1):
+        m = header.match(line)
+        if m:
+            current = m.group(1)
+            if key is None and current == table:
+                return i
+            continue
+        k = re.match(r"^\s*([A-Za-z0-9_.\-\"']+)\s*=", line)
+        if not k:
+            continue
+        name = k.group(1).strip("\"'")
+        if key is not None and ((current == table and name == key)
+                                or (current == "" and name == f"{table}.{key}")):
+            return i
+        if key is None and current == "" and name == table:
+            return i
+    return None
+
+
+def _where(source: str, table: str, key: str | None = None) -> str:
+    """``file:line: `` or ``--set `` prefix of a message."""
+    if source in ("--set", "<flags>"):
+        return "--set " if source == "--set" else ""
+    line = toml_line(source, table, key)
+    return f"{source}:{line}: " if line else f"{source}: "
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def check_table_value(table: str, key: str, value: Any, f: Field, where: str = "") -> Any:
+    """Check one value against its field; return it (lists of reals as floats).
+
+    Raises
+    ------
+    ValueError
+        One line: ``where``, ``table.key = value (type)``, what the field allows.
+    """
+    name = f"{table}.{key}"
+
+    def bad(why: str = "") -> ValueError:
+        shown = repr(value) if not isinstance(value, dict) else "a table"
+        return ValueError(f"{where}{name} = {shown} ({type(value).__name__}): "
+                          f"{why}expected {f.allowed()}")
+
+    if f.kind == "table":
+        if not isinstance(value, dict):
+            raise bad()
+        return value
+    if isinstance(value, dict):
+        raise bad("a table where a value belongs; ")
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad()
+        return value
+    if f.kind == "str":
+        if not isinstance(value, str):
+            raise bad()
+        if f.choices and value not in f.choices:
+            raise bad()
+        return value
+    if f.kind in ("real", "int"):
+        if isinstance(value, list):
+            raise bad("a list where a number belongs; ")
+        if f.kind == "int":
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise bad()
+        elif not _is_real(value) or not math.isfinite(float(value)):
+            raise bad()
+        x = value
+        if ((f.low is not None and (x < f.low or (f.low_open and x == f.low)))
+                or (f.high is not None and x > f.high)):
+            raise bad("out of range; ")
+        return value
+    # lists
+    if not isinstance(value, list):
+        raise bad()
+    rows = value if f.kind == "matrix" else [value]
+    if f.kind == "matrix" and (not rows or not all(isinstance(r, list) for r in rows)
+                               or len({len(r) for r in rows}) != 1):
+        raise bad()
+    for row in rows:
+        if not row or not all(_is_real(x) and math.isfinite(float(x)) for x in row):
+            raise bad()
+        if any(f.low is not None and x < f.low or f.high is not None and x > f.high
+               for x in row):
+            raise bad("out of range; ")
+    if f.kind == "pair" and len(value) != 2:
+        raise bad()
+    return value
+
+
+def check_tables(tables: Mapping[str, Any], *, source: str = "<flags>",
+                 scenario: str | None = None, allowed_tables: tuple[str, ...] | None = None
+                 ) -> None:
+    """Type- and range-check every table of a scenario or study.
+
+    Parameters
+    ----------
+    tables : mapping
+        Table name -> key -> value (as read from TOML).
+    source : str
+        A file path (messages then name it and the line), ``"--set"`` or ``"<flags>"``.
+    scenario : str, optional
+        The scenario, which decides the ``options`` keys and the tables that apply.
+    allowed_tables : tuple of str, optional
+        Tables allowed here (default: those of ``scenario``, else all).
+
+    Raises
+    ------
+    ValueError
+        For the first bad table, key or value (one line, see module docstring).
+    """
+    if allowed_tables is None:
+        allowed_tables = (SCENARIO_TABLES[scenario] if scenario in SCENARIO_TABLES
+                          else tuple(TABLES))
+    for table, values in tables.items():
+        w = _where(source, table)
+        if table not in allowed_tables:
+            what = f"the {scenario} scenario" if scenario else "a scenario"
+            raise ValueError(f"{w}[{table}]: not a table of {what}; allowed tables: "
+                             f"{', '.join(allowed_tables)}")
+        fields = _fields(table, scenario)
+        if not isinstance(values, dict):
+            raise ValueError(f"{w}{table} = {values!r} ({type(values).__name__}): expected "
+                             f"a table [{table}] with keys {', '.join(sorted(fields))}")
+        for key, value in values.items():
+            wk = _where(source, table, key)
+            if key not in fields:
+                if table == "robot" and key in ("mass", "M_b"):
+                    hint = " (body_mass?)"
+                else:
+                    hint = ""
+                raise ValueError(f"{wk}{table}.{key}: unknown key{hint}; allowed: "
+                                 f"{', '.join(sorted(fields))}")
+            check_table_value(table, key, value, fields[key], wk)
+        for (t, a), b in SYNONYMS.items():
+            if t == table and a in values and b in values:
+                raise ValueError(f"{w}{table}.{a} = {values[a]!r} and {table}.{b} = "
+                                 f"{values[b]!r}: the same value given twice; give one")
+
+
+def parse_set_value(table: str, key: str, raw: str) -> Any:
+    """The value of ``--set table.key=raw``: TOML, except that a string field takes a
+    bare word (``--set task.theta_source=true`` is the word ``"true"``)."""
+    f = TABLES.get(table, {}).get(key)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw  # a bare word
+    if f is not None and f.kind == "str" and not isinstance(value, str):
+        return raw
+    return value
+
+
+def merge_sets(tables: dict[str, dict[str, Any]], sets: Mapping[str, Mapping[str, Any]]
+               ) -> None:
+    """Apply ``--set`` values over ``tables`` in place; a flag replaces the file's synonym
+    (``--set servo.beta_s=...`` over a file's ``beta_s_deg``)."""
+    for table, values in sets.items():
+        cur = tables.get(table)
+        if not isinstance(cur, dict):
+            cur = {}
+            tables[table] = cur
+        for key, value in values.items():
+            for (t, a), b in SYNONYMS.items():
+                if t == table and key in (a, b):
+                    cur.pop(b if key == a else a, None)
+            cur[key] = value
+
+
+def record_bytes(duration: float, dt: float, record_every: int = 1,
+                 frame_dt: float | None = None, columns: int = 32) -> float:
+    """Estimated memory of a run's record [bytes]: per-step rows of ``columns`` float64
+    (state, inputs, references, diagnostics) plus per-frame rows of 64 float64."""
+    steps = duration / (dt * record_every)
+    frames = duration / frame_dt if frame_dt else 0.0
+    return 8.0 * (columns * steps + 64 * frames)
+
+
+def _check_memory(where: str, duration: float, dt: float, record_every: int = 1,
+                  frame_dt: float | None = None) -> None:
+    limit = _max_record_bytes()
+    need = record_bytes(duration, dt, record_every, frame_dt)
+    if need > limit:
+        raise ValueError(
+            f"{where}duration = {duration:g} s at dt = {dt:g} s: the record would need "
+            f"about {need / 2**30:.3g} GiB, above the limit of {limit / 2**30:.3g} GiB; "
+            "allowed: a shorter duration, a larger sim.record_every, or "
+            "WIPSERVO_MAX_RECORD_GIB")
+
+
+def check_robot(where: str, robot: Any) -> None:
+    """The derived quantities of a ``WIPParams`` are finite (no overflow, no zero division)."""
+    try:
+        derived = robot.derived()
+    except (OverflowError, ZeroDivisionError, ValueError) as exc:
+        raise ValueError(f"{where}robot: the derived quantities cannot be computed ({exc}); "
+                         "allowed: physically consistent masses, lengths and inertias"
+                         ) from None
+    bad = [k for k, v in derived.items() if not math.isfinite(float(v))]
+    if bad:
+        raise ValueError(f"{where}robot: derived {', '.join(bad)} not finite; allowed: "
+                         "physically consistent masses, lengths and inertias")
+
+
+def check_physics(scenario: str, tables: Mapping[str, Mapping[str, Any]],
+                  built: Mapping[str, Any] | None = None, source: str = "") -> None:
+    """Checks across fields, before any run (module docstring).
+
+    Parameters
+    ----------
+    scenario : str
+    tables : mapping
+        The scenario's tables (already through :func:`check_tables`).
+    built : mapping, optional
+        For the annulus, the objects of :func:`~wipservo.experiments.scenarios.
+        build_annulus` (``robot``, ``task``, ``config``).
+    source : str
+        Where the values came from (for the message).
+    """
+    where = f"{source}: " if source and source not in ("<flags>", "--set") else ""
+    if scenario == "annulus" and built is not None:
+        robot, task, config = built["robot"], built["task"], built["config"]
+        check_robot(where, robot)
+        allow = bool(tables.get("task", {}).get("allow_outside_annulus", False))
+        s = task.servo
+        if not allow and not (s.r_min <= task.r0 <= s.r_max):
+            raise ValueError(f"{where}task.r0 = {task.r0:g}: the start lies outside the "
+                             f"annulus; allowed [{s.r_min:g}, {s.r_max:g}] (servo.r_min, "
+                             "servo.r_max), or set task.allow_outside_annulus = true")
+        _check_memory(f"{where}task.", task.duration, config.dt, config.record_every,
+                      config.frame_dt)
+    elif scenario in ("balance", "constant_velocity", "feature_errors"):
+        o = tables.get("options", {})
+        default = {"balance": 10.0, "constant_velocity": 15.0, "feature_errors": 10.0}
+        _check_memory(f"{where}options.", float(o.get("duration", default[scenario])),
+                      float(o.get("dt", 1e-3)))

@@ -77,6 +77,8 @@ class Field:
 
     def allowed(self) -> str:
         """What the field allows, in words."""
+        if self.kind == "table":
+            return "a table"
         if self.kind == "bool":
             return "true or false"
         if self.kind == "str":

@@ -335,3 +335,37 @@ def test_every_help_documents_exit_codes(cmd: str) -> None:
     text = " ".join(res.output.split())
     assert "Exit codes: 0 success; 1 a run ended in a failure status" in text
     assert "130 interrupted" in text and "--debug" in text
+
+
+@pytest.mark.parametrize("flag,expected", [((), "auto"), (("--engine", "python"), "python"),
+                                           (("--engine", "compiled"), "compiled")])
+def test_run_engine_flag_reaches_the_experiments(flag, expected, monkeypatch) -> None:
+    from wipservo.experiments import _engine, scenarios
+
+    monkeypatch.delenv("WIPSERVO_ENGINE", raising=False)
+    seen = {}
+
+    def fake(*a, **k):
+        seen["engine"] = _engine.default_engine()
+        return {"status": "completed"}
+
+    monkeypatch.setattr(scenarios, "run_scenario", fake)
+    res = invoke(*BAL, *flag)
+    assert res.exit_code == 0, res.output
+    assert seen["engine"] == expected
+    assert "WIPSERVO_ENGINE" not in os.environ
+
+
+def test_study_engine_defaults_to_auto(monkeypatch) -> None:
+    from wipservo.experiments import study
+
+    monkeypatch.delenv("WIPSERVO_ENGINE", raising=False)
+    seen = {}
+
+    def fake(*a, **k):
+        seen.update(k)
+        raise KeyboardInterrupt  # stop here
+
+    monkeypatch.setattr(study, "run_study", fake)
+    res = invoke("study", "--scenario", "balance", "--no-progress")
+    assert res.exit_code == 130 and seen["engine"] == "auto"

@@ -4,15 +4,19 @@ Run ``python benchmarks/run.py [--quick] [--json out.json]`` (MuJoCo rows need
 ``pip install wipservo[bench]``). Every row simulates the same robot
 (``WIPParams.segway_rmp200()``) balancing at 1 kHz with zero-order hold:
 
-a. compiled closed loop (numba kernel): balance with PFL / LQR, and the full annulus
-   task (plant + PFL or LQR at 1 kHz + camera, pitch correction and switched servo at
-   50 Hz); unrecorded kernel and the recorded ``run_compiled``;
-b. the project's pure-Python ``Simulator``;
+a. compiled closed loop (the one tick, numba): balance with PFL / LQR, and the full
+   annulus task (plant + PFL or LQR at 1 kHz + camera, pitch correction and switched
+   servo at 50 Hz); unrecorded kernel and the recorded ``run_compiled``; the annulus
+   task with every realistic option on (gyro noise and bias, integrated and filtered
+   pitch, encoders, odometry noise, motor lag, torque limit, a push, a slope, pixel /
+   range / pitch noise, dropout, one frame latency, 10 % mass mismatch);
+b. the same tick interpreted (``Simulator``), ideal and realistic;
 c. ``scipy.integrate.solve_ivp`` (RK45) called once per control period on the same model;
 d. MuJoCo: an MJCF of the same robot (body + two wheel bodies on hinge joints, cylinder
    wheels on a ground plane with friction contact), ``mj_step`` alone and with the LQR
    law in Python;
-e. the parallel batch kernel against ``mujoco.rollout`` (open-loop controls, all cores).
+e. the parallel batch kernel against ``mujoco.rollout`` (open-loop controls, all cores);
+f. a 1,000-run realistic annulus study (``run_study``, 2 jobs, compiled runs).
 """
 
 from __future__ import annotations
@@ -37,7 +41,18 @@ from wipservo.control.servo import SwitchedServoController
 from wipservo.dynamics.integrate import wip_deriv
 from wipservo.params import CameraParams
 from wipservo.params.landmark import LandmarkParams
-from wipservo.sim import SimConfig, VisualServoSource, WIPPlant, WIPState
+from wipservo.sim import (
+    ActuatedWIPPlant,
+    MotorLag,
+    NoisySensors,
+    Push,
+    SensorNoise,
+    SimConfig,
+    VisionNoise,
+    VisualServoSource,
+    WIPPlant,
+    WIPState,
+)
 from wipservo.sim import simulate as py_simulate
 from wipservo.sim.compiled import pack_episode, run_batch_packed, run_compiled, warmup
 
@@ -64,28 +79,48 @@ def _row(rows: list[dict[str, Any]], name: str, seconds: float, steps: float,
           f"{steps / seconds:12.3e} steps/s", flush=True)
 
 
-def _annulus(ctrl: Any, plant: Any = None) -> tuple[Any, Any, VisualServoSource]:
+def _annulus(ctrl: Any, plant: Any = None, noise: Any = None) -> tuple[Any, Any, Any]:
     src = VisualServoSource(SwitchedServoController(), CameraParams.for_robot(P),
-                            LandmarkParams(), P)
+                            LandmarkParams(), P, noise=noise)
     return plant or WIPPlant(P), ctrl, src
 
 
-# --------------------------------------------------------------------------- (a), (b)
-def _kernel_call(ip: np.ndarray, fp: np.ndarray, s0: WIPState) -> Any:
-    """One unrecorded episode through the serial kernel, without the Python wrapper."""
-    from wipservo.sim import _kernel as kern
+#: Every realistic option of the loop at once (the benchmark's "realistic" rows).
+REAL_SENSORS = SensorNoise(gyro_std=0.01, gyro_bias=0.005, pitch_std=0.002,
+                           pitch_from_gyro=True, tilt_filter_tau=0.5,
+                           encoder_counts_per_rev=4096, odometry_std=0.02)
+REAL_VISION = VisionNoise(pixel_std=0.5, range_std=0.02, pitch_std=0.002, dropout=0.01,
+                          latency_frames=1)
 
-    args = (ip[None].copy(), fp[None].copy(), s0.to_array()[None], np.empty((1, kern.N_SUMMARY)),
-            np.empty((1, 9)), np.empty((1, kern.N_DIAG)))
-    return lambda: kern.run_batch_serial(*args)
+
+def _realistic_annulus(ctrl: Any) -> tuple[Any, Any, Any, Any]:
+    plant = ActuatedWIPPlant(P.replace(body_mass=1.1 * P.body_mass),
+                             motor=MotorLag(tau=0.02, torque_limit=80.0),
+                             pushes=[Push(t=5.0, force=30.0, duration=0.2)], slope=0.01)
+    _, c, src = _annulus(ctrl, plant, REAL_VISION)
+    return plant, c, src, NoisySensors.for_robot(P, REAL_SENSORS)
+
+
+# --------------------------------------------------------------------------- (a), (b)
+def _kernel_call(ep: Any, s0: WIPState, seed: int = 0) -> Any:
+    """One unrecorded episode through the serial batch kernel, without the wrapper."""
+    from wipservo.sim import _jit
+    from wipservo.sim.episode import init_state
+
+    X0 = init_state(ep.P, ep.I, s0.to_array(), seed)
+
+    def call() -> None:
+        _jit.run_batch_serial(ep.P[None], ep.I[None], X0[None].copy())
+
+    return call
 
 
 def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
     cfg10 = SimConfig(duration=10.0)
     rep = 3 if quick else 7
     for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
-        ip, fp = pack_episode(WIPPlant(P), ctrl, (0.5, 0.2), cfg10)
-        sec = _best(_kernel_call(ip, fp, S_BAL), rep)
+        ep = pack_episode(WIPPlant(P), ctrl, (0.5, 0.2), cfg10)
+        sec = _best(_kernel_call(ep, S_BAL), rep)
         _row(rows, f"(a) compiled balance {name}, 1 robot, kernel", sec, 1e4,
              group="a", task="balance", controller=name)
         sec = _best(lambda c=ctrl: run_compiled(WIPPlant(P), c, (0.5, 0.2), cfg10, S_BAL), rep)
@@ -95,23 +130,37 @@ def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
         plant, c, src = _annulus(ctrl)
         res = run_compiled(plant, c, src, SimConfig(duration=150), S_ANN)
         steps = round(res.t_end / 1e-3)
-        ip, fp = pack_episode(plant, c, src, SimConfig(duration=150))
-        sec = _best(_kernel_call(ip, fp, S_ANN), rep)
+        ep = pack_episode(plant, c, src, SimConfig(duration=150))
+        sec = _best(_kernel_call(ep, S_ANN), rep)
         _row(rows, f"(a) compiled annulus task {name} + camera + servo, kernel", sec, steps,
              group="a", task="annulus", controller=name)
+        plant, c, src, sens = _realistic_annulus(ctrl)
+        ep = pack_episode(plant, c, src, SimConfig(duration=150), sensors=sens)
+        X = _kernel_call(ep, S_ANN, seed=1)
+        res = run_compiled(plant, c, src, SimConfig(duration=150, seed=1), S_ANN, sensors=sens)
+        steps_r = round(res.t_end / 1e-3)
+        sec = _best(X, rep)
+        _row(rows, f"(a) compiled annulus task {name}, every realistic option on, kernel",
+             sec, steps_r, group="a", task="annulus_realistic", controller=name,
+             status=res.status)
     # (b) the pure-Python loop
     dur = 1.0 if quick else 3.0
     for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
         cfg = SimConfig(duration=dur)
         sec = _best(lambda c=ctrl, cfg=cfg: py_simulate(WIPPlant(P), c, S_BAL, (0.5, 0.2),
-                                                        cfg), 2)
+                                                        cfg, engine="python"), 2)
         _row(rows, f"(b) Python Simulator balance {name}", sec, dur / 1e-3, group="b",
              task="balance", controller=name)
     plant, c, src = _annulus(PFLController(P))
     cfg = SimConfig(duration=dur * 3)
-    sec = _best(lambda: py_simulate(plant, c, S_ANN, src, cfg), 1)
+    sec = _best(lambda: py_simulate(plant, c, S_ANN, src, cfg, engine="python"), 1)
     _row(rows, "(b) Python Simulator annulus task PFL + camera + servo", sec, dur * 3 / 1e-3,
          group="b", task="annulus", controller="PFL")
+    plant, c, src, sens = _realistic_annulus(PFLController(P))
+    sec = _best(lambda: py_simulate(plant, c, S_ANN, src, cfg, engine="python",
+                                    sensors=sens), 1)
+    _row(rows, "(b) Python Simulator annulus task PFL, every realistic option on", sec,
+         dur * 3 / 1e-3, group="b", task="annulus_realistic", controller="PFL")
 
 
 # --------------------------------------------------------------------------- (c)
@@ -261,41 +310,51 @@ def bench_batch(rows: list[dict[str, Any]], quick: bool) -> None:
     n = 256 if quick else 2000
     cfg = SimConfig(duration=10.0)
     for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
-        ip, fp = pack_episode(WIPPlant(P), ctrl, (0.5, 0.2), cfg)
-        IP, FP = np.repeat(ip[None], n, 0), np.repeat(fp[None], n, 0)
+        ep = pack_episode(WIPPlant(P), ctrl, (0.5, 0.2), cfg)
         S0 = np.zeros((n, 9))
         S0[:, 3] = rng.uniform(-0.1, 0.1, n)
-        best = min((run_batch_packed(IP, FP, S0) for _ in range(3)), key=lambda r: r.wall_s)
+        best = min((run_batch_packed([ep] * n, S0, list(range(n))) for _ in range(3)),
+                   key=lambda r: r.wall_s)
         _row(rows, f"(e) batch kernel balance {name}, {n} robots, {nthread} threads",
              best.wall_s, float(best.n_steps.sum()), group="e", task="balance",
              controller=name, threads=nthread, statuses=best.counts())
-        one = run_batch_packed(IP, FP, S0, parallel=False)
+        one = run_batch_packed([ep] * n, S0, list(range(n)), parallel=False)
         _row(rows, f"(e) batch kernel balance {name}, {n} robots, 1 thread", one.wall_s,
              float(one.n_steps.sum()), group="e", task="balance", controller=name,
              threads=1)
-        # the lockstep (SIMD) layout of the same batch: robots in the inner loop
-        run_batch_packed(IP[:1], FP[:1], S0[:1], layout="simd")  # load/compile
-        run_batch_packed(IP[:1], FP[:1], S0[:1], layout="simd", parallel=False)
-        best = min((run_batch_packed(IP, FP, S0, layout="simd") for _ in range(3)),
-                   key=lambda r: r.wall_s)
-        _row(rows, f"(e) SIMD batch kernel balance {name}, {n} robots, {nthread} threads",
-             best.wall_s, float(best.n_steps.sum()), group="e", task="balance",
-             controller=name, threads=nthread, layout="simd", statuses=best.counts())
-        one = min((run_batch_packed(IP, FP, S0, layout="simd", parallel=False)
-                   for _ in range(2)), key=lambda r: r.wall_s)
-        _row(rows, f"(e) SIMD batch kernel balance {name}, {n} robots, 1 thread",
-             one.wall_s, float(one.n_steps.sum()), group="e", task="balance",
-             controller=name, threads=1, layout="simd")
     na = 16 if quick else 64
     plant, c, src = _annulus(PFLController(P))
-    ip, fp = pack_episode(plant, c, src, SimConfig(duration=150))
+    ep = pack_episode(plant, c, src, SimConfig(duration=150))
     S0 = np.tile(S_ANN.to_array(), (na, 1))
     S0[:, 2] += rng.uniform(-0.05, 0.05, na)
-    r = min((run_batch_packed(np.repeat(ip[None], na, 0), np.repeat(fp[None], na, 0), S0)
-             for _ in range(2)), key=lambda r: r.wall_s)
+    r = min((run_batch_packed([ep] * na, S0, list(range(na))) for _ in range(2)),
+            key=lambda r: r.wall_s)
     _row(rows, f"(e) batch kernel annulus task PFL, {na} robots, {nthread} threads",
          r.wall_s, float(r.n_steps.sum()), group="e", task="annulus", controller="PFL",
          threads=nthread, statuses=r.counts())
+
+
+def bench_study(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
+    """(f) The realistic annulus study of the one-loop issue, wall time on all cores."""
+    from wipservo.experiments.study import run_study
+
+    n = 100 if quick else 1000
+    perturb = {"gyro_std": 0.01, "gyro_bias": 0.005, "motor_tau": 0.02, "pixel_std": 0.5,
+               "latency_frames": 1, "mass_rel_std": 0.1}
+    jobs = os.cpu_count() or 1
+    t0 = time.perf_counter()
+    st = run_study("annulus", "pfl", n, seed=0, perturbations=perturb, n_jobs=jobs,
+                   engine="auto", progress=False, figure=False, n_worst=0)
+    wall = time.perf_counter() - t0
+    engines = sorted({r["engine"] for r in st.runs})
+    steps = float(sum(round(float(r["t_end"]) / 1e-3) for r in st.runs
+                      if r.get("t_end") is not None))
+    _row(rows, f"(f) realistic annulus study, {n} runs, {jobs} jobs, run_study", wall,
+         max(steps, 1.0), group="f", task="study", runs=n, jobs=jobs, wall_s=wall,
+         engines=engines, success_rate=st.success_rate)
+    print(f"  (f) {n} runs in {wall:.1f} s wall ({n / wall:.1f} runs/s), engines {engines}, "
+          f"success {st.success_rate:.3f}", flush=True)
+    return {"study_wall_s": wall, "study_runs": n}
 
 
 # --------------------------------------------------------------------------- compile time
@@ -339,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     bench_solve_ivp(rows, args.quick)
     info.update(bench_mujoco(rows, args.quick))
     bench_batch(rows, args.quick)
+    info.update(bench_study(rows, args.quick))
     info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     by = {r["name"]: r for r in rows}
     ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)

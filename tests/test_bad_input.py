@@ -131,8 +131,6 @@ BAD_INPUT = [
     ("output", STUDY + ("--out", "{afile}"), "--out"),
     ("output", ("reproduce", "--quick", "--out", "{afile}"), "--out"),
     ("output", ("animate", "{other.npz}", "--out", "{afile}/x.gif"), "--out"),
-    # engine: a component that only runs interpreted
-    ("engine", STUDY + ("--perturb", "gyro_std=0.01", "--engine", "compiled"), "sensors"),
 ]
 
 
@@ -172,6 +170,17 @@ def test_bad_input_exit_2_one_line(cls: str, args: tuple[str, ...], word: str,
     res = invoke(*_fill(args, files))
     assert res.exit_code == 2, (res.exit_code, res.output)
     _assert_one_line(res, word.replace("{tmp}", files["tmp"]))
+
+
+def test_engine_compiled_with_an_interpreted_only_component_is_exit_2(monkeypatch) -> None:
+    """Every built-in component compiles; a component without a packer (here the noisy
+    sensors with their packer removed) under --engine compiled is one line, exit 2."""
+    from wipservo.sim import NoisySensors, pack
+
+    monkeypatch.delitem(pack.PACKERS, NoisySensors)
+    res = invoke(*(STUDY + ("--perturb", "gyro_std=0.01", "--engine", "compiled")))
+    assert res.exit_code == 2, (res.exit_code, res.output)
+    _assert_one_line(res, "sensors")
 
 
 # runs that end in a failure status: exit 1, the worst status of --plant both decides

@@ -163,6 +163,10 @@ THETA_TOL = 0.1
 _STAT_METRICS = ("completion_time", "max_abs_beta", "max_abs_rho", "rms_rho", "t_end")
 
 
+#: Format of study.json. 2: run seeds are full 64-bit and every run's noise comes from
+#: the one-loop generator (MRG32k3a, wipservo.sim.rng), the same in every engine.
+STUDY_FORMAT = "wipservo-study-2"
+
 # --------------------------------------------------------------------------- statistics
 def clopper_pearson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Exact (Clopper-Pearson) confidence interval of a binomial proportion.
@@ -369,8 +373,9 @@ def sample_run_values(dists: Mapping[str, _Dist], child: np.random.SeedSequence
         if key in values:
             z = np.random.default_rng(_stream(child, f"initial:{name}")).standard_normal()
             values[name] = float(values[key] * z)
-    # 63 bits: SimConfig.seed travels through int64 arrays in the compiled engine
-    sim_seed = int(_stream(child, "simulation").generate_state(1, np.uint64)[0] >> np.uint64(1))
+    # a full 64-bit run seed: it seeds the run's generator streams through a
+    # SeedSequence in both execution modes (wipservo.sim.rng.seed_state)
+    sim_seed = int(_stream(child, "simulation").generate_state(1, np.uint64)[0])
     return values, sim_seed
 
 
@@ -490,7 +495,7 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
 
 def run_one(scenario: str, plant: str, values: Mapping[str, Any] | None = None,
             seed: int = 0, *, base: Mapping[str, Any] | None = None,
-            engine: str = "python") -> SimResult:
+            engine: str = "auto") -> SimResult:
     """One run of a study with concrete perturbation values.
 
     Parameters
@@ -504,8 +509,8 @@ def run_one(scenario: str, plant: str, values: Mapping[str, Any] | None = None,
         Simulation seed (``SimConfig.seed``).
     base : mapping, optional
         Scenario tables as in a scenario TOML file (``robot``, ``task``, ``sim``, ...).
-    engine : {"python", "compiled", "auto"}
-        Simulation engine (:func:`wipservo.sim.simulate`).
+    engine : {"auto", "compiled", "python"}
+        Execution mode (:func:`wipservo.sim.simulate`); the same bits in each.
 
     Returns
     -------
@@ -700,7 +705,7 @@ class StudyResult:
     def to_dict(self) -> dict[str, Any]:
         """Everything, JSON-able (the content of ``study.json``)."""
         d = self.summary()
-        d["format"] = "wipservo-study-1"
+        d["format"] = STUDY_FORMAT
         d["base"] = jsonable(self.base)
         d["runs"] = jsonable(self.runs)
         return d
@@ -830,7 +835,7 @@ def _stop_workers(ex: Any) -> None:
 def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
               seed: int = 0, perturbations: Mapping[str, Any] | None = None, *,
               base: Mapping[str, Any] | None = None, out_dir: str | Path | None = None,
-              n_worst: int = 3, n_jobs: int = 1, engine: str = "python",
+              n_worst: int = 3, n_jobs: int = 1, engine: str = "auto",
               theta_tol: float = THETA_TOL, progress: bool = False,
               figure: bool = True) -> StudyResult:
     """Run ``n_runs`` seeded runs of a scenario under perturbations.
@@ -855,10 +860,9 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
         How many worst runs to save (re-run in this process, checked against their rows).
     n_jobs : int
         Worker processes (1: in this process). Results do not depend on it.
-    engine : {"python", "compiled", "auto"}
-        Simulation engine of every run (``auto``: compiled where the components allow;
-        the compiled engine draws its noise from numba's generator, so its runs differ
-        from the Python engine's, reproducibly).
+    engine : {"auto", "compiled", "python"}
+        Execution mode of every run (``auto``: compiled where every component compiles,
+        which all built-in ones do). The modes give the same bits, noise included.
     theta_tol : float
         Annulus success needs ``|final e_theta| <= theta_tol`` [rad] besides ``done``.
     progress : bool
@@ -873,8 +877,8 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     t0 = time.perf_counter()
     n_runs = check_int("study", "n_runs", n_runs, low=1)
     seed = check_int("study", "seed", seed, low=0)
-    if seed > 2**63 - 1:
-        raise ValueError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^63 - 1]")
+    if seed > 2**64 - 1:
+        raise ValueError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^64 - 1]")
     n_worst = check_int("study", "n_worst", n_worst, low=0)
     n_jobs = check_int("study", "n_jobs", n_jobs, low=1)
     theta_tol = check_real("study", "theta_tol", theta_tol, low=0.0, high=math.pi)
@@ -951,8 +955,13 @@ def load_study(study_dir: str | Path) -> dict[str, Any]:
     if not p.is_file():
         raise FileNotFoundError(f"{str(p)!r} not found (not a study folder)")
     data = json.loads(p.read_text())
-    if data.get("format") != "wipservo-study-1":
-        raise ValueError(f"{p}: not a wipservo study file (format {data.get('format')!r})")
+    fmt = data.get("format")
+    if fmt == "wipservo-study-1":
+        raise ValueError(f"{p}: a study of format 1 (wipservo before the one-loop engine, "
+                         "whose noise came from another generator): its runs cannot be "
+                         f"replayed by this version; re-run the study (format {STUDY_FORMAT})")
+    if fmt != STUDY_FORMAT:
+        raise ValueError(f"{p}: not a wipservo study file (format {fmt!r})")
     return data
 
 

@@ -22,19 +22,28 @@ import numpy as np
 from ..params._validate import check_real, check_unknown_keys
 
 __all__ = ["ServoParams", "SwitchedServoController", "ServoMeasurement", "ServoOutput",
-           "servo_law", "MODE_NAMES", "ROT", "SPIRAL", "FINAL", "DONE"]
+           "servo_law", "MODE_NAMES", "ROT", "SPIRAL", "FINAL", "DONE", "GUARDS",
+           "N_GAINS", "N_MEM"]
 
 ROT, SPIRAL, FINAL, DONE = 0, 1, 2, 3
 MODE_NAMES = ("ROT", "SPIRAL", "FINAL", "DONE")
 
+GUARDS = ("paper", "predictive")
+GUARD_PAPER, GUARD_PREDICTIVE = 0, 1
+
 # gain-array layout
 G_BETA_S, G_RMIN, G_RMAX, G_RSTAR, G_V0, G_WMAX, G_KB, G_KR = range(8)
 G_EPS_B, G_EPS_R, G_EPS_TH, G_DWELL = range(8, 12)
-N_GAINS = 12
+# done tolerance on theta_tilde; guard kind (GUARD_*); predictive guard's stopping time
+# [s] (stopping distance per unit speed), fixed radial pad [m] and the speed below which
+# the robot counts as stopped [m/s]
+G_EPS_TH_DONE, G_GUARD, G_T_STOP, G_R_PAD, G_V_STOP = range(12, 17)
+N_GAINS = 17
 # mode-memory layout: current mode, target bearing, direction d, mode after ROT,
-# travel direction sigma, time the mode was entered, number of switches, initialised flag
-M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT = range(8)
-N_MEM = 8
+# travel direction sigma, time the mode was entered, number of switches, initialised flag,
+# unwrapped theta_tilde (continuous across +-pi)
+M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT, M_TH_UNW = range(9)
+N_MEM = 9
 
 
 @dataclass(frozen=True)
@@ -69,6 +78,25 @@ class ServoParams:
         Stopping-distance margin [m]: the spirals switch at r_min + margin and
         r_max - margin, so that a robot with velocity lag (the WIP) stops inside the
         annulus (the optional remedy of equations.md 6.6; 0 = the paper's controller).
+    eps_theta_done : float
+        DONE tolerance on the angular position error |theta_tilde| [rad]: DONE needs
+        |e_r| < eps_r, |e_beta| < eps_beta *and* |e_theta| < eps_theta_done. A FINAL that
+        converges in r and beta away from theta* re-plans (ROT -> SPIRAL) instead.
+    guard : {"paper", "predictive"}
+        ``"paper"``: the kinematic switching rules of equations.md 6.4 (the faithful
+        controller). ``"predictive"`` (beyond the paper): the spirals end, and the goal
+        bearing counts as reached, when the *predicted* stopping point of the balancing
+        robot reaches the boundary / theta* (see :func:`servo_law`), and ROT hands over
+        only once the robot has stopped (|v| < v_stop).
+    stop_time : float
+        Predictive guard: stopping distance per unit forward speed, D = stop_time |v| [s],
+        identified from the balance controller's closed loop
+        (:func:`wipservo.experiments.annulus.guard_model`); 0 for the kinematic unicycle.
+    stop_pad : float
+        Predictive guard: fixed radial pad [m] added to D (the inverse-response excursion
+        of the WIP at the start of the next leg, plus a safety pad).
+    v_stop : float
+        Predictive guard: speed [m/s] below which ROT counts the robot as stopped.
     """
 
     beta_s: float = math.radians(25.0)
@@ -86,9 +114,22 @@ class ServoParams:
     final: str = "A"
     k_ibvs: float = 0.5
     radius_margin: float = 0.0
+    eps_theta_done: float = 0.05
+    guard: str = "paper"
+    stop_time: float = 0.0
+    stop_pad: float = 0.0
+    v_stop: float = 0.02
 
     def __post_init__(self) -> None:
         o = "ServoParams"
+        if self.guard not in GUARDS:
+            raise ValueError(f"ServoParams.guard = {self.guard!r}: allowed "
+                             + " or ".join(repr(k) for k in GUARDS))
+        for name in ("eps_theta_done", "v_stop"):
+            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
+        for name in ("stop_time", "stop_pad"):
+            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0,
+                                                      low_inclusive=True))
         for name in ("v0", "omega_max", "k_beta", "k_r", "eps_beta", "eps_r", "eps_theta",
                      "r_min", "k_ibvs"):
             object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
@@ -130,7 +171,9 @@ class ServoParams:
         g = np.empty(N_GAINS)
         g[:] = [self.beta_s, self.switch_r_min, self.switch_r_max, self.r_star, self.v0,
                 self.omega_max,
-                self.k_beta, self.k_r, self.eps_beta, self.eps_r, self.eps_theta, self.dwell]
+                self.k_beta, self.k_r, self.eps_beta, self.eps_r, self.eps_theta, self.dwell,
+                self.eps_theta_done, float(GUARDS.index(self.guard)), self.stop_time,
+                self.stop_pad, self.v_stop]
         return g
 
     @property
@@ -158,20 +201,60 @@ def _sat(x: float, lim: float) -> float:
     return lim if x > lim else (-lim if x < -lim else x)
 
 
+def _wrap(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
 def _enter(m: np.ndarray, mode: int, t: float) -> None:
     m[M_MODE] = mode
     m[M_T_ENTER] = t
     m[M_SWITCHES] += 1.0
 
 
+def _plan(m: np.ndarray, g: np.ndarray, t: float, r: float, theta_err: float) -> None:
+    """(Re-)initialise: direction sigma = -sign(theta_tilde), then ROT -> SPIRAL or FINAL (6.4)."""
+    m[M_INIT] = 1.0
+    m[M_TH_UNW] = theta_err
+    sigma = -1.0 if theta_err > 0.0 else 1.0
+    m[M_SIGMA] = sigma
+    if abs(theta_err) <= g[G_EPS_TH]:
+        m[M_BETA_T], m[M_NEXT] = 0.0, FINAL
+    else:
+        d = 1.0 if r > 0.5 * (g[G_RMIN] + g[G_RMAX]) else -1.0
+        m[M_D], m[M_BETA_T], m[M_NEXT] = d, d * sigma * g[G_BETA_S], SPIRAL
+    _enter(m, ROT, t)
+
+
 def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
               theta_err: float, v_meas: float) -> tuple[float, float]:
     """One frame of the switched controller: update the mode memory ``m``, return (v, omega).
 
+    Modes and laws are those of equations.md 6.3; the switching logic is 6.4 with two
+    changes that apply to both guards:
+
+    * the progress guard (i) uses the *unwrapped* angular error theta_u, accumulated as
+      theta_u <- theta_u + wrap(theta_tilde - theta_u), so a crossing of theta_tilde over
+      +-pi (the start opposite the goal, where a small backward motion flips the sign)
+      never reads as "theta* reached";
+    * FINAL -> DONE needs |r - r*| < eps_r, |beta| < eps_beta and
+      |theta_tilde| < eps_theta_done; a FINAL converged in r and beta with theta_tilde
+      outside the tolerance re-plans (ROT -> SPIRAL) instead of ending.
+
+    With ``guard = "predictive"`` (beyond the paper) the balancing robot's stopping
+    distance after a stop command, D = T_stop |v_meas| + r_pad (T_stop identified from
+    the balance controller's closed loop, r_pad its inverse-response excursion plus a
+    pad), is anticipated: an inward spiral ends when r - D <= r_min, an outward one when
+    r + D >= r_max, and (i) fires when sigma (theta_u + T_stop v_meas sin(beta) / r) >= 0
+    (theta-dot = v sin(beta) / r, 6.2, integrated over the stop). ROT hands over only
+    when also |v_meas| < v_stop, so each spiral starts from rest, on its fixed-bearing
+    curve. With the robot kept inside [r_min - 0.05, r_max + 0.05] the outer landmark
+    dots stay within beta_s + atan(size / (2 r)) of the image centre (6.5).
+
     Parameters
     ----------
     g : ndarray
-        Gains (:meth:`ServoParams.gains`).
+        Gains (:meth:`ServoParams.gains`), length ``N_GAINS``.
     m : ndarray
         Mode memory, length ``N_MEM``, zeros before the first frame (updated in place).
     t : float
@@ -192,33 +275,37 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
     """
     beta_s, kb, wmax, v0 = g[G_BETA_S], g[G_KB], g[G_WMAX], g[G_V0]
     if m[M_INIT] == 0.0:
-        m[M_INIT] = 1.0
         m[M_SWITCHES] = -1.0
-        sigma = -1.0 if theta_err > 0.0 else 1.0
-        m[M_SIGMA] = sigma
-        if abs(theta_err) <= g[G_EPS_TH]:
-            m[M_BETA_T], m[M_NEXT] = 0.0, FINAL
-        else:
-            d = 1.0 if r > 0.5 * (g[G_RMIN] + g[G_RMAX]) else -1.0
-            m[M_D], m[M_BETA_T], m[M_NEXT] = d, d * sigma * beta_s, SPIRAL
-        _enter(m, ROT, t)
+        _plan(m, g, t, r, theta_err)
+    else:
+        m[M_TH_UNW] += _wrap(theta_err - m[M_TH_UNW])
+    th_u = m[M_TH_UNW]
+    predictive = g[G_GUARD] == GUARD_PREDICTIVE
     dwell_ok = t - m[M_T_ENTER] >= g[G_DWELL] - 1e-12
     mode = int(m[M_MODE])
     # guards (evaluated before the law so that a switch takes effect in this frame)
     if dwell_ok:
-        if mode == ROT and abs(beta - m[M_BETA_T]) < g[G_EPS_B]:
+        if mode == ROT and abs(beta - m[M_BETA_T]) < g[G_EPS_B] and (
+                not predictive or abs(v_meas) < g[G_V_STOP]):
             _enter(m, int(m[M_NEXT]), t)
         elif mode == SPIRAL:
             d, sigma = m[M_D], m[M_SIGMA]
-            if sigma * theta_err >= 0.0:
+            reach, th_pred = 0.0, th_u
+            if predictive:
+                reach = g[G_T_STOP] * abs(v_meas) + g[G_R_PAD]
+                th_pred = th_u + g[G_T_STOP] * v_meas * math.sin(beta) / r
+            if sigma * th_pred >= 0.0:
                 m[M_BETA_T], m[M_NEXT] = 0.0, FINAL
                 _enter(m, ROT, t)
-            elif (d > 0.0 and r <= g[G_RMIN]) or (d < 0.0 and r >= g[G_RMAX]):
+            elif (d > 0.0 and r - reach <= g[G_RMIN]) or (d < 0.0 and r + reach >= g[G_RMAX]):
                 d = -d
                 m[M_D], m[M_BETA_T], m[M_NEXT] = d, d * sigma * beta_s, SPIRAL
                 _enter(m, ROT, t)
         elif mode == FINAL and abs(r - g[G_RSTAR]) < g[G_EPS_R] and abs(beta) < g[G_EPS_B]:
-            _enter(m, DONE, t)
+            if abs(theta_err) < g[G_EPS_TH_DONE]:
+                _enter(m, DONE, t)
+            else:
+                _plan(m, g, t, r, theta_err)
     mode = int(m[M_MODE])
     if mode == ROT:
         return 0.0, _sat(kb * (beta - m[M_BETA_T]), wmax)
@@ -229,6 +316,11 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
         v = _sat(g[G_KR] * (r - g[G_RSTAR]), v0)
         return v, _sat(v_meas * math.sin(beta) / r + kb * beta, wmax)
     return 0.0, 0.0
+
+
+#: The numba-compilable functions of this module, in dependency order (the compiled engine
+#: registers them with ``register_jitable``).
+JITABLE_FUNCTIONS = (_sat, _wrap, _enter, _plan, servo_law)
 
 
 class ServoMeasurement(NamedTuple):
@@ -327,8 +419,13 @@ class SwitchedServoController:
             v, w = self._ibvs(meas)
             if abs(meas.r - self.params.r_star) < self.params.eps_r and \
                     abs(meas.beta) < self.params.eps_beta:
-                _enter(self.m, DONE, meas.t)
-                v, w = 0.0, 0.0
+                if abs(meas.theta_err) < self.params.eps_theta_done:
+                    _enter(self.m, DONE, meas.t)
+                    v, w = 0.0, 0.0
+                else:
+                    _plan(self.m, self.g, meas.t, meas.r, meas.theta_err)
+                    v, w = 0.0, _sat(self.params.k_beta * (meas.beta - self.m[M_BETA_T]),
+                                     self.params.omega_max)
         return ServoOutput(v, w, MODE_NAMES[int(self.m[M_MODE])],
                            {"mode": float(self.m[M_MODE]), "beta_t": float(self.m[M_BETA_T]),
                             "d": float(self.m[M_D])})

@@ -45,7 +45,7 @@ JITABLE_FUNCTIONS = (
     _integrate.wip_rk4_inplace,
     _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
     _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
-    _pfl.pfl_outer_loop, _servo._sat, _servo._enter, _servo.servo_law,
+    _pfl.pfl_outer_loop, *_servo.JITABLE_FUNCTIONS,
     _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
     _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
     _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
@@ -161,15 +161,15 @@ F_DT, F_FALL, F_TAU_PLANT, F_CONST_V, F_CONST_W = 25, 26, 27, 28, 29
 F_CPA = 30                 # controller model parameters, 21
 F_K = 51                   # LQR gain (2, 6) row-major, 12
 F_TAU_CTRL, F_K1, F_K2, F_KRHO, F_RHO_MAX, F_KOMEGA = 63, 64, 65, 66, 67, 68
-F_G = 69                   # servo gains, 12
-F_PTS = 81                 # landmark dots (5, 3), 15
+F_G = 69                   # servo gains, N_GAINS (control.servo)
+F_PTS = F_G + _servo.N_GAINS  # landmark dots (5, 3), 15
 (F_LAM, F_AXLE, F_MOUNT, F_HMIN, F_HMAX, F_NMIN, F_NMAX, F_LX, F_LY, F_FACING, F_SIZE,
- F_LOST_TIMEOUT, F_PIX_STD, F_RANGE_STD, F_PITCH_STD, F_DROPOUT) = range(96, 112)
+ F_LOST_TIMEOUT, F_PIX_STD, F_RANGE_STD, F_PITCH_STD, F_DROPOUT) = range(F_PTS + 15, F_PTS + 31)
 # theta_tilde tracker (ThetaTracking): enabled flag, assumed bearing noise sigma_b,
 # process_std, min_quality, gate, llr_lock, max_acquire_frames
 (F_TR_ON, F_TR_SIGMA_B, F_TR_PROC, F_TR_QMIN, F_TR_GATE, F_TR_LLR,
- F_TR_MAXACQ) = range(112, 119)
-N_F = 119
+ F_TR_MAXACQ) = range(F_PTS + 31, F_PTS + 38)
+N_F = F_PTS + 38
 N_PA = 21
 
 # status codes: index into wipservo.sim.result.STATUSES
@@ -329,7 +329,7 @@ def _episode(ip, fp, s0, record, rec_t, rec_s, rec_ucmd, rec_u, rec_ref, rec_inf
     tau_ctrl = fp[F_TAU_CTRL]
     K1, K2, k_rho = fp[F_K1], fp[F_K2], fp[F_KRHO]
     rho_max, k_omega = fp[F_RHO_MAX], fp[F_KOMEGA]
-    g = fp[F_G:F_G + 12]
+    g = fp[F_G:F_G + _servo.N_GAINS]
     pts = fp[F_PTS:F_PTS + 15].reshape((5, 3))
     lam, axle_h, mount_h = fp[F_LAM], fp[F_AXLE], fp[F_MOUNT]
     h_min, h_max, n_min, n_max = fp[F_HMIN], fp[F_HMAX], fp[F_NMIN], fp[F_NMAX]

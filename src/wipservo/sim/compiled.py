@@ -189,7 +189,7 @@ def pack_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
         nz = src.noise
         ip[K.I_LATENCY] = nz.latency_frames
         ip[K.I_NOISE] = int(bool(nz.pixel_std or nz.range_std or nz.pitch_std or nz.dropout))
-        fp[K.F_G:K.F_G + 12] = servo.g
+        fp[K.F_G:K.F_G + len(servo.g)] = servo.g
         fp[K.F_PTS:K.F_PTS + 15] = np.asarray(src.points, dtype=float).reshape(15)
         cam, lm = src.camera, src.landmark
         fp[K.F_LAM], fp[K.F_AXLE], fp[K.F_MOUNT] = (cam.focal_px, src.robot.wheel_radius,

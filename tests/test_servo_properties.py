@@ -71,7 +71,7 @@ def run_starts(plant: str, task: AnnulusTask, r0: np.ndarray, th0: np.ndarray,
     pl = UnicyclePlant(P.wheel_radius, P.track_width) if plant == "kinematic" else WIPPlant(P)
     ip, fp = pack_episode(pl, ctrl, src, cfg)
     s0 = np.array([start_state(task.replace(r0=a, theta0=b, beta0=c)).to_array()
-                   for a, b, c in zip(r0, th0, b0)])
+                   for a, b, c in zip(r0, th0, b0, strict=True)])
     n = len(r0)
     return run_batch_packed(np.repeat(ip[None], n, 0), np.repeat(fp[None], n, 0), s0)
 

@@ -10,6 +10,7 @@ import pytest
 from wipservo.control.servo import (
     DONE,
     FINAL,
+    N_MEM,
     ROT,
     SPIRAL,
     ServoMeasurement,
@@ -79,7 +80,7 @@ def test_start_on_a_guard_does_not_chatter(r0):
 
 def test_servo_law_modes_and_signs():
     sp = ServoParams()
-    g, m = sp.gains(), np.zeros(8)
+    g, m = sp.gains(), np.zeros(N_MEM)
     # theta error negative -> travel CCW (sigma = +1); r above mid -> forward spiral
     v, w = servo_law(g, m, 0.0, 0.0, 4.0, -1.0, 0.0)
     assert int(m[0]) == ROT and v == 0.0

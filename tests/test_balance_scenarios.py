@@ -13,8 +13,11 @@ from wipservo.experiments.balance import (
     ROA_RECORDED,
     balance_claims,
     recovers,
+    region_of_attraction,
     run_balance,
     run_constant_velocity,
+    scenario_options,
+    scenario_params,
     simulate_scenario,
 )
 from wipservo.experiments.claims import (
@@ -73,7 +76,14 @@ def test_friction_and_unmodelled_friction_options():
     assert r["lqr"].meta["robot"]["ground_damping"] == 2.0
     r2 = simulate_scenario("constant_velocity", "pfl", friction=True, controller_friction=False,
                            duration=0.05)
-    assert "ground_damping" in r2["pfl"].meta["robot"]
+    # the option named: friction in the plant, none in the controller's model
+    assert r2["pfl"].meta["robot"]["ground_damping"] == 2.0
+    assert r2["pfl"].meta["options"]["controller_friction"] is False
+    plant_p, ctrl_p = scenario_params(scenario_options("constant_velocity", True,
+                                                       {"controller_friction": False}))
+    assert plant_p.ground_damping == 2.0 and ctrl_p.ground_damping == 0.0
+    r1 = simulate_scenario("constant_velocity", "pfl", friction=True, duration=0.05)
+    assert not np.array_equal(r1["pfl"].u, r2["pfl"].u)  # the controller model differs
 
 
 @pytest.mark.parametrize("plant", ["lqr", "pfl"])
@@ -99,7 +109,7 @@ def test_balance_claims_quick():
     # regression lock of the computed statuses under the default design (see the
     # criteria in balance_claims); a change here is a change of behaviour, not a target
     assert status == {"C1": "reproduced", "C2": "reproduced", "C3": "partial",
-                      "C4": "not_reproduced", "C5": "not_reproduced", "C6": "partial"}
+                      "C4": "not_reproduced", "C5": "not_reproduced", "C6": "not_reproduced"}
     c3 = claims[2]["measured"]
     assert abs(c3["pfl"]["mean_rho_last5"]) < 1e-3 < c3["pfl_friction"]["mean_rho_last5"]
     table = claims_table_markdown(claims)
@@ -171,8 +181,24 @@ def test_criteria_c5_c6_on_constructed_inputs():
     assert criterion_c5(small, big, {})[0] == "reproduced"
     assert criterion_c5(big, small, {"friction": (small, big)})[0] == "partial"
     assert criterion_c5(big, small, {"friction": (big, small)})[0] == "not_reproduced"
-    assert criterion_c6({"pfl": 0.01, "lqr_A": 0.1, "lqr_B": 0.1, "lqr_C": 0.5})[0] == \
-        "reproduced"
-    assert criterion_c6({"pfl": 0.2, "lqr_A": 0.0, "lqr_B": 0.1, "lqr_C": 0.5})[0] == "partial"
-    assert criterion_c6({"pfl": 0.6, "lqr_A": 0.0, "lqr_B": 0.1, "lqr_C": 0.5})[0] == \
-        "not_reproduced"
+    def e(pfl, pfl_f, a, b, a_f, b_f, c=0.5):
+        return {"pfl": pfl, "pfl_friction": pfl_f, "lqr_A": a, "lqr_B": b,
+                "lqr_A_friction": a_f, "lqr_B_friction": b_f, "lqr_C": c, "lqr_C_friction": c}
+
+    assert criterion_c6(e(0.0, 0.01, 0.1, 0.1, 0.1, 0.1))[0] == "reproduced"
+    # the measured pattern: PFL worse than (A) with friction, better than nobody else
+    assert criterion_c6(e(0.0, 0.18, 0.0, 0.0, 0.0, 0.08))[0] == "not_reproduced"
+    assert criterion_c6(e(0.0, 0.05, 0.0, 0.0, 0.0, 0.08))[0] == "partial"
+    # below the literal (C) alone no longer counts, nor a difference within 1e-3 m/s
+    assert criterion_c6(e(0.0, 0.18, 0.0, 0.0, 0.0, 0.08, c=0.5))[0] == "not_reproduced"
+    assert criterion_c6(e(0.0, 0.0, 5e-4, 5e-4, 5e-4, 5e-4))[0] == "not_reproduced"
+
+
+@pytest.mark.parametrize("plant", ["lqr", "pfl"])
+def test_region_of_attraction_scan_on_a_coarse_grid(plant):
+    """The scan itself (grid points i * grid, i = 1, 2, ...; stop at the first failure) on a
+    cheap 0.3 rad grid: 0.3, 0.6 and 0.9 rad recover, 1.2 rad (> the recorded 1.19) does
+    not. A scan shifted by one grid step reports 0.6 / 0.9 or 1.2 / 1.5 instead."""
+    roa = region_of_attraction(plant, grid=0.3)
+    assert roa["roa"] == pytest.approx(0.9) and roa["first_failure"] == pytest.approx(1.2)
+    assert roa["grid"] == 0.3 and roa["horizon"] == 5.0

@@ -105,6 +105,12 @@ def test_reproduce_quick_writes_every_file(tmp_path):
     for i in range(1, 14):
         assert f"| C{i} |" in report
     assert "![fig8.png](fig8.png)" in report
+    # the region-of-attraction scan (0.01 rad grid) as recorded
+    from wipservo.experiments.balance import ROA_RECORDED
+
+    for plant, roa in metrics["region_of_attraction"].items():
+        assert roa["roa"] == pytest.approx(ROA_RECORDED[plant])
+        assert roa["first_failure"] == pytest.approx(ROA_RECORDED[plant] + 0.01)
 
 
 def test_animate_a_saved_run(tmp_path):

@@ -104,8 +104,11 @@ def test_one_controller_object_drives_all_three_plants():
     for plant in ("kinematic", "lqr", "pfl"):
         res = run_annulus(plant, servo=servo)
         m = res.meta["metrics"]
-        outcomes[plant] = (res.status, m["fov_kept"])
-    assert outcomes == {k: ("done", True) for k in ("kinematic", "lqr", "pfl")}
+        outcomes[plant] = (res.status, m["centre_dot_kept"], m["min_dots_in_image"])
+    # the paper's switching rules: the PFL's annulus overshoot (r down to 0.99 m) takes
+    # 2 of the 5 dots out of the image, while the centre dot stays in
+    assert outcomes == {"kinematic": ("done", True, 5), "lqr": ("done", True, 5),
+                        "pfl": ("done", True, 3)}
 
 
 def test_wip_runs_approach_the_kinematic_run_as_v0_shrinks():

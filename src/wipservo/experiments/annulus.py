@@ -33,10 +33,11 @@ from ..vision import landmark_points, project_points
 from ._engine import default_engine
 from .controllers import make_controller
 
-__all__ = ["AnnulusTask", "PLANTS", "run_annulus",
+__all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
            "annulus_metrics", "start_state", "goal_image", "default_servo"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
+N_DOTS = 5  # dots of the landmark (equations.md 5.1)
 
 
 @dataclass(frozen=True)
@@ -200,7 +201,11 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
 
     Completion time (first time in DONE, ``None`` if not reached), number of mode switches
     and time per mode, max |beta| against the half field of view, max |n| against the image
-    half height, r range against the annulus, max and RMS rho, final errors.
+    half height, r range against the annulus and ``annulus_violation_m`` (the largest
+    distance outside [r_min, r_max]), ``min_dots_in_image`` (the fewest of the landmark
+    dots inside the image in any frame) with ``fov_kept`` true only when all dots stayed in
+    every frame (``centre_dot_kept``: the centre dot's bearing below the half field of view
+    and the centre dot seen, the weaker check), max and RMS rho, final errors.
     """
     fr = res.frames
     t = fr["t"]
@@ -227,11 +232,18 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
     nc = np.column_stack([fr[f"n{i}"] for i in range(5)])
     out["max_abs_n_raw"] = float(np.nanmax(np.abs(nc))) if np.isfinite(nc).any() else None
     out["half_height_px"] = float(min(-camera.n_limits[0], camera.n_limits[1]))
-    out["fov_kept"] = bool(out["max_abs_beta"] < camera.half_fov_h and
-                           np.all(fr["n_visible"] >= 1))
+    nvis = dots_in_image(fr, camera)
+    n_dots = N_DOTS
+    out["min_dots_in_image"] = int(np.min(nvis))
+    out["frames_dots_missing"] = int(np.count_nonzero(nvis < n_dots))
+    # all dots in the image in every frame (the centre-dot bearing is a second measure)
+    out["fov_kept"] = bool(out["min_dots_in_image"] >= n_dots)
+    out["centre_dot_kept"] = bool(out["max_abs_beta"] < camera.half_fov_h and
+                                  np.all(nvis >= 1))
     r = fr["r_true"]
     out["r_min"], out["r_max"] = float(np.min(r)), float(np.max(r))
     out["annulus"] = [sp.r_min, sp.r_max]
+    out["annulus_violation_m"] = annulus_violation(r, sp.r_min, sp.r_max)
     out["max_abs_rho"] = float(np.max(np.abs(rho)))
     out["rms_rho"] = float(np.sqrt(np.mean(rho**2)))
     out["final_e_r"] = float(r[-1] - sp.r_star)
@@ -242,6 +254,29 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
                                                           - fr["theta_err_true"][ok])))
                                        if ok.any() else None)
     return out
+
+
+def dots_in_image(frames: dict[str, np.ndarray], camera: CameraParams) -> np.ndarray:
+    """Number of landmark dots inside the image per frame, from the recorded raw image
+    coordinates h_i, n_i and the image borders (the camera's geometry, independent of the
+    pipeline's visibility flags, so a simulated dropout does not count as leaving)."""
+    h_lo, h_hi = camera.h_limits
+    n_lo, n_hi = camera.n_limits
+    count = np.zeros(len(frames["t"]), dtype=int)
+    for i in range(N_DOTS):
+        h, n = frames[f"h{i}"], frames[f"n{i}"]
+        with np.errstate(invalid="ignore"):
+            count += (np.isfinite(h) & np.isfinite(n) & (h >= h_lo) & (h <= h_hi)
+                      & (n >= n_lo) & (n <= n_hi))
+    return count
+
+
+def annulus_violation(r: np.ndarray, r_min: float, r_max: float) -> float:
+    """Largest distance [m] of a range sample outside [r_min, r_max] (0 when inside)."""
+    r = np.asarray(r, dtype=float)
+    if r.size == 0:
+        return 0.0
+    return float(max(0.0, r_min - float(np.min(r)), float(np.max(r)) - r_max))
 
 
 def _jsonable(d: dict[str, Any] | None) -> dict[str, Any] | None:

@@ -101,8 +101,10 @@ def criterion_c12(checks: Mapping[str, bool]) -> str:
 
 
 def criterion_c13(kept: Mapping[str, bool]) -> str:
-    """C13: the field of view is kept (max |beta| < phi_h and the landmark in every
-    frame) for each plant: all plants reproduced, some partial, none not reproduced."""
+    """C13: the field of view is kept: all 5 landmark dots inside the image in every frame
+    (``fov_kept``; the centre dot's bearing max |beta| < phi_h is reported as a second,
+    weaker measure) for each plant: all plants reproduced, some partial, none not
+    reproduced."""
     return status_count(sum(bool(v) for v in kept.values()), len(kept))
 
 
@@ -223,8 +225,11 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
     claims.append(Claim(
         "C13", "The landmark stays in the field of view throughout",
         _criterion_text(criterion_c13),
-        {"max_abs_beta": {k: m["max_abs_beta"] for k, m in met.items()},
+        {"min_dots_in_image": {k: m["min_dots_in_image"] for k, m in met.items()},
+         "frames_dots_missing": {k: m["frames_dots_missing"] for k, m in met.items()},
+         "max_abs_beta": {k: m["max_abs_beta"] for k, m in met.items()},
          "half_fov_h": mk["half_fov_h"],
+         "centre_dot_kept": {k: m["centre_dot_kept"] for k, m in met.items()},
          "max_abs_n_raw_px": {k: m["max_abs_n_raw"] for k, m in met.items()},
          "half_height_px": mk["half_height_px"], "kept": kept,
          "sensitivity_max_abs_beta": {k: v["max_abs_beta"] for k, v in sens.items()}},

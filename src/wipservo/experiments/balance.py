@@ -426,12 +426,20 @@ def criterion_c5(lqr: Mapping[str, float], pfl: Mapping[str, float],
     return status_primary_fallback(default, sens.values()), default, sens
 
 
-def criterion_c6(abs_v_error: Mapping[str, float]) -> tuple[str, bool, list[bool]]:
-    """C6: under friction PFL |v error| < LQR-(A)'s; else below LQR-(B) or LQR-(C)'s."""
+C6_V_TOL = 1e-3  # m/s: the PFL tracks "better" only by more than this
+
+
+def criterion_c6(abs_v_error: Mapping[str, float]) -> tuple[str, dict[str, bool]]:
+    """C6: the PFL's speed error |v_d - mean v| (last 5 s at v_d = 0.5 m/s) is smaller, by
+    more than 1e-3 m/s, than that of each LQR variant that does track speed: references
+    (A) integrated and (B) velocity-only, frictionless and with friction b_g = 2 known to
+    the models. All four comparisons: reproduced; some: partial; none: not reproduced.
+    (The literal references (C) are not a tracking controller; reported only.)"""
     e = abs_v_error
-    default = e["pfl"] < e["lqr_A"]
-    sens = [e["pfl"] < e["lqr_B"], e["pfl"] < e["lqr_C"]]
-    return status_primary_fallback(default, sens), default, sens
+    keys = ("lqr_A", "lqr_B", "lqr_A_friction", "lqr_B_friction")
+    checks = {f"pfl_below_{k}": bool(e[pfl_key] + C6_V_TOL < e[k]) for k, pfl_key in
+              zip(keys, ("pfl", "pfl", "pfl_friction", "pfl_friction"), strict=True)}
+    return status_all_any(list(checks.values())), checks
 
 
 def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
@@ -448,6 +456,8 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
     * **C1** (Fig. 2, PFL regulates rho better): two checks on the ``balance`` runs,
       (i) PFL RMS of rho over [1, 10] s < LQR's and (ii) no PFL undershoot,
       min rho >= -1e-3 rad. Both -> reproduced, one -> partial, none -> not_reproduced.
+      Caveat (stated in the criterion): the PFL is in the zero-input mode and rolls on
+      at ~0.2 m/s (x ~ 2 m at 10 s), while the LQR returns to x = 0.
     * **C2** (Fig. 3, PFL much smoother): on the default ``constant_velocity`` runs over
       the whole 15 s, (i) PFL max |rho_dot| < LQR's and (ii) PFL total variation of rho
       < LQR's. Both / one / none. (The 10-15 s tail alone, where both have settled to
@@ -464,10 +474,11 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
       Default -> reproduced; only in a sensitivity pair (friction; PFL k_v = 3 vs default
       LQR; mild LQR vs default PFL) -> partial; else not_reproduced. (The last-5-s
       means, ~1e-6 rad for both, are reported as information only.)
-    * **C6** (PFL closed-loop, LQR "effectively open-loop" velocity control): with
-      friction (known to both models), |v_d - mean v| over the last 5 s of the PFL <
-      that of the LQR with the default references (A) -> reproduced; smaller only than
-      the LQR with references (B) or (C) -> partial; else not_reproduced.
+    * **C6** (PFL closed-loop, LQR "effectively open-loop" velocity control): the PFL's
+      |v_d - mean v| over the last 5 s is compared, with a 1e-3 m/s margin, with the
+      LQR variants that track speed, references (A) and (B), frictionless and with
+      friction known to the models: below all four -> reproduced; below some ->
+      partial; none -> not_reproduced (:func:`criterion_c6`).
 
     Parameters
     ----------
@@ -542,12 +553,15 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
 
     # C1 -------------------------------------------------------------------------------
     k = ("rho_rms_1_T", "min_rho", "undershoot", "rho_at_1s", "settle_time_001",
-         "max_abs_tau", "final_v")
+         "max_abs_tau", "final_v", "final_x")
     st1, c1 = criterion_c1(mb["pfl"], mb["lqr"])
     claims.append(Claim(
         "C1", "Zero input (Fig. 2): PFL regulates rho about 0 much better than LQR",
         "reproduced if PFL rho RMS over [1, 10] s < LQR's AND PFL min rho >= -1e-3 rad "
-        "(no undershoot); partial if one holds",
+        "(no undershoot); partial if one holds. Caveat: the PFL runs in the zero-input "
+        "mode (a = alpha = 0, no velocity or position loop), so it keeps rolling "
+        "(final_v, final_x) while the LQR returns to x = 0; the missing undershoot is "
+        "bought with that drift",
         {"pfl": _pick(mb["pfl"], *k), "lqr": _pick(mb["lqr"], *k),
          "checks": {"pfl_rms_lower": c1[0], "pfl_no_undershoot": c1[1]},
          "sensitivity": sens("balance_lqr_mild", "balance_lqr_discrete",
@@ -636,21 +650,23 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
 
     # C6 -------------------------------------------------------------------------------
     k = ("v_mean_last5", "v_error_last5", "omega_rel_error_last5", "mean_rho_last5")
-    e = {"pfl": abs(mcf["pfl"]["v_error_last5"]), "lqr_A": abs(mcf["lqr"]["v_error_last5"]),
-         "lqr_B": abs(m_lqr_b_f["v_error_last5"]), "lqr_C": abs(m_lqr_c_f["v_error_last5"])}
-    st6, c6d, c6s = criterion_c6(e)
+    e = {"pfl": abs(mc["pfl"]["v_error_last5"]), "lqr_A": abs(mc["lqr"]["v_error_last5"]),
+         "lqr_B": abs(m_lqr_b["v_error_last5"]),
+         "pfl_friction": abs(mcf["pfl"]["v_error_last5"]),
+         "lqr_A_friction": abs(mcf["lqr"]["v_error_last5"]),
+         "lqr_B_friction": abs(m_lqr_b_f["v_error_last5"]),
+         "lqr_C": abs(m_lqr_c["v_error_last5"]),
+         "lqr_C_friction": abs(m_lqr_c_f["v_error_last5"])}
+    st6, c6 = criterion_c6(e)
     claims.append(Claim(
         "C6", "PFL gives closed-loop velocity control; LQR is effectively open-loop",
-        "with friction b_g = 2 known to both models: reproduced if PFL |v_d - mean v| over "
-        "the last 5 s < LQR-(A)'s; partial if smaller only than LQR-(B) or LQR-(C); else "
-        "not_reproduced",
-        {"abs_v_error_friction": e,
+        " ".join(criterion_c6.__doc__.split()),
+        {"abs_v_error": e,
          "pfl_friction": _pick(mcf["pfl"], *k), "lqr_A_friction": _pick(mcf["lqr"], *k),
          "lqr_B_friction": _pick(m_lqr_b_f, *k), "lqr_C_friction": _pick(m_lqr_c_f, *k),
          "frictionless": {"pfl": _pick(mc["pfl"], *k), "lqr_A": _pick(mc["lqr"], *k),
                           "lqr_B": _pick(m_lqr_b, *k), "lqr_C": _pick(m_lqr_c, *k)},
-         "checks": {"pfl_below_lqr_A": c6d, "pfl_below_lqr_B": c6s[0],
-                    "pfl_below_lqr_C": c6s[1]},
+         "checks": c6,
          "sensitivity": sens("cv_lqr_unmodelled_friction", "cv_pfl_unmodelled_friction",
                              "cv_pfl_kv3_friction", "cv_lqr_discrete", keys=k)},
         st6,

@@ -123,13 +123,15 @@ def _flat(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
 
 # measured values shown in the claims table, per claim (flattened key paths)
 HEADLINE: dict[str, tuple[str, ...]] = {
-    "C1": ("pfl.rho_rms_1_T", "lqr.rho_rms_1_T", "pfl.undershoot", "lqr.undershoot"),
+    "C1": ("pfl.rho_rms_1_T", "lqr.rho_rms_1_T", "pfl.undershoot", "lqr.undershoot",
+           "pfl.final_x", "lqr.final_x"),
     "C2": ("pfl.max_abs_rhodot", "lqr.max_abs_rhodot", "pfl.max_abs_rho", "lqr.max_abs_rho"),
     "C3": ("pfl.mean_rho_last5", "pfl_friction.mean_rho_last5"),
     "C4": ("lqr.mean_rho_last5", "lqr.std_rho_last5", "lqr.min_rho"),
     "C5": ("lqr.mean_abs_rho", "pfl.mean_abs_rho"),
-    "C6": ("abs_v_error_friction.pfl", "abs_v_error_friction.lqr_A",
-           "abs_v_error_friction.lqr_B", "abs_v_error_friction.lqr_C"),
+    "C6": ("abs_v_error.pfl", "abs_v_error.lqr_A", "abs_v_error.lqr_B",
+           "abs_v_error.pfl_friction", "abs_v_error.lqr_A_friction",
+           "abs_v_error.lqr_B_friction"),
     "C7": ("max_range_raw_n", "max_range_corrected_n", "max_range_raw_h"),
     "C8": ("max_abs_h_raw_minus_corrected", "ratio_raw_n_range_to_h_diff"),
     "C9": ("completion_time", "rotations", "spiral_legs", "final_e_r", "final_e_theta"),
@@ -137,7 +139,8 @@ HEADLINE: dict[str, tuple[str, ...]] = {
     "C11": ("t_kinematic", "t_lqr", "ratio"),
     "C12": ("path_deviation_m.pfl", "path_deviation_m.lqr", "rms_rho.pfl", "rms_rho.lqr",
             "completion_time.pfl", "completion_time.lqr"),
-    "C13": ("max_abs_beta.kinematic", "max_abs_beta.lqr", "max_abs_beta.pfl", "half_fov_h"),
+    "C13": ("min_dots_in_image.kinematic", "min_dots_in_image.lqr", "min_dots_in_image.pfl",
+            "max_abs_beta.kinematic", "max_abs_beta.lqr", "max_abs_beta.pfl", "half_fov_h"),
 }
 
 
@@ -163,14 +166,17 @@ def task_table(task_metrics: Mapping[str, Mapping[str, Any]]) -> str:
     """Markdown table of the annulus-task metrics per plant."""
     lines = [
         "| plant | status | completion time [s] | switches | max abs beta [rad] (half FOV) "
-        "| r range [m] | max abs rho [rad] | RMS rho [rad] | final e_r [m] | final e_theta [rad] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| r range [m] | annulus violation [m] | min dots in image (of 5) "
+        "| max abs rho [rad] | RMS rho [rad] | final e_r [m] | final e_theta [rad] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for plant, m in task_metrics.items():
         lines.append(
             f"| {plant} | {m['status']} | {_fmt(m['completion_time'])} | {m.get('switches')} | "
             f"{_fmt(m.get('max_abs_beta'))} ({_fmt(m.get('half_fov_h'))}) | "
-            f"[{_fmt(m.get('r_min'))}, {_fmt(m.get('r_max'))}] | {_fmt(m.get('max_abs_rho'))} | "
+            f"[{_fmt(m.get('r_min'))}, {_fmt(m.get('r_max'))}] | "
+            f"{_fmt(m.get('annulus_violation_m'))} | {_fmt(m.get('min_dots_in_image'))} | "
+            f"{_fmt(m.get('max_abs_rho'))} | "
             f"{_fmt(m.get('rms_rho'))} | {_fmt(m.get('final_e_r'))} | "
             f"{_fmt(m.get('final_e_theta'))} |")
     return "\n".join(lines)

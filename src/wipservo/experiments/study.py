@@ -156,7 +156,8 @@ _SENSOR_FIELD = {"imu_pitch_std": "pitch_std", "gyro_std": "gyro_std",
                  "rates_from_encoders": "rates_from_encoders", "odometry_std": "odometry_std"}
 _FACTOR_CLIP = (0.5, 1.5)
 _ROW_METRICS = ("t_end", "completion_time", "max_abs_beta", "max_abs_rho", "rms_rho",
-                "switches", "final_e_r", "final_e_theta")
+                "switches", "final_e_r", "final_e_theta", "annulus_violation_m",
+                "min_dots_in_image", "fov_kept")
 WRONG_POSE = "done_wrong_pose"
 THETA_TOL = 0.1
 _STAT_METRICS = ("completion_time", "max_abs_beta", "max_abs_rho", "rms_rho", "t_end")

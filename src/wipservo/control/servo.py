@@ -36,14 +36,15 @@ G_BETA_S, G_RMIN, G_RMAX, G_RSTAR, G_V0, G_WMAX, G_KB, G_KR = range(8)
 G_EPS_B, G_EPS_R, G_EPS_TH, G_DWELL = range(8, 12)
 # done tolerance on theta_tilde; guard kind (GUARD_*); predictive guard's stopping time
 # [s] (stopping distance per unit speed), fixed radial pad [m] and the speed below which
-# the robot counts as stopped [m/s]
-G_EPS_TH_DONE, G_GUARD, G_T_STOP, G_R_PAD, G_V_STOP = range(12, 17)
-N_GAINS = 17
+# the robot counts as stopped [m/s], yaw lag of the balance controller's closed loop [s]
+G_EPS_TH_DONE, G_GUARD, G_T_STOP, G_R_PAD, G_V_STOP, G_T_YAW = range(12, 18)
+N_GAINS = 18
 # mode-memory layout: current mode, target bearing, direction d, mode after ROT,
 # travel direction sigma, time the mode was entered, number of switches, initialised flag,
-# unwrapped theta_tilde (continuous across +-pi)
-M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT, M_TH_UNW = range(9)
-N_MEM = 9
+# unwrapped theta_tilde (continuous across +-pi), bearing and time of the previous frame
+(M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT, M_TH_UNW,
+ M_BETA_PREV, M_T_PREV) = range(11)
+N_MEM = 11
 
 
 @dataclass(frozen=True)
@@ -97,6 +98,11 @@ class ServoParams:
         of the WIP at the start of the next leg, plus a safety pad).
     v_stop : float
         Predictive guard: speed [m/s] below which ROT counts the robot as stopped.
+    yaw_lag : float
+        Predictive guard: effective lag [s] of the balance controller's yaw-rate loop
+        (identified like ``stop_time``); the bearing laws act on the predicted bearing
+        beta + yaw_lag * d(beta)/dt (phase lead), so the bearing does not overshoot
+        its target when a rotation stops. 0 for the kinematic unicycle.
     """
 
     beta_s: float = math.radians(25.0)
@@ -119,6 +125,7 @@ class ServoParams:
     stop_time: float = 0.0
     stop_pad: float = 0.0
     v_stop: float = 0.02
+    yaw_lag: float = 0.0
 
     def __post_init__(self) -> None:
         o = "ServoParams"
@@ -127,7 +134,7 @@ class ServoParams:
                              + " or ".join(repr(k) for k in GUARDS))
         for name in ("eps_theta_done", "v_stop"):
             object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
-        for name in ("stop_time", "stop_pad"):
+        for name in ("stop_time", "stop_pad", "yaw_lag"):
             object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0,
                                                       low_inclusive=True))
         for name in ("v0", "omega_max", "k_beta", "k_r", "eps_beta", "eps_r", "eps_theta",
@@ -173,7 +180,7 @@ class ServoParams:
                 self.omega_max,
                 self.k_beta, self.k_r, self.eps_beta, self.eps_r, self.eps_theta, self.dwell,
                 self.eps_theta_done, float(GUARDS.index(self.guard)), self.stop_time,
-                self.stop_pad, self.v_stop]
+                self.stop_pad, self.v_stop, self.yaw_lag]
         return g
 
     @property
@@ -248,8 +255,14 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
     r + D >= r_max, and (i) fires when sigma (theta_u + T_stop v_meas sin(beta) / r) >= 0
     (theta-dot = v sin(beta) / r, 6.2, integrated over the stop). ROT hands over only
     when also |v_meas| < v_stop, so each spiral starts from rest, on its fixed-bearing
-    curve. With the robot kept inside [r_min - 0.05, r_max + 0.05] the outer landmark
-    dots stay within beta_s + atan(size / (2 r)) of the image centre (6.5).
+    curve. The bearing laws act on the predicted bearing b = beta + T_yaw beta-dot
+    (T_yaw: the yaw-rate loop's lag): with a first-order yaw lag T_yaw
+    omega-dot = omega_d - omega and ROT's omega_d = k_beta (b - beta_t), the bearing
+    error e obeys T_yaw e'' + (1 + k_beta T_yaw) e' + k_beta e = 0, whose roots
+    -k_beta and -1/T_yaw are real: no overshoot of beta_t, so |beta| stays <= beta_s
+    as in 6.5 (without the lead, T_yaw e'' + e' + k_beta e = 0 overshoots by ~9 % of the
+    2 beta_s rotation for the PFL). With |beta| <= beta_s and r >= r_min - 0.05 the
+    outer landmark dots stay within beta_s + atan(size / (2 r)) of the image centre.
 
     Parameters
     ----------
@@ -276,16 +289,23 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
     beta_s, kb, wmax, v0 = g[G_BETA_S], g[G_KB], g[G_WMAX], g[G_V0]
     if m[M_INIT] == 0.0:
         m[M_SWITCHES] = -1.0
+        m[M_BETA_PREV], m[M_T_PREV] = beta, t
         _plan(m, g, t, r, theta_err)
     else:
         m[M_TH_UNW] += _wrap(theta_err - m[M_TH_UNW])
     th_u = m[M_TH_UNW]
     predictive = g[G_GUARD] == GUARD_PREDICTIVE
+    # bearing the laws act on: beta itself (paper) or, predictive, the bearing one yaw
+    # lag ahead, beta + T_yaw d(beta)/dt (finite difference over the last frame)
+    b_ctl = beta
+    if predictive and t > m[M_T_PREV]:
+        b_ctl = beta + g[G_T_YAW] * _wrap(beta - m[M_BETA_PREV]) / (t - m[M_T_PREV])
+    m[M_BETA_PREV], m[M_T_PREV] = beta, t
     dwell_ok = t - m[M_T_ENTER] >= g[G_DWELL] - 1e-12
     mode = int(m[M_MODE])
     # guards (evaluated before the law so that a switch takes effect in this frame)
     if dwell_ok:
-        if mode == ROT and abs(beta - m[M_BETA_T]) < g[G_EPS_B] and (
+        if mode == ROT and abs(b_ctl - m[M_BETA_T]) < g[G_EPS_B] and (
                 not predictive or abs(v_meas) < g[G_V_STOP]):
             _enter(m, int(m[M_NEXT]), t)
         elif mode == SPIRAL:
@@ -308,13 +328,13 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
                 _plan(m, g, t, r, theta_err)
     mode = int(m[M_MODE])
     if mode == ROT:
-        return 0.0, _sat(kb * (beta - m[M_BETA_T]), wmax)
+        return 0.0, _sat(kb * (b_ctl - m[M_BETA_T]), wmax)
     if mode == SPIRAL:
         v = m[M_D] * v0
-        return v, _sat(v_meas * math.sin(beta) / r + kb * (beta - m[M_BETA_T]), wmax)
+        return v, _sat(v_meas * math.sin(beta) / r + kb * (b_ctl - m[M_BETA_T]), wmax)
     if mode == FINAL:
         v = _sat(g[G_KR] * (r - g[G_RSTAR]), v0)
-        return v, _sat(v_meas * math.sin(beta) / r + kb * beta, wmax)
+        return v, _sat(v_meas * math.sin(beta) / r + kb * b_ctl, wmax)
     return 0.0, 0.0
 
 

@@ -33,7 +33,7 @@ from ..vision import landmark_points, project_points
 from ._engine import default_engine
 from .controllers import make_controller
 
-__all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
+__all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image", "guard_model",
            "annulus_metrics", "start_state", "goal_image", "default_servo"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
@@ -162,6 +162,11 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
         raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
                          f"camera's half field of view {camera.half_fov_h:.4f} rad")
     config = (config or SimConfig()).replace(duration=task.duration)
+    if task.servo.guard == "predictive" and servo is None:
+        gm = guard_model(plant, robot, controller_options, config, task.servo.v0)
+        task = task.replace(servo=task.servo.replace(stop_time=gm["stop_time"],
+                                                     stop_pad=gm["stop_pad"],
+                                                     yaw_lag=gm["yaw_lag"]))
     ctrl = make_controller(plant, robot, controller_options, config.control_dt)
     servo = servo or default_servo(task, camera, robot)
     source = VisualServoSource(servo, camera, task.landmark, robot, **task.source_options())
@@ -174,6 +179,77 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     res.plant_kind = plant  # type: ignore[attr-defined]
     res.meta["metrics"] = annulus_metrics(res, task, camera)
     return res
+
+
+GUARD_PAD_M = 0.02   # safety pad of the predictive guard's radial reach [m]
+
+
+def guard_model(plant: str, robot: WIPParams, controller_options: dict[str, Any] | None,
+                config: SimConfig, v0: float) -> dict[str, float]:
+    """The predictive guard's stopping model of a balance controller (issue 10).
+
+    The closed loop (this plant, the balance controller with its actual gains, control
+    rate ``config.control_dt`` and plant step ``config.dt``, commands held over a frame
+    ``config.frame_dt`` as in the task) is driven with the command the servo gives it
+    at a spiral's end: v_d = v0 for T_1 = 8 s (steady motion), then v_d = 0. Measured:
+
+    * stop_time = (x_peak - x(T_1)) / v(T_1): the distance travelled after the stop
+      command per unit speed (the LQR with integrated references overshoots its stop
+      point and returns; the PFL's velocity lag carries it on);
+    * d_inv = -min_{t < T_1} x(t): the inverse response (the WIP first rolls *backward*
+      to lean into a forward start), the excursion at the start of the next leg.
+
+    The guard's radial reach is then D = stop_time |v| + stop_pad with
+    stop_pad = d_inv + GUARD_PAD_M. A second run, omega_d = omega_max for 1 s from rest,
+    gives the yaw loop's effective lag yaw_lag = integral of (1 - omega / omega_d) dt over
+    that second (= the time constant of a first-order lag). For the kinematic unicycle
+    (no lag) all are 0.
+
+    Returns
+    -------
+    dict
+        ``stop_time`` [s], ``stop_pad`` [m], ``yaw_lag`` [s], and the raw
+        ``stop_distance`` [m],
+        ``inverse_response`` [m], ``v_at_stop`` [m/s].
+    """
+    if plant == "kinematic":
+        return {"stop_time": 0.0, "stop_pad": 0.0, "yaw_lag": 0.0, "stop_distance": 0.0,
+                "inverse_response": 0.0, "v_at_stop": v0}
+    key = (plant, repr(sorted(robot.to_dict().items())),
+           repr(sorted((controller_options or {}).items())), config.dt, config.control_dt,
+           config.frame_dt, v0)
+    return dict(_guard_model_cached(key, plant, robot, controller_options, config, v0))
+
+
+_GUARD_CACHE: dict[Any, dict[str, float]] = {}
+
+
+def _guard_model_cached(key: Any, plant: str, robot: WIPParams,
+                        controller_options: dict[str, Any] | None, config: SimConfig,
+                        v0: float) -> dict[str, float]:
+    if key in _GUARD_CACHE:
+        return _GUARD_CACHE[key]
+    t1, t2 = 8.0, 16.0
+    cfg = config.replace(duration=t2)
+    ctrl = make_controller(plant, robot, controller_options, cfg.control_dt)
+    res = simulate(WIPPlant(robot), ctrl, WIPState(),
+                   reference=lambda t: (v0 if t < t1 - 1e-9 else 0.0, 0.0), config=cfg,
+                   engine="python")
+    t, x, v = res.t, res["x"], res["v"]
+    i1 = int(np.searchsorted(t, t1 - 1e-9))
+    v1 = float(v[i1])
+    dist = float(np.max(x[i1:]) - x[i1])
+    inv = float(max(0.0, -np.min(x[:i1])))
+    w_d = 1.0
+    ctrl = make_controller(plant, robot, controller_options, cfg.control_dt)
+    res = simulate(WIPPlant(robot), ctrl, WIPState(), reference=(0.0, w_d),
+                   config=cfg.replace(duration=1.0), engine="python")
+    yaw_lag = float(np.sum(1.0 - res["omega"][:-1] / w_d) * cfg.dt)
+    out = {"stop_time": dist / v1 if v1 > 0 else 0.0, "stop_pad": inv + GUARD_PAD_M,
+           "yaw_lag": yaw_lag, "stop_distance": dist, "inverse_response": inv,
+           "v_at_stop": v1}
+    _GUARD_CACHE[key] = out
+    return out
 
 
 def default_servo(task: AnnulusTask, camera: CameraParams, robot: WIPParams

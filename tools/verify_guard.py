@@ -20,7 +20,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from test_servo_properties import random_starts  # noqa: E402
-
 from wipservo.experiments.annulus import AnnulusTask, run_annulus  # noqa: E402
 
 

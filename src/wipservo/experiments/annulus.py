@@ -33,7 +33,8 @@ from ..vision import landmark_points, project_points
 from ._engine import default_engine
 from .controllers import make_controller
 
-__all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image", "guard_model",
+__all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
+           "guard_model",
            "annulus_metrics", "start_state", "goal_image", "default_servo"]
 
 PLANTS = ("kinematic", "lqr", "pfl")

@@ -164,3 +164,45 @@ def test_dwell_blocks_a_guard_at_the_servo_law_level(dwell):
         assert m[M_MODE] == ROT
         _law(g, m, dwell, beta_t, 4.0, th)
         assert m[M_MODE] == SPIRAL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["lqr", "pfl"])
+def test_predictive_guard_keeps_the_annulus_and_all_dots(plant):
+    """The predictive guard on the balancing robot: r within [r_min - 0.05, r_max + 0.05]
+    and all 5 dots inside the image (counted from the raw image coordinates) in every
+    frame, every run done at the goal. A sample of the property starts (the full 2,000:
+    ``python tools/verify_guard.py``); the paper's guard on the same starts breaks them."""
+    from wipservo.experiments.annulus import run_annulus
+
+    base = AnnulusTask()
+    task = base.replace(servo=base.servo.replace(guard="predictive"))
+    r0, th0, b0, _ = random_starts(task, 60, seed=11)
+    worst_paper = 0.0
+    for a, b, c in zip(r0, th0, b0, strict=True):
+        m = run_annulus(plant, task=task.replace(r0=a, theta0=b, beta0=c)).meta["metrics"]
+        assert m["status"] == "done", (a, b, c, m["message"])
+        assert m["annulus_violation_m"] <= 0.05, (a, b, c)
+        assert m["min_dots_in_image"] == 5 and m["fov_kept"], (a, b, c)
+        assert abs(m["final_e_theta"]) < task.servo.eps_theta_done + 5e-3
+    for a, b, c in zip(r0[:5], th0[:5], b0[:5], strict=True):
+        m = run_annulus(plant, task=base.replace(r0=a, theta0=b, beta0=c)).meta["metrics"]
+        worst_paper = max(worst_paper, m["annulus_violation_m"])
+    assert worst_paper > 0.1  # the test can fail: the paper's rules leave the annulus
+
+
+def test_guard_model_and_defaults():
+    from wipservo.experiments.annulus import guard_model
+
+    assert ServoParams().guard == "paper"
+    with pytest.raises(ValueError, match="guard"):
+        ServoParams(guard="clever")
+    cfg = SimConfig()
+    assert guard_model("kinematic", P, None, cfg, 0.4)["stop_time"] == 0.0
+    lqr, pfl = (guard_model(k, P, None, cfg, 0.4) for k in ("lqr", "pfl"))
+    # both stop after the command; the PFL's velocity loop (k_v = 1) lags far more
+    assert 0.0 < lqr["stop_distance"] < pfl["stop_distance"]
+    assert lqr["yaw_lag"] < pfl["yaw_lag"]
+    # the PFL's yaw loop is first order with k_omega = 3 1/s: lag 1/3 s (equations.md 3.3)
+    assert pfl["yaw_lag"] == pytest.approx(1.0 / 3.0, rel=0.1)
+    assert lqr["inverse_response"] > 0.0  # the WIP rolls back first to start forward

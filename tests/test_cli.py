@@ -105,6 +105,13 @@ def test_reproduce_quick_writes_every_file(tmp_path):
     for i in range(1, 14):
         assert f"| C{i} |" in report
     assert "![fig8.png](fig8.png)" in report
+    html = (tmp_path / "report.html").read_text()
+    for c in metrics["claims"]:
+        assert f"id='{c['id']}'" in html and f">{c['status']}<" in html
+    for fig in metrics["figures"]:
+        assert f"<img src='{fig}'" in html, fig
+    assert "numba" in html and "Provenance" in html
+    assert html.index("<h2>Claims</h2>") < html.index("<h2>Claim details</h2>")
     # the region-of-attraction scan (0.01 rad grid) as recorded
     from wipservo.experiments.balance import ROA_RECORDED
 

@@ -12,13 +12,15 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..control.servo import MODE_NAMES
+from ..params import WIPParams
 from ..sim.result import SimResult
 from .annulus import AnnulusTask, run_annulus
-from .balance import K_RHO_KV3
+from .balance import FRICTION_B_G, K_RHO_KV3
 from .claims import NOT_REPRODUCED, PARTIAL, REPRODUCED, Claim, status_all_any, status_count
 
 __all__ = ["path_deviation", "error_difference", "criterion_c9", "criterion_c10",
-           "criterion_c11", "criterion_c12", "criterion_c13", "annulus_claims",
+           "criterion_c11", "criterion_c12", "criterion_c13", "annulus_claims", "paper_numbers",
            "C10_SIMILAR_PATH_M", "C10_ERRORS_DIFFER_M", "C11_TWICE", "C11_PARTIAL",
            "LQR_SENSITIVITY"]
 
@@ -108,6 +110,50 @@ def criterion_c13(kept: Mapping[str, bool]) -> str:
     return status_count(sum(bool(v) for v in kept.values()), len(kept))
 
 
+def _task_row(m: Mapping[str, Any], t_kin: float | None) -> dict[str, Any]:
+    t = m["completion_time"]
+    return {"status": m["status"], "completion_time": t, "t_end": m["t_end"],
+            "ratio_to_kinematic": None if t is None or not t_kin else t / t_kin,
+            "final_mode": m.get("final_mode"),
+            "annulus_violation_m": m.get("annulus_violation_m"),
+            "min_dots_in_image": m.get("min_dots_in_image"),
+            "max_abs_beta": m.get("max_abs_beta"), "max_abs_rho": m.get("max_abs_rho")}
+
+
+def paper_numbers(task: AnnulusTask, main: Mapping[str, Mapping[str, Any]],
+                  t_kin: float | None) -> dict[str, dict[str, Any]]:
+    """The task runs that show where C11-like numbers come from (issue 10, report only).
+
+    The LQR with the paper's literal references (7)/(9); the PFL ``paper_literal``
+    variant without and with ground friction b_g = 2 (plant and model); and the
+    predictive guard (beyond the paper) on the LQR and the PFL, next to the paper's
+    guard (the main runs) with their annulus violation and dots in the image.
+    """
+    robot = WIPParams.segway_rmp200()
+    fric = robot.replace(ground_damping=FRICTION_B_G)
+    pred = task.replace(servo=task.servo.replace(guard="predictive"))
+    runs: dict[str, Any] = {
+        "lqr, literal (7)/(9)": run_annulus("lqr", task=task,
+                                            controller_options={"reference": "literal"}),
+        "pfl paper_literal": run_annulus("pfl", task=task,
+                                         controller_options={"variant": "paper_literal"}),
+        "pfl paper_literal, friction b_g = 2": run_annulus(
+            "pfl", task=task, robot=fric, controller_options={"variant": "paper_literal"}),
+        "pfl exact, friction b_g = 2": run_annulus("pfl", task=task, robot=fric),
+        "lqr, predictive guard": run_annulus("lqr", task=pred),
+        "pfl, predictive guard": run_annulus("pfl", task=pred),
+    }
+    out = {"lqr, paper guard (default)": _task_row(main["lqr"], t_kin),
+           "pfl, paper guard (default)": _task_row(main["pfl"], t_kin)}
+    for name, res in runs.items():
+        row = _task_row(res.meta["metrics"], t_kin)
+        if res.frames.get("mode") is not None and len(res.frames["mode"]):
+            modes = res.frames["mode"][np.isfinite(res.frames["mode"])]
+            row["final_mode"] = MODE_NAMES[int(modes[-1])] if len(modes) else None
+        out[name] = row
+    return out
+
+
 def _criterion_text(fn: Callable[..., str]) -> str:
     """The first paragraph of a criterion's docstring, on one line."""
     return " ".join((fn.__doc__ or "").split("\n\n")[0].split())
@@ -126,7 +172,8 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
     results : dict
         The three main runs by plant.
     sensitivity : dict
-        Completion times and statuses of the LQR sensitivity runs.
+        Completion times and statuses of the LQR sensitivity runs, and under
+        ``"paper_numbers"`` the runs of :func:`paper_numbers`.
     """
     task = task or AnnulusTask()
     say = progress or (lambda s: None)
@@ -177,6 +224,9 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
                   "rms_diff_e_r_m": error_difference(pflm, kin, r_star)["e_r"],
                   "rms_rho": mm["rms_rho"], "r_range": [mm["r_min"], mm["r_max"]],
                   "max_abs_beta": mm["max_abs_beta"]}
+    # what the paper's C11-like numbers need (report only; no status depends on them)
+    say("annulus task, sensitivity: paper-literal variants and the predictive guard")
+    numbers = paper_numbers(task, met, t_kin)
     claims = []
     mk = met["kinematic"]
     sp = task.servo
@@ -234,4 +284,4 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
          "half_height_px": mk["half_height_px"], "kept": kept,
          "sensitivity_max_abs_beta": {k: v["max_abs_beta"] for k, v in sens.items()}},
         criterion_c13(kept), {}).to_dict())
-    return claims, results, sens
+    return claims, results, {**sens, "paper_numbers": numbers}

@@ -266,7 +266,7 @@ def _run(scenario: str, plant: str, out_dir: str | Path | None, friction: bool,
         d.mkdir(parents=True, exist_ok=True)
         spec = SCENARIOS[scenario]
         title = spec["title"] + (" (ground friction)" if summary["friction"] else "")
-        fig = plot_rho_comparison(results, title)
+        fig = plot_rho_comparison(results, title, show_velocity=scenario == "balance")
         summary["figure"] = str(save_figure(fig, d / spec["figure"]))
         files = {}
         for name, res in results.items():

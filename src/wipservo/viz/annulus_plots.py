@@ -45,17 +45,46 @@ def _errors(res: SimResult, task: Mapping) -> tuple[np.ndarray, np.ndarray, np.n
     return fr["t"], fr["r_true"] - task["servo"]["r_star"], fr["theta_err_true"]
 
 
+def _outside(r: np.ndarray, r_min: float, r_max: float) -> np.ndarray:
+    """Mask of the samples outside the annulus [r_min, r_max]."""
+    return (r < r_min) | (r > r_max)
+
+
+def _shade_outside(a: Axes, t: np.ndarray, out: np.ndarray, label: str | None) -> None:
+    """Shade the time stretches where ``out`` holds (one legend entry)."""
+    if not out.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], out.astype(int), [0]])))
+    for k, (i, j) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        a.axvspan(t[i], t[min(j, len(t) - 1)], color="orange", alpha=0.25, lw=0,
+                  label=label if k == 0 else None)
+
+
 def plot_annulus_run(res: SimResult, title: str | None = None) -> Figure:
     """One run: (a) top-view trajectory with annulus, landmark, start, goal and heading
-    marks; (b) e_r = r - r* and e_theta = wrap(theta - theta*) against time."""
+    marks, the stretches outside the annulus drawn over in orange; (b) e_r = r - r* [m]
+    with the annulus bounds r_min - r*, r_max - r* and (c) e_theta = wrap(theta -
+    theta*) [rad] against time, on separate axes, the stretches outside the annulus
+    shaded. The legend names the annulus bounds and r*."""
     task = res.meta["task"]
+    sp = task["servo"]
     kind = res.meta.get("plant_kind", "")
     color, label = PLANT_STYLE.get(kind, ("k", kind))
-    fig = Figure(figsize=(11, 4.8))
+    fig = Figure(figsize=(14, 4.8))
     FigureCanvasAgg(fig)  # Agg canvas, independent of the pyplot backend
-    ax, bx = fig.subplots(1, 2, width_ratios=[1.05, 1])
+    ax, bx, cx = fig.subplots(1, 3, width_ratios=[1.1, 1, 1])
     draw_scene(ax, task, res.states[0])
+    ax.plot([], [], "--", color="0.6", lw=0.8,
+            label=f"annulus [{sp['r_min']:g}, {sp['r_max']:g}] m")
+    ax.plot([], [], ":", color="0.6", lw=0.8, label=f"r* = {sp['r_star']:g} m")
     ax.plot(res["x"], res["y"], color=color, lw=1.4, label=label)
+    lx, ly = task["landmark"]["position_xy"]
+    r_path = np.hypot(res["x"] - lx, res["y"] - ly)
+    out_path = _outside(r_path, sp["r_min"], sp["r_max"])
+    if out_path.any():
+        xo = np.where(out_path, res["x"], np.nan)
+        yo = np.where(out_path, res["y"], np.nan)
+        ax.plot(xo, yo, color="orange", lw=3.0, alpha=0.8, label="outside the annulus")
     step = max(1, len(res.t) // 40)
     ax.quiver(res["x"][::step], res["y"][::step], np.cos(res["psi"][::step]),
               np.sin(res["psi"][::step]), color=color, alpha=0.5, width=0.003, scale=30)
@@ -63,15 +92,26 @@ def plot_annulus_run(res: SimResult, title: str | None = None) -> Figure:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("(a) trajectory (top view)")
-    ax.legend(loc="lower left", fontsize=8)
+    ax.legend(loc="lower left", fontsize=7)
     t, er, eth = _errors(res, task)
-    bx.plot(t, er, color=color, label=r"$e_r = r - r^*$ [m]")
-    bx.plot(t, eth, color=color, ls="--", label=r"$e_\theta$ [rad]")
+    out = _outside(er + sp["r_star"], sp["r_min"], sp["r_max"])
+    bx.plot(t, er, color=color, label=r"$e_r = r - r^*$")
     bx.axhline(0, color="0.7", lw=0.8)
+    bx.axhline(sp["r_min"] - sp["r_star"], color="0.4", ls="--", lw=0.8,
+               label=f"annulus: r_min = {sp['r_min']:g} m, r_max = {sp['r_max']:g} m")
+    bx.axhline(sp["r_max"] - sp["r_star"], color="0.4", ls="--", lw=0.8)
+    _shade_outside(bx, t, out, "outside the annulus")
     bx.set_xlabel("t [s]")
-    bx.set_ylabel("error")
-    bx.set_title(f"(b) pose errors; status {res.status}, t = {res.t_end:.2f} s")
-    bx.legend(fontsize=8)
+    bx.set_ylabel(r"$e_r$ [m]")
+    bx.set_title(f"(b) range error (r* = {sp['r_star']:g} m)")
+    bx.legend(fontsize=7)
+    cx.plot(t, eth, color=color, label=r"$e_\theta = \mathrm{wrap}(\theta - \theta^*)$")
+    cx.axhline(0, color="0.7", lw=0.8)
+    _shade_outside(cx, t, out, "outside the annulus")
+    cx.set_xlabel("t [s]")
+    cx.set_ylabel(r"$e_\theta$ [rad]")
+    cx.set_title(f"(c) angular error; status {res.status}, t = {res.t_end:.2f} s")
+    cx.legend(fontsize=7)
     fig.suptitle(title or f"Annulus task: {label}")
     fig.tight_layout()
     return fig

@@ -29,7 +29,8 @@ def plot_rho_comparison(
     *,
     t_window: tuple[float, float] | None = None,
     show_rho_d: bool = False,
-    figsize: tuple[float, float] = (7.0, 3.6),
+    figsize: tuple[float, float] | None = None,
+    show_velocity: bool = False,
 ) -> Figure:
     """Pitch rho(t) of several runs on one axes (the paper's Figs. 2 and 3).
 
@@ -44,17 +45,23 @@ def plot_rho_comparison(
         Restrict the time axis to this window [s].
     show_rho_d : bool
         Also draw the controller's desired lean ``rho_d`` when the run recorded it.
-    figsize : (float, float)
-        Figure size [in].
+    figsize : (float, float), optional
+        Figure size [in] (default 7 x 3.6, or 7 x 5.6 with the velocity panel).
+    show_velocity : bool
+        Add a second panel with the forward speed v(t) [m/s] of each run (Fig. 2: the
+        PFL's zero-input mode keeps rolling while the LQR returns to rest).
 
     Returns
     -------
     matplotlib.figure.Figure
         A figure on an Agg canvas (save with ``fig.savefig`` or :func:`save_figure`).
     """
+    if figsize is None:
+        figsize = (7.0, 5.6) if show_velocity else (7.0, 3.6)
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
+    ax = fig.add_subplot(2 if show_velocity else 1, 1, 1)
+    vx = fig.add_subplot(2, 1, 2, sharex=ax) if show_velocity else None
     for name, res in results.items():
         t = np.asarray(res.t, dtype=float)
         rho = np.asarray(res["rho"], dtype=float)
@@ -64,6 +71,9 @@ def plot_rho_comparison(
         if status not in ("completed", "done"):
             label = f"{label} [{status}]"
         ax.plot(t, rho, label=label, linewidth=1.4, **style)
+        if vx is not None:
+            vx.plot(t, np.asarray(res["v"], dtype=float), label=label, linewidth=1.2,
+                    **style)
         if show_rho_d and "rho_d" in getattr(res, "info", {}):
             ax.plot(t, np.asarray(res.info["rho_d"]), linewidth=0.8, alpha=0.6,
                     color=style.get("color"), linestyle=":", label=f"{name} rho_d")
@@ -75,6 +85,12 @@ def plot_rho_comparison(
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
+    if vx is not None:
+        vx.axhline(0.0, color="0.5", linewidth=0.6)
+        vx.set_xlabel("time t [s]")
+        vx.set_ylabel("forward speed v [m/s]")
+        vx.grid(True, alpha=0.3)
+        vx.legend(loc="best", fontsize="small")
     return fig
 
 

@@ -10,6 +10,7 @@ import pytest
 from wipservo.control.servo import (
     DONE,
     FINAL,
+    N_MEM,
     ROT,
     SPIRAL,
     ServoMeasurement,
@@ -79,7 +80,7 @@ def test_start_on_a_guard_does_not_chatter(r0):
 
 def test_servo_law_modes_and_signs():
     sp = ServoParams()
-    g, m = sp.gains(), np.zeros(8)
+    g, m = sp.gains(), np.zeros(N_MEM)
     # theta error negative -> travel CCW (sigma = +1); r above mid -> forward spiral
     v, w = servo_law(g, m, 0.0, 0.0, 4.0, -1.0, 0.0)
     assert int(m[0]) == ROT and v == 0.0
@@ -103,8 +104,11 @@ def test_one_controller_object_drives_all_three_plants():
     for plant in ("kinematic", "lqr", "pfl"):
         res = run_annulus(plant, servo=servo)
         m = res.meta["metrics"]
-        outcomes[plant] = (res.status, m["fov_kept"])
-    assert outcomes == {k: ("done", True) for k in ("kinematic", "lqr", "pfl")}
+        outcomes[plant] = (res.status, m["centre_dot_kept"], m["min_dots_in_image"])
+    # the paper's switching rules: the PFL's annulus overshoot (r down to 0.99 m) takes
+    # 2 of the 5 dots out of the image, while the centre dot stays in
+    assert outcomes == {"kinematic": ("done", True, 5), "lqr": ("done", True, 5),
+                        "pfl": ("done", True, 3)}
 
 
 def test_wip_runs_approach_the_kinematic_run_as_v0_shrinks():

@@ -13,7 +13,7 @@ module is the fdlibm algorithm written without branches and without library call
 * the quadrant ``k mod 4`` chosen with conditional expressions (selects; negation is
   exact).
 
-The same source runs as plain Python and, registered with numba (``sim/_kernel.py``),
+The same source runs as plain Python and, registered with numba (``sim/_jit.py``),
 compiled; every operation is a correctly rounded IEEE double operation without
 contraction, so both give the same bits. Accuracy (tests/test_simd.py): within 1 ulp of
 ``math.sin``/``math.cos`` (libm) for |x| <= 1e3 and near multiples of pi/2. The 33-bit

@@ -33,10 +33,12 @@ from ..vision import landmark_points, project_points
 from ._engine import default_engine
 from .controllers import make_controller
 
-__all__ = ["AnnulusTask", "PLANTS", "run_annulus",
+__all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
+           "guard_model",
            "annulus_metrics", "start_state", "goal_image", "default_servo"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
+N_DOTS = 5  # dots of the landmark (equations.md 5.1)
 
 
 @dataclass(frozen=True)
@@ -161,6 +163,11 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
         raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
                          f"camera's half field of view {camera.half_fov_h:.4f} rad")
     config = (config or SimConfig()).replace(duration=task.duration)
+    if task.servo.guard == "predictive" and servo is None:
+        gm = guard_model(plant, robot, controller_options, config, task.servo.v0)
+        task = task.replace(servo=task.servo.replace(stop_time=gm["stop_time"],
+                                                     stop_pad=gm["stop_pad"],
+                                                     yaw_lag=gm["yaw_lag"]))
     ctrl = make_controller(plant, robot, controller_options, config.control_dt)
     servo = servo or default_servo(task, camera, robot)
     source = VisualServoSource(servo, camera, task.landmark, robot, **task.source_options())
@@ -173,6 +180,77 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     res.plant_kind = plant  # type: ignore[attr-defined]
     res.meta["metrics"] = annulus_metrics(res, task, camera)
     return res
+
+
+GUARD_PAD_M = 0.02   # safety pad of the predictive guard's radial reach [m]
+
+
+def guard_model(plant: str, robot: WIPParams, controller_options: dict[str, Any] | None,
+                config: SimConfig, v0: float) -> dict[str, float]:
+    """The predictive guard's stopping model of a balance controller (issue 10).
+
+    The closed loop (this plant, the balance controller with its actual gains, control
+    rate ``config.control_dt`` and plant step ``config.dt``, commands held over a frame
+    ``config.frame_dt`` as in the task) is driven with the command the servo gives it
+    at a spiral's end: v_d = v0 for T_1 = 8 s (steady motion), then v_d = 0. Measured:
+
+    * stop_time = (x_peak - x(T_1)) / v(T_1): the distance travelled after the stop
+      command per unit speed (the LQR with integrated references overshoots its stop
+      point and returns; the PFL's velocity lag carries it on);
+    * d_inv = -min_{t < T_1} x(t): the inverse response (the WIP first rolls *backward*
+      to lean into a forward start), the excursion at the start of the next leg.
+
+    The guard's radial reach is then D = stop_time |v| + stop_pad with
+    stop_pad = d_inv + GUARD_PAD_M. A second run, omega_d = omega_max for 1 s from rest,
+    gives the yaw loop's effective lag yaw_lag = integral of (1 - omega / omega_d) dt over
+    that second (= the time constant of a first-order lag). For the kinematic unicycle
+    (no lag) all are 0.
+
+    Returns
+    -------
+    dict
+        ``stop_time`` [s], ``stop_pad`` [m], ``yaw_lag`` [s], and the raw
+        ``stop_distance`` [m],
+        ``inverse_response`` [m], ``v_at_stop`` [m/s].
+    """
+    if plant == "kinematic":
+        return {"stop_time": 0.0, "stop_pad": 0.0, "yaw_lag": 0.0, "stop_distance": 0.0,
+                "inverse_response": 0.0, "v_at_stop": v0}
+    key = (plant, repr(sorted(robot.to_dict().items())),
+           repr(sorted((controller_options or {}).items())), config.dt, config.control_dt,
+           config.frame_dt, v0)
+    return dict(_guard_model_cached(key, plant, robot, controller_options, config, v0))
+
+
+_GUARD_CACHE: dict[Any, dict[str, float]] = {}
+
+
+def _guard_model_cached(key: Any, plant: str, robot: WIPParams,
+                        controller_options: dict[str, Any] | None, config: SimConfig,
+                        v0: float) -> dict[str, float]:
+    if key in _GUARD_CACHE:
+        return _GUARD_CACHE[key]
+    t1, t2 = 8.0, 16.0
+    cfg = config.replace(duration=t2)
+    ctrl = make_controller(plant, robot, controller_options, cfg.control_dt)
+    res = simulate(WIPPlant(robot), ctrl, WIPState(),
+                   reference=lambda t: (v0 if t < t1 - 1e-9 else 0.0, 0.0), config=cfg,
+                   engine="python")
+    t, x, v = res.t, res["x"], res["v"]
+    i1 = int(np.searchsorted(t, t1 - 1e-9))
+    v1 = float(v[i1])
+    dist = float(np.max(x[i1:]) - x[i1])
+    inv = float(max(0.0, -np.min(x[:i1])))
+    w_d = 1.0
+    ctrl = make_controller(plant, robot, controller_options, cfg.control_dt)
+    res = simulate(WIPPlant(robot), ctrl, WIPState(), reference=(0.0, w_d),
+                   config=cfg.replace(duration=1.0), engine="python")
+    yaw_lag = float(np.sum(1.0 - res["omega"][:-1] / w_d) * cfg.dt)
+    out = {"stop_time": dist / v1 if v1 > 0 else 0.0, "stop_pad": inv + GUARD_PAD_M,
+           "yaw_lag": yaw_lag, "stop_distance": dist, "inverse_response": inv,
+           "v_at_stop": v1}
+    _GUARD_CACHE[key] = out
+    return out
 
 
 def default_servo(task: AnnulusTask, camera: CameraParams, robot: WIPParams
@@ -200,7 +278,11 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
 
     Completion time (first time in DONE, ``None`` if not reached), number of mode switches
     and time per mode, max |beta| against the half field of view, max |n| against the image
-    half height, r range against the annulus, max and RMS rho, final errors.
+    half height, r range against the annulus and ``annulus_violation_m`` (the largest
+    distance outside [r_min, r_max]), ``min_dots_in_image`` (the fewest of the landmark
+    dots inside the image in any frame) with ``fov_kept`` true only when all dots stayed in
+    every frame (``centre_dot_kept``: the centre dot's bearing below the half field of view
+    and the centre dot seen, the weaker check), max and RMS rho, final errors.
     """
     fr = res.frames
     t = fr["t"]
@@ -227,11 +309,18 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
     nc = np.column_stack([fr[f"n{i}"] for i in range(5)])
     out["max_abs_n_raw"] = float(np.nanmax(np.abs(nc))) if np.isfinite(nc).any() else None
     out["half_height_px"] = float(min(-camera.n_limits[0], camera.n_limits[1]))
-    out["fov_kept"] = bool(out["max_abs_beta"] < camera.half_fov_h and
-                           np.all(fr["n_visible"] >= 1))
+    nvis = dots_in_image(fr, camera)
+    n_dots = N_DOTS
+    out["min_dots_in_image"] = int(np.min(nvis))
+    out["frames_dots_missing"] = int(np.count_nonzero(nvis < n_dots))
+    # all dots in the image in every frame (the centre-dot bearing is a second measure)
+    out["fov_kept"] = bool(out["min_dots_in_image"] >= n_dots)
+    out["centre_dot_kept"] = bool(out["max_abs_beta"] < camera.half_fov_h and
+                                  np.all(nvis >= 1))
     r = fr["r_true"]
     out["r_min"], out["r_max"] = float(np.min(r)), float(np.max(r))
     out["annulus"] = [sp.r_min, sp.r_max]
+    out["annulus_violation_m"] = annulus_violation(r, sp.r_min, sp.r_max)
     out["max_abs_rho"] = float(np.max(np.abs(rho)))
     out["rms_rho"] = float(np.sqrt(np.mean(rho**2)))
     out["final_e_r"] = float(r[-1] - sp.r_star)
@@ -242,6 +331,29 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
                                                           - fr["theta_err_true"][ok])))
                                        if ok.any() else None)
     return out
+
+
+def dots_in_image(frames: dict[str, np.ndarray], camera: CameraParams) -> np.ndarray:
+    """Number of landmark dots inside the image per frame, from the recorded raw image
+    coordinates h_i, n_i and the image borders (the camera's geometry, independent of the
+    pipeline's visibility flags, so a simulated dropout does not count as leaving)."""
+    h_lo, h_hi = camera.h_limits
+    n_lo, n_hi = camera.n_limits
+    count = np.zeros(len(frames["t"]), dtype=int)
+    for i in range(N_DOTS):
+        h, n = frames[f"h{i}"], frames[f"n{i}"]
+        with np.errstate(invalid="ignore"):
+            count += (np.isfinite(h) & np.isfinite(n) & (h >= h_lo) & (h <= h_hi)
+                      & (n >= n_lo) & (n <= n_hi))
+    return count
+
+
+def annulus_violation(r: np.ndarray, r_min: float, r_max: float) -> float:
+    """Largest distance [m] of a range sample outside [r_min, r_max] (0 when inside)."""
+    r = np.asarray(r, dtype=float)
+    if r.size == 0:
+        return 0.0
+    return float(max(0.0, r_min - float(np.min(r)), float(np.max(r)) - r_max))
 
 
 def _jsonable(d: dict[str, Any] | None) -> dict[str, Any] | None:

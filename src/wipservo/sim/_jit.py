@@ -58,7 +58,7 @@ JITABLE_FUNCTIONS = (
     _integrate.wip_deriv_dist_scalar, _integrate.wip_rk4_dist_scalar,
     _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
     _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
-    _pfl.pfl_outer_loop, _servo._sat, _servo._enter, _servo.servo_law,
+    _pfl.pfl_outer_loop, *_servo.JITABLE_FUNCTIONS,
     _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
     _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
     _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,

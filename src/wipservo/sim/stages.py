@@ -23,7 +23,7 @@ import numpy as np
 from ..control import servo as _servo
 from ..control.lqr import lqr_law, lqr_reference_rates
 from ..control.pfl import pfl_law, pfl_outer_loop
-from ..control.servo import DONE, FINAL, M_BETA_T, M_D, M_MODE, servo_law
+from ..control.servo import DONE, FINAL, M_BETA_T, M_D, M_MODE, final_b_update, servo_law
 from ..dynamics.integrate import wip_rk4_dist_scalar
 from ..dynamics.kinematics import unicycle_step
 from ..vision._kernels import (
@@ -426,11 +426,9 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
                 vd, wd = servo_law(P[P_G:P_G + _servo.N_GAINS], m, X[q + Q_T], X[q + Q_BETA],
                                    X[q + Q_R], X[q + Q_THETA], X[q + Q_V])
                 if I[I_FINAL] == FINAL_B and int(m[M_MODE]) == FINAL:
-                    vd, wd = _final_b(P, I, X, q)
-                    if abs(X[q + Q_R] - P[P_G + _servo.G_RSTAR]) < P[P_G + _servo.G_EPS_R] \
-                            and abs(X[q + Q_BETA]) < P[P_G + _servo.G_EPS_B]:
-                        _servo._enter(m, DONE, X[q + Q_T])
-                        vd, wd = 0.0, 0.0
+                    vb, wb = _final_b(P, I, X, q)
+                    vd, wd = final_b_update(P[P_G:P_G + _servo.N_GAINS], m, X[q + Q_T],
+                                            X[q + Q_BETA], X[q + Q_R], X[q + Q_THETA], vb, wb)
                 if int(m[M_MODE]) == DONE:
                     status = ST_DONE
             X[X_SERVO_RAN] = 1.0

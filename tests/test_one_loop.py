@@ -344,3 +344,26 @@ def test_balance_env_terminates_on_fall_and_rejects_nan():
         if term:
             break
     assert term and not trunc and info["status"] == "fell"
+
+
+def test_external_plant_runs_as_an_interpreted_hook():
+    """A plant without a packer (here a WIPPlant subclass) is stepped through its own
+    ``step``; with the same physics it gives the compiled built-in plant's bits."""
+
+    class MyPlant(WIPPlant):
+        pass
+
+    cfg = SimConfig(duration=2.0, seed=4)
+    sens = NoisySensors.for_robot(P, ALL_SENSORS)
+    ext = simulate(MyPlant(P), PFLController(P), WIPState(rho=0.1), (0.3, 0.0), cfg,
+                   sensors=sens)
+    assert ext.meta["engine"] == "python"
+    ref = simulate(WIPPlant(P), PFLController(P), WIPState(rho=0.1), (0.3, 0.0), cfg,
+                   sensors=sens, engine="compiled")
+    ref.meta.pop("engine")
+    ext.meta.pop("engine")
+    assert_same(ext, ref)
+    from wipservo.sim.pack import NotCompilableError
+
+    with pytest.raises(NotCompilableError, match="plant: MyPlant"):
+        simulate(MyPlant(P), PFLController(P), engine="compiled")

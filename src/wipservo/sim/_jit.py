@@ -250,13 +250,13 @@ def _purge_cache(cache: Any) -> None:
 @njit(cache=True, error_model="numpy")
 def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     """One recorded episode with the built-in components; its end status code."""
-    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None)
+    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None)
 
 
 @njit(error_model="numpy")
 def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
     """One recorded episode with a jitted user balance controller ``ctrl``."""
-    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None)
+    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -267,7 +267,7 @@ def run_batch_kernel(PP, II, XX):  # noqa: ANN001, ANN201
         rec = np.empty((1, N_REC_COLS))
         frames = np.empty((1, N_FRAME_COLS))
         _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
-                             None)
+                             None, None)
 
 
 @njit(cache=True, error_model="numpy")
@@ -278,7 +278,7 @@ def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
         rec = np.empty((1, N_REC_COLS))
         frames = np.empty((1, N_FRAME_COLS))
         _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
-                             None)
+                             None, None)
 
 
 @njit(error_model="numpy")
@@ -289,4 +289,4 @@ def run_batch_kernel_ctrl(PP, II, XX, ctrl):  # noqa: ANN001, ANN201
         rec = np.empty((1, N_REC_COLS))
         frames = np.empty((1, N_FRAME_COLS))
         _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, ctrl, None, None,
-                             None)
+                             None, None)

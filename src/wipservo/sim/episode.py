@@ -131,7 +131,8 @@ def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
 
 
 def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: np.ndarray,
-         record: bool, ctrl_hook, sens_hook, ref_hook, servo_hook) -> int:  # noqa: ANN001
+         record: bool, ctrl_hook, sens_hook, ref_hook, servo_hook,
+         plant_hook) -> int:  # noqa: ANN001
     """Advance the closed loop by one plant step; the status code after it.
 
     Parameters
@@ -144,9 +145,11 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
         written at ``X[X_NREC]`` and ``X[X_NFR]`` when ``record``.
     record : bool
         Keep the time series (a batch keeps only the summary statistics in ``X``).
-    ctrl_hook, sens_hook, ref_hook, servo_hook : callable or None
+    ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook : callable or None
         User components of the interpreted mode (``None``: the built-in ones of
         ``I``/``P``); ``ctrl_hook`` may be a jitted function in the compiled mode.
+        ``plant_hook(X, dt)`` advances an external plant (e.g. a physics engine) by
+        one step with the held command ``X_U`` and writes its state into ``X_S``.
 
     Returns
     -------
@@ -187,7 +190,10 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
         X[X_STATUS] = status
         return status
     # ------------------------------------------------------------------ plant step
-    plant_step(P, I, X, dt)
+    if plant_hook is not None:
+        plant_hook(X, dt)
+    else:
+        plant_step(P, I, X, dt)
     k += 1.0
     X[X_K] = k
     t = k * dt
@@ -211,12 +217,12 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
 
 def run_episode(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
                 frames: np.ndarray, record: bool, ctrl_hook, sens_hook, ref_hook,
-                servo_hook) -> int:  # noqa: ANN001
+                servo_hook, plant_hook) -> int:  # noqa: ANN001
     """Tick until the run ends; the end status code."""
     status = ST_RUNNING
     while status == ST_RUNNING:
         status = tick(P, I, X, rec, frames, record, ctrl_hook, sens_hook, ref_hook,
-                      servo_hook)
+                      servo_hook, plant_hook)
     return status
 
 

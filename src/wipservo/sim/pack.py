@@ -238,6 +238,25 @@ class ServoHook:
         return float(out.v_d), float(out.omega_d), out.mode == "DONE"
 
 
+class PlantHook:
+    """A plant without a compiled form (``step(s, u, dt)`` in place, ``fell``, ``limit``
+    or ``saturate``; e.g. a physics engine) in the interpreted tick."""
+
+    def __init__(self, plant: Any) -> None:
+        self.plant = plant
+        self._s = np.zeros(9)
+        self._u = np.zeros(2)
+
+    def __call__(self, X: np.ndarray, dt: float) -> None:
+        s = self._s
+        s[:] = X[lay.X_S:lay.X_S + 9]
+        X[lay.X_S_PRE:lay.X_S_PRE + 9] = s
+        self._u[0], self._u[1] = X[lay.X_U], X[lay.X_U + 1]
+        X[lay.X_APPLIED], X[lay.X_APPLIED + 1] = self._u[0], self._u[1]
+        self.plant.step(s, self._u, dt)
+        X[lay.X_S:lay.X_S + 9] = s
+
+
 def _is_jitted(fn: Any) -> bool:
     return hasattr(fn, "py_func") and hasattr(fn, "signatures")
 
@@ -252,7 +271,8 @@ class Episode:
     P, I : ndarray
         Parameters and codes (:mod:`wipservo.sim.layout`).
     hooks : tuple
-        ``(ctrl_hook, sens_hook, ref_hook, servo_hook)`` for the interpreted mode.
+        ``(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook)`` for the interpreted
+        mode.
     jit_controller : callable or None
         A numba-jitted user controller (passed to the compiled kernel).
     python_only : list of str
@@ -265,7 +285,7 @@ class Episode:
 
     P: np.ndarray
     I: np.ndarray
-    hooks: tuple[Any, Any, Any, Any]
+    hooks: tuple[Any, Any, Any, Any, Any]
     jit_controller: Any
     python_only: list[str]
     input_names: tuple[str, ...]
@@ -315,7 +335,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     cfg = config or SimConfig()
     ctx = _Ctx()
     python_only: list[str] = []
-    ctrl_hook = sens_hook = ref_hook = servo_hook = None
+    ctrl_hook = sens_hook = ref_hook = servo_hook = plant_hook = None
     jit_ctrl = None
     n_push = len(getattr(plant, "pushes", ()))
     P = np.zeros(lay.p_size(n_push))
@@ -329,10 +349,25 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     I[lay.I_RECORD_EVERY] = cfg.record_every
     # plant
     pk = _packer(plant)
-    if pk is None:
-        raise ValueError(f"plant: {type(plant).__name__} is not a wipservo plant (WIPPlant, "
-                         "ActuatedWIPPlant or UnicyclePlant)")
-    pk(plant, P, I, ctx)
+    if pk is not None:
+        pk(plant, P, I, ctx)
+    else:
+        for attr in ("step", "name", "input_names", "needs_controller"):
+            if not hasattr(plant, attr):
+                raise ValueError(f"plant: {type(plant).__name__} has no {attr!r} (a plant "
+                                 "needs step(s, u, dt), name, input_names, needs_controller)")
+        # an external plant: the loop's rules (saturation, fall) use its declared limits
+        I[lay.I_PLANT] = lay.PLANT_WIP if plant.needs_controller else lay.PLANT_UNICYCLE
+        params = getattr(plant, "params", None)
+        if params is not None:
+            P[lay.P_PA:lay.P_PA + 21] = params.as_array()
+            ctx.robot = params
+        lim = float(getattr(plant, "limit", math.inf))
+        P[lay.P_TAU_PLANT] = lim
+        P[lay.P_UNI:lay.P_UNI + 4] = (1.0, 1.0, getattr(plant, "v_limit", math.inf),
+                                      getattr(plant, "omega_limit", math.inf))
+        plant_hook = PlantHook(plant)
+        python_only.append(f"plant: {type(plant).__name__} has no compiled form")
     for i, p in enumerate(ctx.pushes):
         o = lay.P_PUSHES + lay.N_PUSH_FIELDS * i
         P[o:o + 4] = (p.t, p.force, p.duration,
@@ -394,7 +429,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
         python_only.append(f"reference: {type(src).__name__} has no compiled form "
                            "(constants and VisualServoSource have)")
     I[lay.I_HAS_GOAL] = int(bool(src.has_goal))
-    return Episode(P=P, I=I, hooks=(ctrl_hook, sens_hook, ref_hook, servo_hook),
+    return Episode(P=P, I=I, hooks=(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook),
                    jit_controller=jit_ctrl, python_only=python_only,
                    input_names=tuple(plant.input_names), has_goal=bool(src.has_goal),
                    frame_kind=frame_kind,

@@ -153,7 +153,8 @@ class Simulator:
         self.reference.reset(rng)
         if hasattr(self.sensors, "reset") and ep.hooks[1] is not None:
             self.sensors.reset(rng)
-        self._ctrl_hook, self._sens_hook, self._ref_hook, self._servo_hook = ep.hooks
+        (self._ctrl_hook, self._sens_hook, self._ref_hook, self._servo_hook,
+         self._plant_hook) = ep.hooks
         self._tick_hooks = ep.hooks
         self._user_info = hasattr(self._ctrl_hook, "info")
         self._info_cols: dict[str, np.ndarray] = {}
@@ -203,8 +204,7 @@ class Simulator:
         except (ValueError, OverflowError, ZeroDivisionError):
             # a Python math function raised where the compiled mode gets inf/nan: the
             # plant step blew up
-            if self._ref_hook is not None or self._servo_hook is not None or \
-                    self._ctrl_hook is not None or self._sens_hook is not None:
+            if any(h is not None for h in self._tick_hooks):
                 raise
             code = self._plant_overflow()
         if X[lay.X_NFR] != nfr and (self._ref_hook is not None or self._servo_hook is not None):

@@ -79,16 +79,16 @@ def wip_deriv_dist_scalar(
     """
     d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_scalar(pa, psi, rho, v, omega, rhodot,
                                                           tau_l, tau_r)
-    if push_force != 0.0 or slope != 0.0:
-        q_v, q_rho = disturbance_forces(pa, rho, psi, push_force, push_height, slope,
-                                        slope_heading)
-        if q_v != 0.0 or q_rho != 0.0:  # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
-            m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
-            mx, ip = pa[P_MX], pa[P_IP]
-            det = mx * ip - m12 * m12
-            d4 += (ip * q_v - m12 * q_rho) / det
-            d6 += (mx * q_rho - m12 * q_v) / det
-    return d0, d1, d2, d3, d4, d5, d6, d7, d8
+    if push_force == 0.0 and slope == 0.0:
+        return d0, d1, d2, d3, d4, d5, d6, d7, d8
+    q_v, q_rho = disturbance_forces(pa, rho, psi, push_force, push_height, slope,
+                                    slope_heading)
+    # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
+    m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
+    mx, ip = pa[P_MX], pa[P_IP]
+    det = mx * ip - m12 * m12
+    return (d0, d1, d2, d3, d4 + (ip * q_v - m12 * q_rho) / det, d5,
+            d6 + (mx * q_rho - m12 * q_v) / det, d7, d8)
 
 
 def wip_rk4_dist_scalar(

@@ -66,11 +66,25 @@ JITABLE_FUNCTIONS = (
     _rng.mrg32k3a_next, _rng.rng_uniform, _rng.rng_normal,
     _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
     _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
-    _stages.balance_control, _stages.plant_step,
+    _stages.balance_control, _stages.builtin_law, _stages.apply_command,
+    _stages.hooked_control, _stages.plant_step,
     _episode.record_row, _episode.tick, _episode.run_episode,
 )
+#: Inlined at numba IR level (``inline="always"``): LLVM's own inliner leaves these
+#: large functions as calls inside the tick, and the plant step and the control laws
+#: then cost a call with a 9-tuple return per evaluation.
+INLINED_FUNCTIONS = (
+    _integrate.wip_deriv_scalar, _integrate.wip_deriv_dist_scalar,
+    _integrate.wip_rk4_dist_scalar, _integrate.wip_rk4_scalar,
+    _lqr.lqr_law, _pfl.pfl_law, _pfl.pfl_outer_loop,
+    _stages.plant_step, _stages.next_event_k, _episode.record_row, _stages.balance_control,
+    _stages.builtin_law, _stages.apply_command, _stages.sense,
+)
 for _fn in JITABLE_FUNCTIONS:
-    register_jitable(_fn)
+    if any(_fn is f for f in INLINED_FUNCTIONS):
+        register_jitable(inline="always")(_fn)
+    else:
+        register_jitable(_fn)
 
 _NAN = math.nan
 _DBL_MIN = 2.2250738585072014e-308
@@ -247,46 +261,63 @@ def _purge_cache(cache: Any) -> None:
 
 
 # --------------------------------------------------------------------------- kernels
-@njit(cache=True, error_model="numpy")
+# The kernels are compiled without numba's reference-counting runtime (``_nrt=False``):
+# the tick passes its flat arrays through every stage call, and with NRT on each pass
+# costs an atomic incref/decref pair (measured: 270 -> 69 ns per unicycle step, 340 ->
+# 180 ns per balance step). Nothing in the tick allocates; the drivers allocate the
+# record arrays (and the batch's unrecorded scratch rows) in Python.
+@njit(cache=True, error_model="numpy", _nrt=False)
 def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     """One recorded episode with the built-in components; its end status code."""
     return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
     """One recorded episode with a jitted user balance controller ``ctrl``."""
     return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_batch_kernel(PP, II, XX):  # noqa: ANN001, ANN201
-    """Episodes in parallel (``prange`` over the rows of P, I, X), summaries only."""
+@njit(cache=True, parallel=True, error_model="numpy", _nrt=False)
+def _batch_parallel(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in prange(n):
-        rec = np.empty((1, N_REC_COLS))
-        frames = np.empty((1, N_FRAME_COLS))
-        _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
-                             None, None)
+        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
+                             None, None, None)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
+    n = XX.shape[0]
+    for e in range(n):
+        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
+                             None, None, None)
+
+
+@njit(error_model="numpy", _nrt=False)
+def _batch_ctrl(PP, II, XX, REC, FRAMES, ctrl):  # noqa: ANN001, ANN201
+    n = XX.shape[0]
+    for e in range(n):
+        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
+                             None, None, None)
+
+
+def _scratch(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-lane scratch rows for the unrecorded batch (the tick writes no record, but
+    its record/frame arguments must be arrays)."""
+    return np.empty((n, 1, N_REC_COLS)), np.empty((n, 1, N_FRAME_COLS))
+
+
+def run_batch_kernel(PP, II, XX):  # noqa: ANN001, ANN201
+    """Episodes in parallel (``prange`` over the rows of P, I, X), summaries only."""
+    call_kernel(_batch_parallel, PP, II, XX, *_scratch(XX.shape[0]))
+
+
 def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
     """:func:`run_batch_kernel` on one thread (for timing and checks)."""
-    n = XX.shape[0]
-    for e in range(n):
-        rec = np.empty((1, N_REC_COLS))
-        frames = np.empty((1, N_FRAME_COLS))
-        _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
-                             None, None)
+    call_kernel(_batch_serial, PP, II, XX, *_scratch(XX.shape[0]))
 
 
-@njit(error_model="numpy")
 def run_batch_kernel_ctrl(PP, II, XX, ctrl):  # noqa: ANN001, ANN201
     """:func:`run_batch_serial` with a jitted user controller."""
-    n = XX.shape[0]
-    for e in range(n):
-        rec = np.empty((1, N_REC_COLS))
-        frames = np.empty((1, N_FRAME_COLS))
-        _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, ctrl, None, None,
-                             None, None)
+    call_kernel(_batch_ctrl, PP, II, XX, *_scratch(XX.shape[0]), ctrl)

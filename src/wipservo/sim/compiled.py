@@ -299,9 +299,9 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
     t0 = time.perf_counter()
     ctrl = episodes[0].jit_controller if n else None
     if ctrl is not None:
-        J.call_kernel(J.run_batch_kernel_ctrl, PP, II, XX, ctrl)
+        J.run_batch_kernel_ctrl(PP, II, XX, ctrl)
     else:
-        J.call_kernel(J.run_batch_kernel if parallel else J.run_batch_serial, PP, II, XX)
+        (J.run_batch_kernel if parallel else J.run_batch_serial)(PP, II, XX)
     wall = time.perf_counter() - t0
     codes = XX[:, lay.X_STATUS].astype(int)
     nrec = XX[:, lay.X_NREC]

@@ -97,7 +97,7 @@ from .layout import (
     x_size,
 )
 from .rng import N_RNG, seed_state
-from .stages import balance_control, next_event_k, plant_step, reference
+from .stages import balance_control, hooked_control, next_event_k, plant_step, reference
 
 __all__ = ["tick", "run_episode", "init_state", "record_row", "end_message",
            "record_capacity", "frame_capacity"]
@@ -175,7 +175,10 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
             status = st
             do_record = True
     if status == ST_RUNNING and k == X[X_CTRL_NEXT]:
-        st = balance_control(P, I, X, t, ctrl_hook, sens_hook)
+        if ctrl_hook is None and sens_hook is None:
+            st = balance_control(P, I, X, t)
+        else:
+            st = hooked_control(P, I, X, t, ctrl_hook, sens_hook)
         j = X[X_CTRL_J] + 1.0
         X[X_CTRL_J] = j
         X[X_CTRL_NEXT] = next_event_k(j, P[P_CTRL_RATIO])

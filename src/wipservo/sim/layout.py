@@ -114,7 +114,9 @@ N_I = I_BLOCK.size
 
 # --------------------------------------------------------------------------- P (float64)
 P_BLOCK = Block("P")
-P_PA = P_BLOCK.add("plant", N_PARAMS, doc="true robot (WIPParams.as_array)")
+P_PA = P_BLOCK.add("plant", N_PARAMS, doc="true robot (WIPParams.as_array); first, so "
+                   "that P itself is the plant's parameter array")
+assert P_PA == 0
 P_UNI = P_BLOCK.add("unicycle", 4, "m, m, m/s, rad/s", "R, W, v limit, omega limit")
 P_DT = P_BLOCK.add("dt", unit="s", doc="plant step")
 P_CTRL_RATIO = P_BLOCK.add("control_ratio", doc="control period / dt")

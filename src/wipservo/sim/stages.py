@@ -42,7 +42,6 @@ from .layout import (
     CAUSE_CONTROLLER,
     CTRL_LQR,
     CTRL_NONE,
-    CTRL_PFL,
     F_DOTS,
     F_MEAS,
     F_SERVO,
@@ -99,7 +98,6 @@ from .layout import (
     P_MOUNT,
     P_NMAX,
     P_NMIN,
-    P_PA,
     P_PIX_STD,
     P_PTS,
     P_PUSH_H0,
@@ -484,67 +482,75 @@ def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.n
 
 
 # --------------------------------------------------------------------------- control
-def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, ctrl_hook,
-                    sens_hook) -> int:  # noqa: ANN001 - Python callables or None
-    """The balance controller at control time ``t``: torques into ``X_UCMD``/``X_U``.
+def builtin_law(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float
+                ) -> tuple[float, float]:
+    """The built-in balance law on the measured state ``X_MEAS``: (u0, u1) unsaturated.
 
-    Sensors first (:func:`sense`, or ``sens_hook``), then the LQR (equations.md 4, with
-    the reference bookkeeping of the integrated, velocity-only or literal variants),
-    the PFL (3.2), a user controller ``ctrl_hook`` (``(t, measured, v_d, omega_d) ->
-    (u0, u1)``), or, for the unicycle, the velocity command itself. The command is
-    saturated at the plant's limit. Returns ``ST_DIVERGED`` for a non-finite command.
+    The LQR (equations.md 4, with the reference bookkeeping of the integrated,
+    velocity-only or literal variants) or the PFL (3.2); for the unicycle
+    (``CTRL_NONE``) the velocity command itself. Writes the controller's diagnostics
+    (``X_INFO``) when the command is finite.
     """
     ref0, ref1 = X[X_REF], X[X_REF + 1]
     ctrl = I[I_CTRL]
-    raw_l = raw_r = 0.0
-    th_r_ref = th_l_ref = 0.0
-    rho_d = alpha = h21 = h22 = guard = 0.0
-    if ctrl_hook is None and ctrl == CTRL_NONE:
-        c0, c1 = ref0, ref1
-    else:
-        if sens_hook is not None:
-            sens_hook(t, X)
-        else:
-            sense(P, I, X, t)
-        m = X_MEAS
-        if ctrl_hook is not None:
-            c0, c1 = ctrl_hook(t, X[X_MEAS:X_MEAS + 9], ref0, ref1)
-        elif ctrl == CTRL_LQR:
-            cpa = P[P_CPA:P_CPA + 21]
-            c_R, c_W = cpa[3], cpa[4]
-            v, omega = X[m + 4], X[m + 5]
-            th_l, th_r = X[m + 7], X[m + 8]
-            dth_r = (v + 0.5 * c_W * omega) / c_R
-            dth_l = (v - 0.5 * c_W * omega) / c_R
-            dth_r_ref, dth_l_ref = lqr_reference_rates(cpa, ref0, ref1)
-            o = X_LQR
-            variant = I[I_LQR_REF]
-            if variant == 0:  # integrated references (A)
-                if X[o] == 0.0:
-                    X[o + 2], X[o + 3] = th_r, th_l
-                else:
-                    hstep = t - X[o + 1]
-                    X[o + 2] += X[o + 4] * hstep
-                    X[o + 3] += X[o + 5] * hstep
-                th_r_ref, th_l_ref = X[o + 2], X[o + 3]
-            elif variant == 1:  # velocity only (B)
-                th_r_ref, th_l_ref = th_r, th_l
-            else:  # the paper's literal (7)/(9) (C)
-                th_r_ref, th_l_ref = -th_l, -th_r
-            X[o] = 1.0
-            X[o + 1] = t
-            X[o + 4], X[o + 5] = dth_r_ref, dth_l_ref
-            K = P[P_K:P_K + 12].reshape((2, 6))
-            c0, c1, raw_l, raw_r = lqr_law(K, th_r, dth_r, th_l, dth_l, X[m + 3], X[m + 6],
-                                           th_r_ref, dth_r_ref, th_l_ref, dth_l_ref,
-                                           P[P_TAU_CTRL])
-        else:
-            v, omega = X[m + 4], X[m + 5]
-            a, alpha, rho_d = pfl_outer_loop(v, omega, ref0, ref1, P[P_KRHO], P[P_RHO_MAX],
-                                             P[P_KOMEGA], I[I_PFL_ZERO] != 0)
-            c0, c1, raw_l, raw_r, h21, h22, guard = pfl_law(
-                P[P_CPA:P_CPA + 21], X[m + 3], v, omega, X[m + 6], a, alpha, rho_d, P[P_K1],
-                P[P_K2], I[I_PFL_LITERAL] != 0, P[P_TAU_CTRL])
+    if ctrl == CTRL_NONE:
+        return ref0, ref1
+    m = X_MEAS
+    info = X_INFO
+    if ctrl == CTRL_LQR:
+        cpa = P[P_CPA:P_CPA + 21]
+        c_R, c_W = cpa[3], cpa[4]
+        v, omega = X[m + 4], X[m + 5]
+        th_l, th_r = X[m + 7], X[m + 8]
+        dth_r = (v + 0.5 * c_W * omega) / c_R
+        dth_l = (v - 0.5 * c_W * omega) / c_R
+        dth_r_ref, dth_l_ref = lqr_reference_rates(cpa, ref0, ref1)
+        o = X_LQR
+        variant = I[I_LQR_REF]
+        if variant == 0:  # integrated references (A)
+            if X[o] == 0.0:
+                X[o + 2], X[o + 3] = th_r, th_l
+            else:
+                hstep = t - X[o + 1]
+                X[o + 2] += X[o + 4] * hstep
+                X[o + 3] += X[o + 5] * hstep
+            th_r_ref, th_l_ref = X[o + 2], X[o + 3]
+        elif variant == 1:  # velocity only (B)
+            th_r_ref, th_l_ref = th_r, th_l
+        else:  # the paper's literal (7)/(9) (C)
+            th_r_ref, th_l_ref = -th_l, -th_r
+        X[o] = 1.0
+        X[o + 1] = t
+        X[o + 4], X[o + 5] = dth_r_ref, dth_l_ref
+        K = P[P_K:P_K + 12].reshape((2, 6))
+        c0, c1, raw_l, raw_r = lqr_law(K, th_r, dth_r, th_l, dth_l, X[m + 3], X[m + 6],
+                                       th_r_ref, dth_r_ref, th_l_ref, dth_l_ref,
+                                       P[P_TAU_CTRL])
+        if math.isfinite(c0) and math.isfinite(c1):
+            X[info] = 0.0
+            X[info + 1] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
+            X[info + 2], X[info + 3] = th_r_ref, th_l_ref
+            X[info + 4] = raw_l + raw_r
+        return c0, c1
+    v, omega = X[m + 4], X[m + 5]
+    a, alpha, rho_d = pfl_outer_loop(v, omega, ref0, ref1, P[P_KRHO], P[P_RHO_MAX],
+                                     P[P_KOMEGA], I[I_PFL_ZERO] != 0)
+    c0, c1, raw_l, raw_r, h21, h22, guard = pfl_law(
+        P[P_CPA:P_CPA + 21], X[m + 3], v, omega, X[m + 6], a, alpha, rho_d, P[P_K1],
+        P[P_K2], I[I_PFL_LITERAL] != 0, P[P_TAU_CTRL])
+    if math.isfinite(c0) and math.isfinite(c1):
+        X[info], X[info + 1], X[info + 2], X[info + 3] = rho_d, alpha, h21, h22
+        X[info + 4] = guard
+        X[info + 5] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
+        X[info + 6] = raw_l + raw_r
+    return c0, c1
+
+
+def apply_command(P: np.ndarray, I: np.ndarray, X: np.ndarray, c0: float, c1: float) -> int:
+    """Hold the command: ``X_UCMD``, saturated at the plant's limit into ``X_U``.
+
+    Returns ``ST_DIVERGED`` (cause and input index in ``X``) for a non-finite command.
+    """
     X[X_UCMD], X[X_UCMD + 1] = c0, c1
     if not (math.isfinite(c0) and math.isfinite(c1)):
         X[X_CAUSE] = CAUSE_CONTROLLER
@@ -556,19 +562,35 @@ def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, ctrl_
     else:
         X[X_U], X[X_U + 1] = clip(c0, P[P_UNI + 2]), clip(c1, P[P_UNI + 3])
     X[X_CTRL_RAN] = 1.0
-    if ctrl_hook is None:
-        info = X_INFO
-        if ctrl == CTRL_LQR:
-            X[info] = 0.0
-            X[info + 1] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
-            X[info + 2], X[info + 3] = th_r_ref, th_l_ref
-            X[info + 4] = raw_l + raw_r
-        elif ctrl == CTRL_PFL:
-            X[info], X[info + 1], X[info + 2], X[info + 3] = rho_d, alpha, h21, h22
-            X[info + 4] = guard
-            X[info + 5] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
-            X[info + 6] = raw_l + raw_r
     return ST_RUNNING
+
+
+def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> int:
+    """The balance controller at control time ``t`` with the built-in components:
+    sensors (:func:`sense`) -> law (:func:`builtin_law`) -> :func:`apply_command`."""
+    if I[I_CTRL] != CTRL_NONE:
+        sense(P, I, X, t)
+    c0, c1 = builtin_law(P, I, X, t)
+    return apply_command(P, I, X, c0, c1)
+
+
+def hooked_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, ctrl_hook,
+                   sens_hook) -> int:  # noqa: ANN001 - Python callables or None
+    """:func:`balance_control` with a user sensor model ``sens_hook(t, X)`` (writes
+    ``X_MEAS``) and/or a user controller ``ctrl_hook(t, measured, v_d, omega_d) ->
+    (u0, u1)`` in place of the built-in ones."""
+    if ctrl_hook is None and I[I_CTRL] == CTRL_NONE:
+        c0, c1 = X[X_REF], X[X_REF + 1]
+    else:
+        if sens_hook is not None:
+            sens_hook(t, X)
+        else:
+            sense(P, I, X, t)
+        if ctrl_hook is not None:
+            c0, c1 = ctrl_hook(t, X[X_MEAS:X_MEAS + 9], X[X_REF], X[X_REF + 1])
+        else:
+            c0, c1 = builtin_law(P, I, X, t)
+    return apply_command(P, I, X, c0, c1)
 
 
 # --------------------------------------------------------------------------- plant
@@ -606,7 +628,7 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
                     f_push += f
                     h_push = P[o + 3]
         slope = P[P_SLOPE] if I[I_SLOPE] != 0 else 0.0
-        n = wip_rk4_dist_scalar(P[P_PA:P_PA + 21], X[s], X[s + 1], X[s + 2], X[s + 3],
+        n = wip_rk4_dist_scalar(P, X[s], X[s + 1], X[s + 2], X[s + 3],
                                 X[s + 4], X[s + 5], X[s + 6], X[s + 7], X[s + 8], u0, u1,
                                 dt, f_push, h_push, slope, P[P_SLOPE_HEADING])
         for i in range(9):
@@ -619,5 +641,6 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
         X[s + 8] += (u0 + 0.5 * W * u1) / R * dt
 
 
-__all__ = ["sense", "measure_frame", "camera_frame", "frame_row", "reference",
-           "balance_control", "plant_step", "next_event_k", "clip", "py_hypot"]
+__all__ = ["builtin_law", "apply_command", "hooked_control", "sense", "measure_frame",
+           "camera_frame", "frame_row", "reference", "balance_control", "plant_step",
+           "next_event_k", "clip", "py_hypot"]

@@ -15,7 +15,7 @@ import click
 
 from ._errors import EXIT_CODES_EPILOG, handle_errors
 
-__all__ = ["study", "parse_perturb_flags"]
+__all__ = ["study", "parse_perturb_flags", "store_options"]
 
 
 def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
@@ -33,6 +33,30 @@ def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
             raise ValueError(f"--perturb {item!r}: {raw!r} is not a TOML value (a number, "
                              "true/false, [low, high] or {dist = ...})") from None
     return out
+
+
+def store_options(f: Any) -> Any:
+    """The run-store and scheduler flags shared by ``study`` and ``sweep``."""
+    opts = [
+        click.option("--resume", is_flag=True, help="Continue the killed study whose "
+                     "store (runs.sqlite) is in --out; the result equals an "
+                     "uninterrupted run's."),
+        click.option("--overwrite", is_flag=True, help="Replace a previous study's files "
+                     "in --out (a non-empty --out is refused otherwise)."),
+        click.option("--scheduler", type=click.Choice(["processes", "dask"]),
+                     default="processes", show_default=True,
+                     help="Where chunks run: local processes, or Dask (a LocalCluster "
+                     "of --jobs workers, or --address)."),
+        click.option("--address", metavar="tcp://HOST:PORT",
+                     help="An existing Dask scheduler (with --scheduler dask)."),
+        click.option("--chunk-size", type=int, help="Runs per chunk (default: about 4 "
+                     "chunks per worker, at most 64); results do not depend on it."),
+        click.option("--export", multiple=True, type=click.Choice(["parquet"]),
+                     help="Also write the run table as runs.parquet (pyarrow)."),
+    ]
+    for o in reversed(opts):
+        f = o(f)
+    return f
 
 
 @click.command("study", epilog=EXIT_CODES_EPILOG)
@@ -59,12 +83,14 @@ def parse_perturb_flags(items: tuple[str, ...]) -> dict[str, Any]:
 @click.option("--theta-tol", type=float, help="Annulus success: |final e_theta| bound "
               "[rad] (default 0.1).")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@store_options
 @handle_errors
 def study(scenario_file: str | None, name: str | None, plant: str | None,
           n_runs: int | None, seed: int | None, perturbs: tuple[str, ...],
           sets: tuple[str, ...], out_dir: str | None, as_json: bool, n_jobs: int | None,
           engine: str | None, n_worst: int | None, theta_tol: float | None,
-          no_progress: bool) -> None:
+          no_progress: bool, resume: bool, overwrite: bool, scheduler: str,
+          address: str | None, chunk_size: int | None, export: tuple[str, ...]) -> None:
     """Run many seeded runs of a scenario under noise, latency, torque limits and
     parameter mismatch; report the success rate with a Clopper-Pearson 95 % interval.
 
@@ -84,6 +110,8 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
         _check_scenario_name(name, STUDY_SCENARIOS)
     if out_dir is not None:
         ensure_writable_dir(out_dir, "--out")
+    elif resume or overwrite:
+        raise ValueError("--resume / --overwrite: need --out DIR")
     spec = load_study_file(scenario_file) if scenario_file else StudySpec(name or "")
     merge_sets(spec.tables, _parse_set(sets, spec.scenario, SCENARIO_TABLES[spec.scenario]))
     pert = dict(spec.perturbations)
@@ -99,7 +127,8 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
         engine=engine or spec.engine or default_engine(),
         theta_tol=theta_tol if theta_tol is not None else (
             spec.theta_tol if spec.theta_tol is not None else 0.1),
-        progress=not no_progress,
+        progress=not no_progress, resume=resume, overwrite=overwrite,
+        scheduler=scheduler, address=address, chunk_size=chunk_size, export=export,
     )
     if as_json:
         click.echo(json.dumps(res.summary(), indent=2))

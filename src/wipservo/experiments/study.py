@@ -64,7 +64,9 @@ from .claims import jsonable
 
 __all__ = ["STUDY_SCENARIOS", "PERTURBATIONS", "SUCCESS_STATUS", "StudySpec", "StudyResult",
            "clopper_pearson", "run_study", "run_one", "sample_run_values", "replay_run",
-           "load_study", "load_study_file", "parse_perturbations"]
+           "load_study", "load_study_file", "parse_perturbations", "state_metrics",
+           "recorded_metrics", "state_row", "run_jobs", "runs_dataframe", "LoadedStudy",
+           "EXPORTS"]
 
 STUDY_SCENARIOS = ("annulus", "balance", "constant_velocity")
 SUCCESS_STATUS = {"annulus": "done", "balance": "completed", "constant_velocity": "completed"}
@@ -167,6 +169,8 @@ _STAT_METRICS = ("completion_time", "max_abs_beta", "max_abs_rho", "rms_rho", "t
 #: Format of study.json. 2: run seeds are full 64-bit and every run's noise comes from
 #: the one-loop generator (MRG32k3a, wipservo.sim.rng), the same in every engine.
 STUDY_FORMAT = "wipservo-study-2"
+#: Table formats beside runs.csv (``--export``).
+EXPORTS = ("parquet",)
 
 # --------------------------------------------------------------------------- statistics
 def clopper_pearson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -565,27 +569,109 @@ def _outcome(scenario: str, status: str, metrics: Mapping[str, Any], theta_tol: 
     return "success"
 
 
-def _row(scenario: str, index: int, sim_seed: int, res: SimResult,
-         values: Mapping[str, Any], theta_tol: float = THETA_TOL) -> dict[str, Any]:
-    m = res.meta.get("metrics", {})
-    outcome = _outcome(scenario, res.status, m, theta_tol)
-    row: dict[str, Any] = {"index": index, "seed": sim_seed, "status": res.status,
+def _row_head(scenario: str, index: int, sim_seed: int, status: str, message: str,
+              metrics: Mapping[str, Any], values: Mapping[str, Any], theta_tol: float,
+              engine: str) -> dict[str, Any]:
+    outcome = _outcome(scenario, status, metrics, theta_tol)
+    row: dict[str, Any] = {"index": index, "seed": sim_seed, "status": status,
                            "outcome": outcome, "success": outcome == "success"}
-    row["t_end"] = res.t_end
-    for k in _ROW_METRICS[1:]:
-        row[k] = m.get(k)
-    row["engine"] = res.meta.get("engine", "python")
-    row["message"] = res.message
+    for k in _ROW_METRICS:
+        row[k] = metrics.get(k)
+    row["engine"] = engine
+    row["message"] = message
     row["values"] = dict(values)
     return jsonable(row)
 
 
-def _run_job(job: Mapping[str, Any]) -> dict[str, Any]:
-    """Worker: one run from its job description; returns its table row."""
-    res = run_one(job["scenario"], job["plant"], job["values"], job["seed"],
-                  base=job["base"], engine=job["engine"])
-    return _row(job["scenario"], job["index"], job["seed"], res, job["values"],
-                job["theta_tol"])
+def state_metrics(scenario: str, X: np.ndarray, status: str, r_star: float | None = None,
+                  annulus: tuple[float, float] | None = None) -> dict[str, Any]:
+    """The row metrics of one run from its final episode state ``X`` alone.
+
+    The batch records nothing, so a study row comes from the running statistics of the
+    episode state (:mod:`wipservo.sim.layout`: ``max_abs_rho``, ``sum_rho2``,
+    ``frame_statistics``, the last frame's measurement, the servo's switch count), the
+    same in the interpreted and the compiled loop. :func:`recorded_metrics` computes the
+    same numbers from a recorded run (the check of ``replay_checks`` and the tests).
+
+    Parameters
+    ----------
+    scenario : str
+    X : ndarray
+        Final episode state.
+    status : str
+        The run's end status.
+    r_star, annulus : float and (float, float), optional
+        The annulus task's goal range and [r_min, r_max] (annulus only).
+    """
+    from ..control.servo import M_SWITCHES
+    from ..sim import layout as lay
+
+    nrec = X[lay.X_NREC]
+    t_end = float(X[lay.X_LAST_T]) if nrec > 0 else 0.0
+    m: dict[str, Any] = {"t_end": t_end}
+    if scenario != "annulus":
+        if nrec > 0:
+            m["max_abs_rho"] = float(X[lay.X_MAX_RHO])
+            m["rms_rho"] = float(math.sqrt(X[lay.X_SUM_RHO2] / nrec))
+        m["completion_time"] = None
+        return m
+    m["completion_time"] = t_end if status == "done" else None
+    if X[lay.X_NFR] == 0 or not math.isfinite(X[lay.X_FSTAT + 1]):
+        return m
+    f, fs = lay.X_FMEAS, lay.X_FSTAT
+    m["switches"] = (max(0, int(X[lay.X_SERVO + M_SWITCHES]))
+                     if X[lay.X_SERVO_RAN] != 0.0 else 0)
+    m["max_abs_beta"] = float(X[fs])
+    m["min_dots_in_image"] = int(X[fs + 3])
+    m["fov_kept"] = bool(m["min_dots_in_image"] >= 5)
+    assert annulus is not None and r_star is not None
+    m["annulus_violation_m"] = float(max(0.0, annulus[0] - float(X[fs + 1]),
+                                         float(X[fs + 2]) - annulus[1]))
+    m["max_abs_rho"] = float(X[lay.X_MAX_RHO])
+    m["rms_rho"] = float(math.sqrt(X[lay.X_SUM_RHO2] / nrec))
+    m["final_e_r"] = float(X[f + 3] - r_star)
+    m["final_e_theta"] = float(X[f + 5])
+    return m
+
+
+def recorded_metrics(scenario: str, res: SimResult) -> dict[str, Any]:
+    """The row metrics of :func:`state_metrics` from a recorded run (an independent check).
+
+    Everything but ``rms_rho`` is taken from ``res.meta["metrics"]`` (the recorded
+    metrics of :func:`run_one`); ``rms_rho`` is the root of the sequential sum of rho^2
+    over the records, the sum the episode state keeps.
+    """
+    m = dict(res.meta.get("metrics", {}))
+    rho = res["rho"]
+    out = {k: m.get(k) for k in _ROW_METRICS}
+    out["t_end"] = res.t_end
+    if len(rho):
+        out["rms_rho"] = float(math.sqrt(float(np.cumsum(rho * rho)[-1]) / len(rho)))
+        out["max_abs_rho"] = float(np.max(np.abs(rho)))
+    if scenario == "annulus" and out.get("switches") is None and len(res.frames["t"]):
+        out["switches"] = 0
+    return out
+
+
+def state_row(scenario: str, job: Mapping[str, Any], status: str, message: str,
+              X: np.ndarray, b: Mapping[str, Any], theta_tol: float,
+              engine: str) -> dict[str, Any]:
+    """The table row of one run from its final episode state (:func:`state_metrics`)."""
+    if scenario == "annulus":
+        sp = b["task"].servo
+        m = state_metrics(scenario, X, status, sp.r_star, (sp.r_min, sp.r_max))
+    else:
+        m = state_metrics(scenario, X, status)
+    return _row_head(scenario, int(job["index"]), int(job["seed"]), status, message, m,
+                     job["values"], theta_tol, engine)
+
+
+def _row(scenario: str, index: int, sim_seed: int, res: SimResult,
+         values: Mapping[str, Any], theta_tol: float = THETA_TOL) -> dict[str, Any]:
+    """The table row of a recorded run (:func:`recorded_metrics`); equals its state row."""
+    return _row_head(scenario, index, sim_seed, res.status, res.message,
+                     recorded_metrics(scenario, res), values, theta_tol,
+                     res.meta.get("engine", "python"))
 
 
 # --------------------------------------------------------------------------- results
@@ -676,6 +762,17 @@ class StudyResult:
             out[k] = _describe([r.get(k) for r in rows])
         return out
 
+    def to_dataframe(self) -> Any:
+        """The runs as a :class:`pandas.DataFrame` (one row per run, typed columns).
+
+        Columns: ``index`` (int64), ``seed`` (uint64), ``status`` and ``outcome``
+        (category), ``success`` (bool), the float metrics (float64, NaN where a run has
+        none), ``switches`` and ``min_dots_in_image`` (nullable Int64), ``fov_kept``
+        (nullable boolean), ``engine`` and ``message`` (string) and one column per
+        sampled value. Needs the ``data`` extra (``pip install 'wipservo[data]'``).
+        """
+        return runs_dataframe(self.runs)
+
     def table(self) -> list[dict[str, Any]]:
         """Flat per-run rows (values as columns), as written to ``runs.csv``."""
         out = []
@@ -711,12 +808,17 @@ class StudyResult:
         d["runs"] = jsonable(self.runs)
         return d
 
-    def save(self, out_dir: str | Path, figure: bool = True) -> dict[str, str]:
-        """Write ``study.json``, ``runs.csv`` and (``figure``) ``study.png`` to ``out_dir``."""
+    def save(self, out_dir: str | Path, figure: bool = True,
+             export: Sequence[str] = ()) -> dict[str, str]:
+        """Write ``study.json``, ``runs.csv``, (``figure``) ``study.png`` and the
+        ``export`` formats (``"parquet"``: ``runs.parquet``) to ``out_dir``, atomically."""
         d = Path(out_dir)
         d.mkdir(parents=True, exist_ok=True)
         self.files["runs_csv"] = "runs.csv"
         _write_csv(d / "runs.csv", self.table())
+        if "parquet" in export:
+            write_parquet(self.to_dataframe(), d / "runs.parquet")
+            self.files["runs_parquet"] = "runs.parquet"
         if figure:
             plot_study(self, d / "study.png")
             self.files["figure"] = "study.png"
@@ -751,6 +853,62 @@ class StudyResult:
                                                       for i in self.worst))
         lines.append(f"  wall time {self.wall_time_s:.1f} s")
         return "\n".join(lines)
+
+
+_INT_METRICS = ("switches", "min_dots_in_image")
+
+
+def runs_dataframe(runs: Sequence[Mapping[str, Any]]) -> Any:
+    """Typed :class:`pandas.DataFrame` of run rows (:meth:`StudyResult.to_dataframe`)."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ValueError("to_dataframe: pandas is not installed; pip install "
+                         "'wipservo[data]'") from None
+    n = len(runs)
+    cols: dict[str, Any] = {
+        "index": pd.array([int(r["index"]) for r in runs], dtype="int64"),
+        "seed": np.array([int(r["seed"]) for r in runs], dtype=np.uint64),
+        "status": pd.Categorical([r["status"] for r in runs], categories=list(STATUSES)),
+        "outcome": pd.Categorical([r["outcome"] for r in runs]),
+        "success": np.array([bool(r["success"]) for r in runs], dtype=bool),
+    }
+    for k in _ROW_METRICS:
+        vals = [r.get(k) for r in runs]
+        if k in _INT_METRICS:
+            cols[k] = pd.array(vals, dtype="Int64")
+        elif k == "fov_kept":
+            cols[k] = pd.array(vals, dtype="boolean")
+        else:
+            cols[k] = np.array([np.nan if v is None else float(v) for v in vals])
+    cols["engine"] = pd.array([r.get("engine") for r in runs], dtype="string")
+    cols["message"] = pd.array([r.get("message") for r in runs], dtype="string")
+    keys = sorted({k for r in runs for k in r.get("values", {})})
+    for k in keys:
+        vals = [r.get("values", {}).get(k) for r in runs]
+        if all(isinstance(v, bool) for v in vals):
+            cols[k] = np.array(vals, dtype=bool)
+        elif all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
+            cols[k] = pd.array(vals, dtype="int64")
+        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            cols[k] = np.array(vals, dtype=float)
+        else:
+            cols[k] = pd.array(vals, dtype="object")
+    df = pd.DataFrame(cols, index=pd.RangeIndex(n))
+    return df
+
+
+def write_parquet(df: Any, path: str | Path) -> Path:
+    """Write a DataFrame to ``path`` as Parquet (pyarrow), atomically."""
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        raise ValueError("export = 'parquet': pyarrow is not installed; pip install "
+                         "'wipservo[data]'") from None
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        df.to_parquet(tmp, engine="pyarrow", index=False)
+    return path
 
 
 def _short(v: Any) -> str:
@@ -815,22 +973,56 @@ def _worst(scenario: str, runs: list[dict[str, Any]], k: int) -> list[int]:
 
 
 # --------------------------------------------------------------------------- the study
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C goes to the parent, which ends the workers quietly."""
-    import signal
+def _finish_rows(store: Any, rows: dict[int, dict[str, Any]], chunk: list[dict[str, Any]],
+                 bar: Any) -> None:
+    if store is not None:
+        store.add(chunk)  # one transaction per finished chunk
+    for r in chunk:
+        rows[r["index"]] = r
+    bar.update(len(chunk))
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+def run_jobs(ctx: Mapping[str, Any], jobs: Sequence[Mapping[str, Any]], *, store: Any = None,
+             scheduler: str = "processes", n_jobs: int = 1, address: str | None = None,
+             chunk_size: int | None = None, progress: bool = False,
+             desc: str = "runs") -> list[dict[str, Any]]:
+    """Run the jobs not yet in ``store`` in chunks; every row (committed ones included).
+
+    Parameters
+    ----------
+    ctx : mapping
+        ``scenario``, ``plant``, ``base``, ``engine``, ``theta_tol``.
+    jobs : sequence of mapping
+        ``index``, ``seed``, ``values`` (and ``base`` for a sweep point).
+    store : RunStore, optional
+        Where finished chunks are committed; its runs are not run again (resume).
+    scheduler, n_jobs, address, chunk_size
+        :func:`wipservo.experiments.execute.execute`; none of them changes a row.
+    progress : bool
+        A tqdm bar on stderr, updated as chunks finish.
+    """
+    from tqdm import tqdm
+
+    from .execute import chunked, default_chunk_size, execute
+
+    rows: dict[int, dict[str, Any]] = {}
+    if store is not None:
+        rows = {r["index"]: r for r in store.rows()}
+    todo = [j for j in jobs if j["index"] not in rows]
+    size = chunk_size or default_chunk_size(len(todo), n_jobs)
+    with tqdm(total=len(jobs), initial=len(rows), desc=desc, unit="run",
+              disable=not progress, file=sys.stderr) as bar:
+        for chunk in execute(ctx, chunked(todo, size), scheduler=scheduler, n_jobs=n_jobs,
+                             address=address):
+            _finish_rows(store, rows, chunk, bar)
+    return [rows[j["index"]] for j in jobs]
 
 
-def _stop_workers(ex: Any) -> None:
-    """Cancel pending runs and terminate the worker processes of a process pool."""
-    procs = list((getattr(ex, "_processes", None) or {}).values())
-    ex.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        if p.is_alive():
-            p.terminate()
-    for p in procs:
-        p.join(timeout=5)
+def _study_spec(scenario: str, plant: str, n_runs: int, seed: int, dists: Mapping[str, Any],
+                base: Mapping[str, Any], engine: str, theta_tol: float) -> dict[str, Any]:
+    return {"format": STUDY_FORMAT, "scenario": scenario, "plant": plant, "n_runs": n_runs,
+            "seed": str(seed), "perturbations": {k: d.describe() for k, d in dists.items()},
+            "base": jsonable(base), "engine": engine, "theta_tol": theta_tol}
 
 
 def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
@@ -838,7 +1030,9 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
               base: Mapping[str, Any] | None = None, out_dir: str | Path | None = None,
               n_worst: int = 3, n_jobs: int = 1, engine: str = "auto",
               theta_tol: float = THETA_TOL, progress: bool = False,
-              figure: bool = True) -> StudyResult:
+              figure: bool = True, resume: bool = False, overwrite: bool = False,
+              scheduler: str = "processes", address: str | None = None,
+              chunk_size: int | None = None, export: Sequence[str] = ()) -> StudyResult:
     """Run ``n_runs`` seeded runs of a scenario under perturbations.
 
     Parameters
@@ -855,26 +1049,43 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     base : mapping, optional
         Scenario tables (as in a scenario TOML file) the runs start from.
     out_dir : path, optional
-        Write ``study.json``, ``runs.csv``, ``study.png`` and the worst runs
-        (``run_<index>.npz``) there.
+        The run store ``runs.sqlite`` (written as chunks finish,
+        :mod:`wipservo.experiments.store`), then ``study.json``, ``runs.csv``,
+        ``study.png`` and the worst runs (``run_<index>.npz``) rendered from it. A
+        non-empty folder needs ``resume`` or ``overwrite``.
     n_worst : int
         How many worst runs to save (re-run in this process, checked against their rows).
     n_jobs : int
-        Worker processes (1: in this process). Results do not depend on it.
+        Local workers (1: in this process). Results do not depend on it.
     engine : {"auto", "compiled", "python"}
-        Execution mode of every run (``auto``: compiled where every component compiles,
-        which all built-in ones do). The modes give the same bits, noise included.
+        Execution mode of every run (``auto``: the compiled batch where every component
+        compiles, which all built-in ones do). The modes give the same bits.
     theta_tol : float
         Annulus success needs ``|final e_theta| <= theta_tol`` [rad] besides ``done``.
     progress : bool
         Show a tqdm progress bar on stderr.
     figure : bool
         Write ``study.png`` with the outputs.
+    resume : bool
+        Continue the study whose store is in ``out_dir`` (same spec, else ``ValueError``);
+        the result equals an uninterrupted run's.
+    overwrite : bool
+        Replace a previous study's files in ``out_dir``.
+    scheduler : {"processes", "dask"}
+        Where chunks run (:mod:`wipservo.experiments.execute`).
+    address : str, optional
+        ``tcp://HOST:PORT`` of an existing Dask scheduler.
+    chunk_size : int, optional
+        Runs per chunk (default: about four chunks per worker, at most 64).
+    export : sequence of str
+        Extra table formats beside CSV: ``"parquet"`` (``runs.parquet``, pyarrow).
 
     Returns
     -------
     StudyResult
     """
+    from .execute import SCHEDULERS
+
     t0 = time.perf_counter()
     n_runs = check_int("study", "n_runs", n_runs, low=1)
     seed = check_int("study", "seed", seed, low=0)
@@ -882,9 +1093,16 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
         raise ValueError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^64 - 1]")
     n_worst = check_int("study", "n_worst", n_worst, low=0)
     n_jobs = check_int("study", "n_jobs", n_jobs, low=1)
+    if chunk_size is not None:
+        chunk_size = check_int("study", "chunk_size", chunk_size, low=1)
     theta_tol = check_real("study", "theta_tol", theta_tol, low=0.0, high=math.pi)
     if engine not in ENGINES:
         raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+    if scheduler not in SCHEDULERS:
+        raise ValueError(f"scheduler = {scheduler!r}: allowed {', '.join(SCHEDULERS)}")
+    for e in export:
+        if e not in EXPORTS:
+            raise ValueError(f"export = {e!r}: allowed {', '.join(EXPORTS)}")
     from .schema import check_physics, check_tables
 
     if scenario in STUDY_SCENARIOS:
@@ -899,59 +1117,60 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     jobs = []
     for i, child in enumerate(children):
         values, sim_seed = sample_run_values(dists, child)
-        jobs.append({"scenario": scenario, "plant": plant, "base": base, "values": values,
-                     "seed": sim_seed, "index": i, "engine": engine, "theta_tol": theta_tol})
+        jobs.append({"index": i, "seed": sim_seed, "values": values})
     _build(scenario, plant, base, jobs[0]["values"], jobs[0]["seed"])  # bad input: fail fast
-    rows: list[dict[str, Any] | None] = [None] * n_runs
-    from tqdm import tqdm
+    ctx = {"scenario": scenario, "plant": plant, "base": base, "engine": engine,
+           "theta_tol": theta_tol}
+    store = None
+    if out_dir is not None:
+        from .store import STORE_NAME, RunStore, clear_worst_runs, prepare_out_dir
 
-    with tqdm(total=n_runs, desc=f"study {scenario} [{plant}]", unit="run",
-              disable=not progress, file=sys.stderr) as bar:
-        if n_jobs == 1:
-            for job in jobs:
-                rows[job["index"]] = _run_job(job)
-                bar.update(1)
-        else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            ex = ProcessPoolExecutor(max_workers=min(n_jobs, n_runs),
-                                     initializer=_ignore_sigint)
-            try:
-                futs = {ex.submit(_run_job, job): job["index"] for job in jobs}
-                for fut in as_completed(futs):
-                    rows[futs[fut]] = fut.result()
-                    bar.update(1)
-            except BaseException:  # Ctrl-C or a failed run: the workers end with us
-                _stop_workers(ex)
-                raise
-            ex.shutdown()
-    runs = [r for r in rows if r is not None]
+        d = prepare_out_dir(out_dir, resume=resume, overwrite=overwrite)
+        store = RunStore(d / STORE_NAME, _study_spec(scenario, plant, n_runs, seed, dists,
+                                                      base, engine, theta_tol),
+                         kind="study", seed=seed)
+        clear_worst_runs(d)
+    try:
+        runs = run_jobs(ctx, jobs, store=store, scheduler=scheduler, n_jobs=n_jobs,
+                        address=address, chunk_size=chunk_size, progress=progress,
+                        desc=f"study {scenario} [{plant}]")
+    finally:
+        if store is not None:
+            store.close()
     study = StudyResult(scenario=scenario, plant=plant, n_runs=n_runs, seed=seed,
                         perturbations={k: d.describe() for k, d in dists.items()},
                         base=base, engine=engine, runs=runs,
                         worst=_worst(scenario, runs, n_worst), theta_tol=theta_tol)
     if out_dir is not None:
         d = Path(out_dir)
-        d.mkdir(parents=True, exist_ok=True)
         saved = []
         for idx in study.worst:
             res = run_one(scenario, plant, jobs[idx]["values"], jobs[idx]["seed"], base=base,
-                          engine=engine)
+                          engine=runs[idx]["engine"])
             row = _row(scenario, idx, jobs[idx]["seed"], res, jobs[idx]["values"], theta_tol)
             study.replay_checks[str(idx)] = bool(row == runs[idx])
             name = f"run_{idx:04d}.npz"
             res.save(d / name)
             saved.append(name)
         study.files["worst_runs"] = saved
+        study.files["store"] = "runs.sqlite"
         study.wall_time_s = time.perf_counter() - t0
-        study.save(d, figure=figure)
+        study.save(d, figure=figure, export=export)
     study.wall_time_s = time.perf_counter() - t0
     return study
 
 
 # --------------------------------------------------------------------------- files
-def load_study(study_dir: str | Path) -> dict[str, Any]:
-    """The content of ``study_dir/study.json``."""
+class LoadedStudy(dict):
+    """The content of a ``study.json`` (a dict) with :meth:`to_dataframe`."""
+
+    def to_dataframe(self) -> Any:
+        """The runs as a typed :class:`pandas.DataFrame` (:meth:`StudyResult.to_dataframe`)."""
+        return runs_dataframe(self["runs"])
+
+
+def load_study(study_dir: str | Path) -> LoadedStudy:
+    """The content of ``study_dir/study.json`` (a dict with ``to_dataframe()``)."""
     p = Path(study_dir) / "study.json"
     if not p.is_file():
         raise FileNotFoundError(f"{str(p)!r} not found (not a study folder)")
@@ -963,7 +1182,7 @@ def load_study(study_dir: str | Path) -> dict[str, Any]:
                          f"replayed by this version; re-run the study (format {STUDY_FORMAT})")
     if fmt != STUDY_FORMAT:
         raise ValueError(f"{p}: not a wipservo study file (format {fmt!r})")
-    return data
+    return LoadedStudy(data)
 
 
 def replay_run(study_dir: str | Path, index: int, engine: str | None = None) -> SimResult:

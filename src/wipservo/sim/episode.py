@@ -70,6 +70,7 @@ from .layout import (
     X_DINDEX,
     X_DVALUE,
     X_FMEAS,
+    X_FSTAT,
     X_FRAME_J,
     X_FRAME_NEXT,
     X_INFO,
@@ -242,6 +243,7 @@ def init_state(P: np.ndarray, I: np.ndarray, s0: np.ndarray, seed: int) -> np.nd
     X[X_TRACK:X_TRACK + 6] = (math.nan, math.nan, 0.0, 0.0, 0.0, math.nan)
     X[X_VIS + 2] = math.nan
     X[X_FMEAS:X_FMEAS + 8] = math.nan
+    X[X_FSTAT:X_FSTAT + 4] = math.nan
     X[X_RNG_CAM:X_RNG_CAM + 2 * N_RNG] = seed_state(seed, 2)
     return X
 

@@ -219,6 +219,10 @@ X_FNC = X_BLOCK.add("frame_nc", N_DOTS, "px", "corrected n of the last frame")
 X_FVIS = X_BLOCK.add("frame_visible", N_DOTS, doc="dot visible in the last frame")
 X_FMEAS = X_BLOCK.add("frame_measurement", 8, doc="beta, beta_true, r, r_true, theta, "
                       "theta_true, n_visible, rho_meas of the last frame")
+X_FSTAT = X_BLOCK.add("frame_statistics", 4, "rad, m, m, -",
+                      "over every frame: max |beta_true|, min r_true, max r_true, fewest "
+                      "dots inside the image (raw h, n against the borders, before "
+                      "dropout); nan before the first frame")
 X_Q = X_BLOCK.add("latency_queue", 2, doc="head, length")
 X_QUEUE = X_BLOCK.add("latency_ring", 0, doc="tail: per slot t, r, v, theta, beta, "
                       "hc (5), nc (5), visible (5)")

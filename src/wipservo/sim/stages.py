@@ -145,6 +145,7 @@ from .layout import (
     X_FMEAS,
     X_FN,
     X_FNC,
+    X_FSTAT,
     X_FVIS,
     X_INFO,
     X_K,
@@ -287,6 +288,7 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> bool
     method = I[I_METHOD]
     rho_meas = rho + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0 else 0.0)
     nvis = 0
+    n_in = 0
     for i in range(N_DOTS):
         o = P_PTS + 3 * i
         hi, ni, zc = project_point(P[o], P[o + 1], P[o + 2], x, y, psi, rho, axle_h,
@@ -295,6 +297,8 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> bool
             hi += pix_std * rng_normal(X, X_RNG_CAM)
             ni += pix_std * rng_normal(X, X_RNG_CAM)
         vis = zc > 0.0 and in_image(hi, ni, h_min, h_max, n_min, n_max)
+        if vis:
+            n_in += 1
         if dropout != 0.0 and rng_uniform(X, X_RNG_CAM) < dropout:
             vis = False
         if vis:
@@ -360,6 +364,18 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> bool
     X[f], X[f + 1], X[f + 2], X[f + 3] = beta, beta_true, r, r_true
     X[f + 4], X[f + 5], X[f + 6], X[f + 7] = theta, theta_true, float(nvis), rho_meas
     X[X_LOST_NV] = float(nvis)
+    # running frame statistics (the study metrics of a run without a recording);
+    # ``not (a <= b)`` also replaces the nan of the first frame
+    s = X_FSTAT
+    ab = abs(beta_true)
+    if not ab <= X[s]:
+        X[s] = ab
+    if not r_true >= X[s + 1]:
+        X[s + 1] = r_true
+    if not r_true <= X[s + 2]:
+        X[s + 2] = r_true
+    if not float(n_in) >= X[s + 3]:
+        X[s + 3] = float(n_in)
     return centre
 
 

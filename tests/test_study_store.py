@@ -219,3 +219,30 @@ def test_dataframe_dtypes_and_parquet(tmp_path: Path) -> None:
     pq = pd.read_parquet(tmp_path / "runs.parquet")
     assert len(pq) == 5 and list(pq["seed"]) == list(df["seed"])
     assert os.path.exists(tmp_path / STORE_NAME)
+
+
+def test_start_pose_sweep_writes_its_heatmap_and_store(tmp_path: Path) -> None:
+    from wipservo.experiments.sweep import parse_grid, run_sweep
+
+    grid = parse_grid(["task.r0=1.8:4.2:4", "task.theta0=-2.4:2.4:4"])
+    res = run_sweep("annulus", "kinematic", grid, out_dir=tmp_path, n_jobs=2)
+    assert len(res.runs) == 16 and len(res.points()) == 16
+    png = (tmp_path / "sweep.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    meta, rows = read_store(tmp_path / STORE_NAME)
+    assert meta["kind"] == "sweep" and rows == res.runs
+    assert {(r["values"]["task.r0"], r["values"]["task.theta0"]) for r in rows} == {
+        (a, b) for a in grid["task.r0"] for b in grid["task.theta0"]}
+    with pytest.raises(ValueError, match="START:STOP:N"):
+        parse_grid(["task.r0=1:2"])
+
+
+def test_balance_sweep_region_of_attraction(tmp_path: Path) -> None:
+    from wipservo.experiments.sweep import run_sweep
+
+    res = run_sweep("balance", "lqr", {"options.rho0": [0.05, 0.6], "start.rhodot0":
+                                       [0.0, 3.0]}, out_dir=tmp_path,
+                    base={"options": {"duration": 2.0}})
+    pts = {(p["options.rho0"], p["start.rhodot0"]): p["success_rate"] for p in res.points()}
+    assert pts[(0.05, 0.0)] == 1.0 and pts[(0.6, 3.0)] == 0.0
+    assert (tmp_path / "sweep.png").is_file()

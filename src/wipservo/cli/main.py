@@ -231,6 +231,9 @@ def load_robot_toml(path: Path, base: WIPParams | None = None) -> WIPParams:
 from .study_cmd import study as _study_cmd  # noqa: E402
 
 cli.add_command(_study_cmd)
+from .sweep_cmd import sweep as _sweep_cmd  # noqa: E402
+
+cli.add_command(_sweep_cmd)
 
 
 def main() -> None:

@@ -54,7 +54,7 @@ import numpy as np
 from scipy import stats
 
 from .._atomic import atomic_path, save_figure, write_json
-from ..dynamics.state import S_PSI, S_RHO, S_X, S_Y, WIPState
+from ..dynamics.state import S_PSI, S_RHO, S_RHODOT, S_X, S_Y, WIPState
 from ..params import WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
 from ..sim import STATUSES, SimConfig, SimResult, UnicyclePlant, VisionNoise, WIPPlant, simulate
@@ -420,9 +420,13 @@ def _make_sensors(nominal: WIPParams, values: Mapping[str, Any]) -> NoisySensors
     return NoisySensors.for_robot(nominal, SensorNoise(**fields))
 
 
+#: Start offsets set by sweep axes (``start.rhodot0``), not sampled.
+_SWEEP_OFFSETS = {"rhodot0_offset": S_RHODOT}
+
+
 def _offset_state(s0: np.ndarray, values: Mapping[str, Any]) -> np.ndarray:
     s = np.array(s0, dtype=float)
-    for name, idx in _INITIAL.values():
+    for name, idx in (*_INITIAL.values(), *_SWEEP_OFFSETS.items()):
         if name in values:
             s[idx] += values[name]
     return s

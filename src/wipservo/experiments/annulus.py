@@ -16,7 +16,7 @@ import numpy as np
 
 from ..control.servo import MODE_NAMES, ServoParams, SwitchedServoController
 from ..dynamics.state import WIPState
-from ..params import CameraParams, WIPParams
+from ..params import CameraParams, ImageParams, WIPParams
 from ..params._validate import check_real, check_unknown_keys
 from ..params.landmark import LandmarkParams
 from ..sim import (
@@ -71,6 +71,8 @@ class AnnulusTask:
         Track the triangulated theta over frames (odometry prediction, mirror-root
         disambiguation; :class:`~wipservo.sim.visual.ThetaTracking`); ``False`` uses the
         raw per-frame triangulation, which pixel noise can flip to the mirror solution.
+    image : ImageParams
+        The camera model (``[camera.image]``): projected points (default) or rendered.
     """
 
     landmark: LandmarkParams = field(default_factory=LandmarkParams)
@@ -84,6 +86,7 @@ class AnnulusTask:
     noise: VisionNoise = field(default_factory=VisionNoise)
     lost_timeout: float = 0.0
     theta_tracking: bool = True
+    image: ImageParams = field(default_factory=ImageParams)
 
     def __post_init__(self) -> None:
         o = "AnnulusTask"
@@ -108,7 +111,8 @@ class AnnulusTask:
         """Keyword arguments of :class:`~wipservo.sim.VisualServoSource` for this task."""
         return {"method": self.method, "theta_source": self.theta_source, "noise": self.noise,
                 "lost_timeout": self.lost_timeout,
-                "theta_tracking": ThetaTracking(enabled=self.theta_tracking)}
+                "theta_tracking": ThetaTracking(enabled=self.theta_tracking),
+                "image": self.image}
 
     def replace(self, **changes: Any) -> AnnulusTask:
         """A validated copy with some fields changed."""
@@ -121,7 +125,8 @@ class AnnulusTask:
                 "beta0": self.beta0, "servo": self.servo.to_dict(), "duration": self.duration,
                 "method": self.method, "theta_source": self.theta_source,
                 "noise": self.noise.to_dict(), "lost_timeout": self.lost_timeout,
-                "theta_tracking": self.theta_tracking}
+                "theta_tracking": self.theta_tracking, **(
+                    {"image": self.image.to_dict()} if self.image.rendered else {})}
 
 
 def start_state(task: AnnulusTask) -> WIPState:

@@ -34,12 +34,22 @@ class LandmarkParams:
         Height of the landmark centre above the ground [m] (> 0). ``None`` puts it at the
         camera height at rho = 0, i.e. ``wheel_radius + mount_height`` (see
         :meth:`resolved_height`).
+    dot_radius : float
+        Radius of each printed dot [m] (> 0; used by the rendered camera).
+    plate_size : float or None
+        Side of the square white plate the dots are printed on [m]; ``None``: ``size +
+        6 dot_radius``.
+    dot_reflectance : float
+        Brightness of a dot relative to the plate, in [0, 1) (the contrast).
     """
 
     position_xy: tuple[float, float] = (0.0, 0.0)
     facing: float = math.pi / 2
     size: float = 0.3
     height: float | None = None
+    dot_radius: float = 0.02
+    plate_size: float | None = None
+    dot_reflectance: float = 0.1
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -57,6 +67,22 @@ class LandmarkParams:
         if self.height is not None:
             set_(self, "height",
                  check_real("LandmarkParams", "height", _scalar(self.height), low=0.0))
+        set_(self, "dot_radius", check_real("LandmarkParams", "dot_radius",
+                                            _scalar(self.dot_radius), low=0.0))
+        if self.plate_size is not None:
+            set_(self, "plate_size", check_real("LandmarkParams", "plate_size",
+                                                _scalar(self.plate_size),
+                                                low=0.0))
+        set_(self, "dot_reflectance", check_real("LandmarkParams", "dot_reflectance",
+                                                 _scalar(self.dot_reflectance), low=0.0,
+                                                 low_inclusive=True, high=1.0,
+                                                 high_inclusive=False))
+
+    @property
+    def resolved_plate_size(self) -> float:
+        """Side of the white plate [m] (``size + 6 dot_radius`` unless set)."""
+        return self.plate_size if self.plate_size is not None else \
+            self.size + 6.0 * self.dot_radius
 
     def resolved_height(self, camera: Any = None, robot: Any = None) -> float:
         """Height of the landmark centre [m].

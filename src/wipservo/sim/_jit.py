@@ -42,7 +42,9 @@ from ..dynamics import kinematics as _kinematics
 from ..dynamics import trig as _trig
 from ..dynamics import wip as _wip
 from ..vision import _kernels as _vk
+from ..vision import render as _render
 from . import episode as _episode
+from . import imaging as _imaging
 from . import rng as _rng
 from . import stages as _stages
 from .layout import N_FRAME_COLS, N_REC_COLS
@@ -64,6 +66,12 @@ JITABLE_FUNCTIONS = (
     _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
     _vk.ibvs_two_dots,
     _rng.mrg32k3a_next, _rng.rng_uniform, _rng.rng_normal,
+    _render.distort_point, _render.undistort_point, _render.pose_basis, _render._level,
+    _render._mixed, _render.render_patch, _render.detect_blob, _render.predict_dot,
+    _render.exposure_poses, _render.plane_dots,
+    _imaging.sensor_dn, _imaging.roi_window, _imaging._detect_undistort,
+    _imaging.roi_measure_dot, _imaging.roi_detect_image, _imaging.render_detect_roi,
+    _imaging.render_frame,
     _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
     _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
     _stages.balance_control, _stages.plant_step,
@@ -250,13 +258,13 @@ def _purge_cache(cache: Any) -> None:
 @njit(cache=True, error_model="numpy")
 def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     """One recorded episode with the built-in components; its end status code."""
-    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None)
+    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, None)
 
 
 @njit(error_model="numpy")
 def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
     """One recorded episode with a jitted user balance controller ``ctrl``."""
-    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None)
+    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, None)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -267,7 +275,7 @@ def run_batch_kernel(PP, II, XX):  # noqa: ANN001, ANN201
         rec = np.empty((1, N_REC_COLS))
         frames = np.empty((1, N_FRAME_COLS))
         _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
-                             None, None)
+                             None, None, None)
 
 
 @njit(cache=True, error_model="numpy")
@@ -278,7 +286,7 @@ def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
         rec = np.empty((1, N_REC_COLS))
         frames = np.empty((1, N_FRAME_COLS))
         _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, None, None, None,
-                             None, None)
+                             None, None, None)
 
 
 @njit(error_model="numpy")
@@ -289,4 +297,17 @@ def run_batch_kernel_ctrl(PP, II, XX, ctrl):  # noqa: ANN001, ANN201
         rec = np.empty((1, N_REC_COLS))
         frames = np.empty((1, N_FRAME_COLS))
         _episode.run_episode(PP[e], II[e], XX[e], rec, frames, False, ctrl, None, None,
-                             None, None)
+                             None, None, None)
+
+
+# --------------------------------------------------------------------------- camera
+@njit(cache=True, error_model="numpy")
+def render_frame_kernel(P, X, img, noise):  # noqa: ANN001, ANN201
+    """:func:`wipservo.sim.imaging.render_frame` compiled (the whole image)."""
+    _imaging.render_frame(P, X, img, noise)
+
+
+@njit(cache=True, error_model="numpy")
+def roi_detect_image_kernel(P, X, img, out):  # noqa: ANN001, ANN201
+    """:func:`wipservo.sim.imaging.roi_detect_image` compiled."""
+    _imaging.roi_detect_image(P, X, img, out)

@@ -38,6 +38,7 @@ from .layout import (
     LOST_DROPOUT,
     LOST_H,
     LOST_N,
+    LOST_UNDETECTED,
     N_DOTS,
     N_FRAME_COLS,
     N_REC_COLS,
@@ -132,7 +133,7 @@ def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
 
 def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: np.ndarray,
          record: bool, ctrl_hook, sens_hook, ref_hook, servo_hook,
-         plant_hook) -> int:  # noqa: ANN001
+         plant_hook, camera_hook) -> int:  # noqa: ANN001
     """Advance the closed loop by one plant step; the status code after it.
 
     Parameters
@@ -150,6 +151,10 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
         ``I``/``P``); ``ctrl_hook`` may be a jitted function in the compiled mode.
         ``plant_hook(X, dt)`` advances an external plant (e.g. a physics engine) by
         one step with the held command ``X_U`` and writes its state into ``X_S``.
+    camera_hook : callable or None
+        A detector without a compiled form (the OpenCV one) on the rendered camera:
+        ``camera_hook(P, I, X, t)`` writes the frame's labelled dots
+        (:func:`wipservo.sim.stages.measure_frame`).
 
     Returns
     -------
@@ -166,7 +171,8 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
     do_record = False
     if k == X[X_FRAME_NEXT]:
         fi = int(X[X_NFR]) if record else 0
-        st = reference(P, I, X, t, frames[fi], record, ref_hook, servo_hook)
+        st = reference(P, I, X, t, frames[fi], record, ref_hook, servo_hook,
+                       camera_hook)
         X[X_NFR] += 1.0
         j = X[X_FRAME_J] + 1.0
         X[X_FRAME_J] = j
@@ -217,12 +223,12 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
 
 def run_episode(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
                 frames: np.ndarray, record: bool, ctrl_hook, sens_hook, ref_hook,
-                servo_hook, plant_hook) -> int:  # noqa: ANN001
+                servo_hook, plant_hook, camera_hook) -> int:  # noqa: ANN001
     """Tick until the run ends; the end status code."""
     status = ST_RUNNING
     while status == ST_RUNNING:
         status = tick(P, I, X, rec, frames, record, ctrl_hook, sens_hook, ref_hook,
-                      servo_hook, plant_hook)
+                      servo_hook, plant_hook, camera_hook)
     return status
 
 
@@ -266,6 +272,7 @@ def new_records(P: np.ndarray, I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 _LOST_BOUND = {
     LOST_BEHIND: "the landmark is behind the camera",
     LOST_DROPOUT: "the centre dot was not detected (dropout)",
+    LOST_UNDETECTED: "the centre dot was not found in the rendered image",
 }
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..control.servo import N_GAINS, N_MEM
 from ..params.robot import N_PARAMS
+from ..vision.render import N_IMG
 from .rng import N_RNG
 
 __all__ = ["Block", "P_BLOCK", "I_BLOCK", "X_BLOCK", "REC_COLUMNS", "FRAME_COLUMNS",
@@ -85,6 +86,11 @@ CAUSE_NONE, CAUSE_CONTROLLER, CAUSE_PLANT, CAUSE_OVERFLOW = 0, 1, 2, 3
 LOST_BEHIND, LOST_H, LOST_N, LOST_DROPOUT = 1, 2, 3, 4
 N_DOTS = 5
 MAX_PUSHES_HINT = 8
+#: Camera models (``[camera.image] model``) and detectors on the rendered image.
+CAMERA_POINTS, CAMERA_RENDERED = 0, 1
+DETECTOR_ROI, DETECTOR_OPENCV = 0, 1
+#: A dot inside the image that the detector on the rendered image did not find.
+LOST_UNDETECTED = 5
 
 # --------------------------------------------------------------------------- I (int64)
 I_BLOCK = Block("I")
@@ -110,6 +116,8 @@ I_ENC_COUNTS = I_BLOCK.add("encoder_counts", doc="encoder counts per revolution 
 I_LAG = I_BLOCK.add("motor_lag_on", doc="first-order motor lag on")
 I_N_PUSH = I_BLOCK.add("n_pushes", doc="number of pushes in the P tail")
 I_SLOPE = I_BLOCK.add("slope_on", doc="ground slope on")
+I_CAMERA_MODEL = I_BLOCK.add("camera_model", doc="CAMERA_POINTS or CAMERA_RENDERED")
+I_DETECTOR = I_BLOCK.add("detector", doc="DETECTOR_ROI or DETECTOR_OPENCV (interpreted)")
 N_I = I_BLOCK.size
 
 # --------------------------------------------------------------------------- P (float64)
@@ -166,6 +174,9 @@ P_LAG_FRAC = P_BLOCK.add("lag_mean", doc="tau_m / dt (1 - exp(-dt / tau_m))")
 P_SLOPE = P_BLOCK.add("slope", unit="rad")
 P_SLOPE_HEADING = P_BLOCK.add("slope_heading", unit="rad")
 P_PUSH_H0 = P_BLOCK.add("push_default_height", unit="m", doc="com_height")
+P_IMG = P_BLOCK.add("image", N_IMG, doc="rendered camera (vision.render IM_* indices)")
+P_IMG_DOTS = P_BLOCK.add("image_dots", 2 * N_DOTS, "m", "dots (5, 2) in plane coordinates "
+                         "(tangent, up) about the centre dot")
 P_PUSHES = P_BLOCK.add("pushes", 0, "s, N, s, m", "tail: (t, force, duration, height) each")
 N_P_FIXED = P_BLOCK.size
 N_PUSH_FIELDS = 4

@@ -157,10 +157,40 @@ def _pack_visual(src: VisualServoSource, P: np.ndarray, I: np.ndarray, ctx: _Ctx
     P[lay.P_LOST_TIMEOUT] = src.lost_timeout
     P[lay.P_PIX_STD], P[lay.P_RANGE_STD] = nz.pixel_std, nz.range_std
     P[lay.P_VPITCH_STD], P[lay.P_DROPOUT] = nz.pitch_std, nz.dropout
+    _pack_image(src, P, I)
     tr = src.theta_tracking
     P[lay.P_TRACKER:lay.P_TRACKER + 7] = (float(tr.enabled), tr.bearing_std(nz, cam.focal_px),
                                       tr.process_std, tr.min_quality, tr.gate, tr.llr_lock,
                                       float(tr.max_acquire_frames))
+
+
+def _pack_image(src: VisualServoSource, P: np.ndarray, I: np.ndarray) -> None:
+    """The rendered camera's block ``P_IMG`` (``vision.render`` ``IM_*`` indices)."""
+    from ..vision import render as rd
+
+    im, cam, lm = src.image, src.camera, src.landmark
+    I[lay.I_CAMERA_MODEL] = lay.CAMERA_RENDERED if im.rendered else lay.CAMERA_POINTS
+    I[lay.I_DETECTOR] = lay.DETECTOR_OPENCV if im.detector == "opencv" else lay.DETECTOR_ROI
+    G = np.zeros(rd.N_IMG)
+    G[rd.IM_CX], G[rd.IM_CY] = cam.cx, cam.cy
+    G[rd.IM_W], G[rd.IM_H] = cam.width_px, cam.height_px
+    G[rd.IM_K1], G[rd.IM_K2] = im.k1, im.k2
+    G[rd.IM_EXPOSURE] = im.exposure
+    plate = im.plate_e()
+    G[rd.IM_PLATE_E], G[rd.IM_DOT_E] = plate, plate * lm.dot_reflectance
+    G[rd.IM_BG_E] = plate * im.background_level
+    G[rd.IM_READ_E], G[rd.IM_GAIN] = im.read_noise, im.gain
+    G[rd.IM_SHOT] = float(im.shot_noise)
+    G[rd.IM_THRESH] = im.threshold if im.threshold is not None else \
+        0.5 * (G[rd.IM_PLATE_E] + G[rd.IM_DOT_E]) / im.gain
+    G[rd.IM_DOT_R] = lm.dot_radius
+    half = 0.5 * lm.resolved_plate_size
+    G[rd.IM_PLATE_HW] = G[rd.IM_PLATE_HH] = half
+    G[rd.IM_MARGIN], G[rd.IM_MIN_AREA] = im.margin, im.min_area
+    G[rd.IM_SS], G[rd.IM_BLUR_N] = im.supersample, im.blur_samples
+    P[lay.P_IMG:lay.P_IMG + rd.N_IMG] = G
+    pts = np.asarray(src.points, dtype=float).reshape(5, 3)
+    P[lay.P_IMG_DOTS:lay.P_IMG_DOTS + 10] = rd.plane_dots(pts, lm.facing).reshape(10)
 
 
 def _pack_servo(servo: SwitchedServoController, P: np.ndarray, I: np.ndarray) -> None:
@@ -271,8 +301,8 @@ class Episode:
     P, I : ndarray
         Parameters and codes (:mod:`wipservo.sim.layout`).
     hooks : tuple
-        ``(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook)`` for the interpreted
-        mode.
+        ``(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook, camera_hook)`` for the
+        interpreted mode.
     jit_controller : callable or None
         A numba-jitted user controller (passed to the compiled kernel).
     python_only : list of str
@@ -285,7 +315,7 @@ class Episode:
 
     P: np.ndarray
     I: np.ndarray
-    hooks: tuple[Any, Any, Any, Any, Any]
+    hooks: tuple[Any, Any, Any, Any, Any, Any]
     jit_controller: Any
     python_only: list[str]
     input_names: tuple[str, ...]
@@ -335,7 +365,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     cfg = config or SimConfig()
     ctx = _Ctx()
     python_only: list[str] = []
-    ctrl_hook = sens_hook = ref_hook = servo_hook = plant_hook = None
+    ctrl_hook = sens_hook = ref_hook = servo_hook = plant_hook = camera_hook = None
     jit_ctrl = None
     n_push = len(getattr(plant, "pushes", ()))
     P = np.zeros(lay.p_size(n_push))
@@ -417,6 +447,12 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
         rk(src, P, I, ctx)
         if type(src) is VisualServoSource:
             frame_kind = "visual"
+            if src.image.rendered and src.image.detector == "opencv":
+                from .opencv_camera import OpenCVCameraHook
+
+                camera_hook = OpenCVCameraHook(src)
+                python_only.append("camera: the OpenCV detector (camera.image.detector = "
+                                   "'opencv') runs interpreted only ('roi' compiles)")
             if type(src.servo) is SwitchedServoController:
                 _pack_servo(src.servo, P, I)
             else:
@@ -429,7 +465,8 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
         python_only.append(f"reference: {type(src).__name__} has no compiled form "
                            "(constants and VisualServoSource have)")
     I[lay.I_HAS_GOAL] = int(bool(src.has_goal))
-    return Episode(P=P, I=I, hooks=(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook),
+    return Episode(P=P, I=I, hooks=(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook,
+                                                camera_hook),
                    jit_controller=jit_ctrl, python_only=python_only,
                    input_names=tuple(plant.input_names), has_goal=bool(src.has_goal),
                    frame_kind=frame_kind,

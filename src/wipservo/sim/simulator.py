@@ -154,7 +154,7 @@ class Simulator:
         if hasattr(self.sensors, "reset") and ep.hooks[1] is not None:
             self.sensors.reset(rng)
         (self._ctrl_hook, self._sens_hook, self._ref_hook, self._servo_hook,
-         self._plant_hook) = ep.hooks
+         self._plant_hook, self._camera_hook) = ep.hooks
         self._tick_hooks = ep.hooks
         self._user_info = hasattr(self._ctrl_hook, "info")
         self._info_cols: dict[str, np.ndarray] = {}
@@ -300,7 +300,7 @@ class Simulator:
             raise ValueError("observe_frame: the reference source is not a VisualServoSource")
         X = self._X.copy()
         P = self._ep.P
-        measure_frame(P, self._ep.I, X, self.t)
+        measure_frame(P, self._ep.I, X, self.t, self._camera_hook)
         f = lay.X_FMEAS
         vis = X[lay.X_FVIS:lay.X_FVIS + 5] != 0.0
         meas = ServoMeasurement(self.t, X[lay.X_FHC:lay.X_FHC + 5].copy(),

@@ -39,6 +39,9 @@ from ..vision._kernels import (
 )
 from ..vision._kernels import wrap_angle as vision_wrap_angle
 from .layout import (
+    CAMERA_RENDERED,
+    I_CAMERA_MODEL,
+    LOST_UNDETECTED,
     CAUSE_CONTROLLER,
     CTRL_LQR,
     CTRL_NONE,
@@ -169,6 +172,7 @@ from .layout import (
     X_UCMD,
     X_VIS,
 )
+from .imaging import render_detect_roi
 from .rng import rng_normal, rng_uniform
 
 _TWO_PI = 2.0 * math.pi
@@ -271,13 +275,20 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
 
 
 # --------------------------------------------------------------------------- camera
-def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> bool:
+def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
+                  camera_hook) -> bool:  # noqa: ANN001 - a Python callable or None
     """Image, range and pose-error measurement of the current state (equations.md 5).
 
     Writes the dots' raw and corrected coordinates and visibility (``X_FH`` ...
     ``X_FVIS``) and ``X_FMEAS`` = (beta, beta_true, r, r_true, theta_err,
     theta_err_true, n_visible, rho_meas); updates the theta_tilde estimate. Returns
     whether the landmark centre is visible.
+
+    The camera model ``I[I_CAMERA_MODEL]``: ``CAMERA_POINTS`` projects the dot centres
+    and adds the Gaussian pixel noise; ``CAMERA_RENDERED`` renders the image and detects
+    the dots on it (:func:`wipservo.sim.imaging.render_detect_roi`, or ``camera_hook``,
+    the interpreted mode's OpenCV detector); its centroids (``nan`` for a dot not found)
+    and validity flags go through the same correction, bearing and estimation.
     """
     x, y, psi, rho = X[X_S], X[X_S + 1], X[X_S + 2], X[X_S + 3]
     lam, axle_h, mount_h = P[P_LAM], P[P_AXLE], P[P_MOUNT]
@@ -287,14 +298,31 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> bool
     method = I[I_METHOD]
     rho_meas = rho + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0 else 0.0)
     nvis = 0
+    rendered = I[I_CAMERA_MODEL] == CAMERA_RENDERED
+    if rendered:
+        if camera_hook is not None:
+            camera_hook(P, I, X, t)
+        else:
+            render_detect_roi(P, X)
     for i in range(N_DOTS):
         o = P_PTS + 3 * i
         hi, ni, zc = project_point(P[o], P[o + 1], P[o + 2], x, y, psi, rho, axle_h,
                                    mount_h, lam)
-        if pix_std != 0.0 and zc > 0.0:
-            hi += pix_std * rng_normal(X, X_RNG_CAM)
-            ni += pix_std * rng_normal(X, X_RNG_CAM)
-        vis = zc > 0.0 and in_image(hi, ni, h_min, h_max, n_min, n_max)
+        why_h, why_n = hi, ni  # where the dot is (for the message of a loss)
+        found = True
+        if rendered:
+            found = X[X_FVIS + i] != 0.0
+            vis = found and zc > 0.0 and in_image(hi, ni, h_min, h_max, n_min, n_max)
+            if found:
+                hi, ni = X[X_FH + i], X[X_FN + i]
+            else:
+                hi = ni = _NAN
+        else:
+            if pix_std != 0.0 and zc > 0.0:
+                hi += pix_std * rng_normal(X, X_RNG_CAM)
+                ni += pix_std * rng_normal(X, X_RNG_CAM)
+            why_h, why_n = hi, ni
+            vis = zc > 0.0 and in_image(hi, ni, h_min, h_max, n_min, n_max)
         if dropout != 0.0 and rng_uniform(X, X_RNG_CAM) < dropout:
             vis = False
         if vis:
@@ -302,13 +330,15 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> bool
         if i == 0 and not vis:  # which bound the centre crossed (for the message)
             if not zc > 0.0:
                 X[X_LOST_WHY] = LOST_BEHIND
-            elif not (h_min <= hi <= h_max):
+            elif not (h_min <= why_h <= h_max):
                 X[X_LOST_WHY] = LOST_H
-            elif not (n_min <= ni <= n_max):
+            elif not (n_min <= why_n <= n_max):
                 X[X_LOST_WHY] = LOST_N
+            elif not found:
+                X[X_LOST_WHY] = LOST_UNDETECTED
             else:
                 X[X_LOST_WHY] = LOST_DROPOUT
-            X[X_LOST_NMAX] = ni
+            X[X_LOST_NMAX] = why_n
         X[X_FVIS + i] = 1.0 if vis else 0.0
         X[X_FH + i] = hi
         X[X_FN + i] = ni
@@ -375,7 +405,7 @@ def _final_b(P: np.ndarray, I: np.ndarray, X: np.ndarray, q: int) -> tuple[float
 
 
 def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
-                 servo_hook) -> int:  # noqa: ANN001 - a Python callable or None
+                 servo_hook, camera_hook) -> int:  # noqa: ANN001 - callables or None
     """One camera frame of the visual loop: measure, delay, servo; the frame's status.
 
     The measurement enters a ring of ``latency_frames + 1`` slots; the servo uses the
@@ -385,7 +415,7 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     bearing or theta_tilde yet, the robot is commanded to rest. ``servo_hook`` (the
     interpreted mode's user servo, else ``None``) replaces the switched controller.
     """
-    visible = measure_frame(P, I, X, t)
+    visible = measure_frame(P, I, X, t, camera_hook)
     status = ST_RUNNING
     vd = wd = 0.0
     if not visible:
@@ -460,7 +490,7 @@ def frame_row(X: np.ndarray, row: np.ndarray, t: float, servo_ran: bool) -> None
 
 
 def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.ndarray,
-              record: bool, ref_hook, servo_hook) -> int:  # noqa: ANN001
+              record: bool, ref_hook, servo_hook, camera_hook) -> int:  # noqa: ANN001
     """The reference source at a frame instant: (v_d, omega_d) into ``X_REF``; a status.
 
     A constant command, the visual loop (:func:`camera_frame`), or the interpreted
@@ -477,7 +507,7 @@ def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.n
         if record:
             frame[0] = t
         return ST_RUNNING
-    st = camera_frame(P, I, X, t, servo_hook)
+    st = camera_frame(P, I, X, t, servo_hook, camera_hook)
     if record:
         frame_row(X, frame, t, st != -2 and st != ST_LOST)
     return ST_RUNNING if st == -2 else st

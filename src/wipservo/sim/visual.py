@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..params import CameraParams, WIPParams
+from ..params import CameraParams, ImageParams, WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
 from ..params.landmark import LandmarkParams
 from ..vision import landmark_points
@@ -189,6 +189,9 @@ class VisualServoSource:
         view). Until the mirror ambiguity is resolved the reported theta_err is ``nan``
         and the servo waits at rest. Without pixel noise the result is the plain
         triangulation of each frame.
+    image : ImageParams, optional
+        The camera model (``[camera.image]``): the projected points (default) or a
+        rendered image with a detector on it (:mod:`wipservo.vision.render`).
     """
 
     has_goal = True
@@ -196,7 +199,8 @@ class VisualServoSource:
     def __init__(self, servo: Any, camera: CameraParams, landmark: LandmarkParams,
                  robot: WIPParams, *, method: str = "exact", theta_source: str = "image",
                  noise: VisionNoise | None = None, lost_timeout: float = 0.0,
-                 theta_tracking: ThetaTracking | None = None) -> None:
+                 theta_tracking: ThetaTracking | None = None,
+                 image: ImageParams | None = None) -> None:
         if method not in FEATURE_METHODS:
             raise ValueError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
         theta_source = {"simulator": "true"}.get(theta_source, theta_source)
@@ -209,6 +213,7 @@ class VisualServoSource:
         self.lost_timeout = check_real("VisualServoSource", "lost_timeout", lost_timeout,
                                        low=0.0, low_inclusive=True)
         self.theta_tracking = theta_tracking or ThetaTracking()
+        self.image = image or ImageParams()
         self.points = landmark_points(landmark, camera, robot)
         self.h_lim, self.n_lim = camera.h_limits, camera.n_limits
 

@@ -21,7 +21,6 @@ import math
 import numpy as np
 
 from ..vision.render import (
-    IM_BLUR_N,
     IM_CX,
     IM_CY,
     IM_DOT_R,
@@ -60,8 +59,8 @@ from .layout import (
 )
 from .rng import rng_normal
 
-__all__ = ["sensor_dn", "roi_window", "roi_measure_dot", "roi_detect_image", "render_detect_roi", "render_frame",
-           "DETECT_CODES"]
+__all__ = ["sensor_dn", "roi_window", "roi_measure_dot", "roi_detect_image",
+           "render_detect_roi", "render_frame", "DETECT_CODES"]
 
 _NAN = math.nan
 #: Detector result codes (:func:`roi_measure_dot`).

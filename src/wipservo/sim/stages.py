@@ -38,10 +38,9 @@ from ..vision._kernels import (
     triangulate_theta_error,
 )
 from ..vision._kernels import wrap_angle as vision_wrap_angle
+from .imaging import render_detect_roi
 from .layout import (
     CAMERA_RENDERED,
-    I_CAMERA_MODEL,
-    LOST_UNDETECTED,
     CAUSE_CONTROLLER,
     CTRL_LQR,
     CTRL_NONE,
@@ -50,6 +49,7 @@ from .layout import (
     F_MEAS,
     F_SERVO,
     FINAL_B,
+    I_CAMERA_MODEL,
     I_CTRL,
     I_ENC_COUNTS,
     I_FINAL,
@@ -73,6 +73,7 @@ from .layout import (
     LOST_DROPOUT,
     LOST_H,
     LOST_N,
+    LOST_UNDETECTED,
     METHOD_EXACT,
     METHOD_FIRST_ORDER,
     N_DOTS,
@@ -172,7 +173,6 @@ from .layout import (
     X_UCMD,
     X_VIS,
 )
-from .imaging import render_detect_roi
 from .rng import rng_normal, rng_uniform
 
 _TWO_PI = 2.0 * math.pi

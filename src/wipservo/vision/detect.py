@@ -146,7 +146,7 @@ def undistort(cols_rows: np.ndarray, camera: Any, k1: float = 0.0, k2: float = 0
     ok = np.isfinite(p[:, 0, 0])
     out = np.full((p.shape[0], 2), np.nan)
     if ok.any():
-        u = cv2.undistortPointsIter(p[ok], K, dist, None, None, crit).reshape(-1, 2)
+        u = _undistort_iter(cv2, p[ok], K, dist, crit).reshape(-1, 2)
         out[ok] = u * camera.focal_px
     return out
 
@@ -161,3 +161,12 @@ def detect_dots(img: np.ndarray, camera: Any, landmark: Any, k1: float = 0.0,
     hn = undistort(pos, camera, k1, k2)
     return {"h": hn[:, 0], "n": hn[:, 1], "valid": valid, "cols_rows": pos, "blobs": blobs,
             "threshold": t}
+
+
+def _undistort_iter(cv2: Any, p: np.ndarray, K: np.ndarray, dist: np.ndarray,
+                    crit: tuple[int, int, float]) -> np.ndarray:
+    """``cv2.undistortPointsIter`` (OpenCV 4) or ``undistortPoints`` with criteria (5)."""
+    fn = getattr(cv2, "undistortPointsIter", None)
+    if fn is not None:
+        return fn(p, K, dist, None, None, crit)
+    return cv2.undistortPoints(p, K, dist, R=None, P=None, criteria=crit)

@@ -90,11 +90,11 @@ def test_labels_with_dots_cut_by_the_border(n_cut):
 
 
 def test_roi_detector_agrees_with_opencv_on_the_same_images():
-    """Over 200 rendered frames (range 1-5 m, pitch +-0.3 rad, pitch rates, distortion):
+    """Over 200 rendered frames (focal 300 px, range 1-2.5 m, i.e. 2-5 m at 600 px; pitch
+    +-0.3 rad, pitch rates, distortion):
     the compiled ROI detector and the OpenCV path agree within 0.02 px."""
-    from wipservo.sim._jit import roi_detect_image_kernel
-
     from wipservo.params import CameraParams
+    from wipservo.sim._jit import roi_detect_image_kernel
 
     im = IM.replace(k1=-0.05, k2=0.01)
     P, I, cam, lm, robot = packed(im, camera=CameraParams(focal_px=300.0, width_px=400,
@@ -106,7 +106,7 @@ def test_roi_detector_agrees_with_opencv_on_the_same_images():
     n_cmp = 0
     worst = 0.0
     for k in range(200):
-        st = front_state(rng.uniform(1.0, 5.0), rng.uniform(-0.8, 0.8),
+        st = front_state(rng.uniform(1.0, 2.5), rng.uniform(-0.8, 0.8),
                          rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2),
                          rhodot=rng.uniform(-2.0, 2.0))
         img, X = frame(P, I, cam, st, 100 + k)

@@ -42,7 +42,9 @@ from ..dynamics import kinematics as _kinematics
 from ..dynamics import trig as _trig
 from ..dynamics import wip as _wip
 from ..vision import _kernels as _vk
+from ..vision import render as _render
 from . import episode as _episode
+from . import imaging as _imaging
 from . import rng as _rng
 from . import stages as _stages
 from .layout import N_FRAME_COLS, N_REC_COLS
@@ -64,6 +66,12 @@ JITABLE_FUNCTIONS = (
     _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
     _vk.ibvs_two_dots,
     _rng.mrg32k3a_next, _rng.rng_uniform, _rng.rng_normal,
+    _render.distort_point, _render.undistort_point, _render.pose_basis, _render._level,
+    _render._mixed, _render.render_patch, _render.detect_blob, _render.predict_dot,
+    _render.exposure_poses, _render.plane_dots,
+    _imaging.sensor_dn, _imaging.roi_window, _imaging._detect_undistort,
+    _imaging.roi_measure_dot, _imaging.roi_detect_image, _imaging.render_detect_roi,
+    _imaging.render_frame,
     _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
     _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
     _stages.balance_control, _stages.builtin_law, _stages.apply_command,
@@ -269,13 +277,13 @@ def _purge_cache(cache: Any) -> None:
 @njit(cache=True, error_model="numpy", _nrt=False)
 def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     """One recorded episode with the built-in components; its end status code."""
-    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None)
+    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, None)
 
 
 @njit(error_model="numpy", _nrt=False)
 def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
     """One recorded episode with a jitted user balance controller ``ctrl``."""
-    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None)
+    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, None)
 
 
 @njit(cache=True, parallel=True, error_model="numpy", _nrt=False)
@@ -283,7 +291,7 @@ def _batch_parallel(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in prange(n):
         _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
-                             None, None, None)
+                             None, None, None, None)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -291,7 +299,7 @@ def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in range(n):
         _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
-                             None, None, None)
+                             None, None, None, None)
 
 
 @njit(error_model="numpy", _nrt=False)
@@ -299,7 +307,7 @@ def _batch_ctrl(PP, II, XX, REC, FRAMES, ctrl):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in range(n):
         _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
-                             None, None, None)
+                             None, None, None, None)
 
 
 def _scratch(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -321,3 +329,16 @@ def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
 def run_batch_kernel_ctrl(PP, II, XX, ctrl):  # noqa: ANN001, ANN201
     """:func:`run_batch_serial` with a jitted user controller."""
     call_kernel(_batch_ctrl, PP, II, XX, *_scratch(XX.shape[0]), ctrl)
+
+
+# --------------------------------------------------------------------------- camera
+@njit(cache=True, error_model="numpy")
+def render_frame_kernel(P, X, img, noise):  # noqa: ANN001, ANN201
+    """:func:`wipservo.sim.imaging.render_frame` compiled (the whole image)."""
+    _imaging.render_frame(P, X, img, noise)
+
+
+@njit(cache=True, error_model="numpy")
+def roi_detect_image_kernel(P, X, img, out):  # noqa: ANN001, ANN201
+    """:func:`wipservo.sim.imaging.roi_detect_image` compiled."""
+    _imaging.roi_detect_image(P, X, img, out)

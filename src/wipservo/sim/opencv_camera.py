@@ -1,0 +1,58 @@
+"""The reference camera of the interpreted mode: the whole rendered image, detected by
+OpenCV (:func:`wipservo.vision.detect.detect_dots`).
+
+It replaces the compiled ROI detector of :func:`wipservo.sim.imaging.render_detect_roi`
+inside :func:`wipservo.sim.stages.measure_frame` when ``camera.image.detector =
+"opencv"``: the image comes from the same renderer and sensor model
+(:func:`wipservo.sim.imaging.render_frame`, drawing from the camera's generator stream),
+and the labelled, undistorted centroids go into ``X_FH``/``X_FN``/``X_FVIS`` for the
+loop's unchanged correction, bearing and estimation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import layout as lay
+
+__all__ = ["OpenCVCameraHook"]
+
+
+class OpenCVCameraHook:
+    """``camera_hook(P, I, X, t)`` of the interpreted tick (see the module docstring).
+
+    Parameters
+    ----------
+    source : VisualServoSource
+        Its camera, landmark and ``image`` options (distortion, threshold).
+    """
+
+    def __init__(self, source: Any) -> None:
+        from ..vision.detect import _cv2
+
+        _cv2()  # a clear error now when OpenCV is not installed
+        self.camera = source.camera
+        self.landmark = source.landmark
+        self.image = source.image
+        self._img = np.empty((int(self.camera.height_px), int(self.camera.width_px)))
+        self.last: dict[str, Any] | None = None
+
+    def __call__(self, P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
+        from ..vision.detect import detect_dots
+        from .imaging import render_frame
+
+        img = self._img
+        render_frame(P, X, img, True)
+        im = self.image
+        det = detect_dots(np.clip(np.rint(img), 0, 255).astype(np.uint8), self.camera,
+                          self.landmark, k1=getattr(im, "k1", 0.0), k2=getattr(im, "k2", 0.0),
+                          threshold=getattr(im, "threshold", None),
+                          min_area=getattr(im, "min_area", 3.0))
+        self.last = det
+        for i in range(lay.N_DOTS):
+            ok = bool(det["valid"][i])
+            X[lay.X_FH + i] = det["h"][i] if ok else np.nan
+            X[lay.X_FN + i] = det["n"][i] if ok else np.nan
+            X[lay.X_FVIS + i] = 1.0 if ok else 0.0

@@ -1,0 +1,608 @@
+"""The WIP as a MuJoCo multibody: contact, wheel slip, roll, uneven ground, and its camera.
+
+:func:`wip_mjcf` builds the MJCF from :class:`~wipservo.params.WIPParams` (the one builder;
+``benchmarks/run.py`` uses it too):
+
+* the body on a free joint, its mass ``body_mass`` at ``com_height`` above the axle with
+  the principal inertias (``inertia_roll``, ``inertia_pitch``, ``inertia_yaw``) about its
+  centre of mass;
+* two cylinder wheels (radius ``wheel_radius``) on hinge joints about the axle (body +y,
+  left), ``track_width`` apart, each with ``wheel_mass`` and the inertias
+  ``wheel_inertia_diameter`` (about x and z) and ``wheel_inertia_axle`` (about y);
+* torque motors on the hinges (gear ``motor_gain``; the reaction acts on the body, as in
+  equations.md 1.4), ``motor_damping`` as hinge damping (torque -b_m phi_dot on the
+  wheel, +b_m phi_dot on the body, equations.md 1.7); ``ground_damping`` b_g as a torque
+  -b_g theta_dot on each wheel about the axle applied from outside (the ground);
+* wheel-ground contact with the friction coefficients ``friction`` (sliding), and
+  optionally ``torsional`` and ``rolling`` (MuJoCo's condim 3, 4 or 6), an elliptic
+  friction cone, and the contact time constant ``solref_timeconst``;
+* optionally a ground slope (gravity tilted: the ground rises by ``slope`` towards the
+  world azimuth ``slope_heading``) and a height field of random bumps (``bump_height``,
+  ``bump_spacing``, ``bump_seed``);
+* optionally the landmark as a white plate with five black discs (equations.md 5.1) and
+  a camera on the body at ``mount_height`` for offscreen rendering (:func:`render_gray`).
+
+:class:`MuJoCoPlant` is a plant hook of the one tick (``wipservo.sim.pack.PlantHook``):
+its :meth:`~MuJoCoPlant.step` applies the held wheel torques and pushes, steps MuJoCo
+``substeps`` times per plant step, and writes the 9-entry state back (pitch, pitch rate,
+wheel angles relative to the non-pitching frame, base velocity and yaw rate from the free
+joint). The body's full 3-D pose, roll included, is kept as :attr:`MuJoCoPlant.position`,
+:attr:`MuJoCoPlant.rotation` and :attr:`MuJoCoPlant.roll`; the wheel slip as
+:attr:`MuJoCoPlant.max_slip`.
+
+Defaults (the no-slip agreement of tests/test_mujoco_plant.py): RK4 integrator, MuJoCo
+timestep dt/2 (0.5 ms at the 1 ms plant step), friction 1.0 (sliding only), an elliptic
+cone with ``impratio`` 10, contact time constant 2 ms (critically damped).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..params import WIPParams
+from ..params._validate import check_real
+
+__all__ = ["wip_mjcf", "MuJoCoPlant", "GroundSpec", "LateralPush", "require_mujoco",
+           "render_gray", "gl_backend", "GLUnavailableError"]
+
+_INTEGRATORS = ("RK4", "implicitfast", "implicit", "Euler")
+
+
+def require_mujoco() -> Any:
+    """Import and return the ``mujoco`` module, or raise ``ImportError`` (one line)."""
+    try:
+        import mujoco
+    except ImportError:
+        raise ImportError("plant.model = 'mujoco' needs the mujoco package; allowed: "
+                          "pip install 'wipservo[mujoco]', or plant.model = 'analytic'"
+                          ) from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class GroundSpec:
+    """Ground and contact of the MuJoCo plant.
+
+    Parameters
+    ----------
+    friction : float
+        Sliding friction coefficient of the wheel-ground contact (> 0).
+    torsional, rolling : float
+        Torsional [m] and rolling [m] friction coefficients (>= 0; 0 leaves them out:
+        condim 3, else 4 or 6).
+    slope : float
+        Ground slope [rad] in [-0.5, 0.5], rising towards ``slope_heading``.
+    slope_heading : float
+        World azimuth [rad] of the uphill direction.
+    bump_height : float
+        Peak-to-peak height of the random bumps [m] (0: a flat plane).
+    bump_spacing : float
+        Correlation length of the bumps [m] (> 0).
+    bump_seed : int
+        Seed of the bump field.
+    extent : float
+        Half side of the height field [m] (the robot must stay inside it).
+    solref_timeconst : float
+        Contact time constant [s] (MuJoCo's solref[0], critically damped; > 0).
+    """
+
+    friction: float = 1.0
+    torsional: float = 0.0
+    rolling: float = 0.0
+    slope: float = 0.0
+    slope_heading: float = 0.0
+    bump_height: float = 0.0
+    bump_spacing: float = 0.3
+    bump_seed: int = 0
+    extent: float = 12.0
+    solref_timeconst: float = 0.002
+
+    def __post_init__(self) -> None:
+        o = "GroundSpec"
+        set_ = object.__setattr__
+        set_(self, "friction", check_real(o, "friction", self.friction, low=0.0, high=100.0))
+        set_(self, "torsional", check_real(o, "torsional", self.torsional, low=0.0,
+                                           low_inclusive=True, high=10.0))
+        set_(self, "rolling", check_real(o, "rolling", self.rolling, low=0.0,
+                                         low_inclusive=True, high=10.0))
+        set_(self, "slope", check_real(o, "slope", self.slope, low=-0.5, high=0.5))
+        set_(self, "slope_heading", check_real(o, "slope_heading", self.slope_heading))
+        set_(self, "bump_height", check_real(o, "bump_height", self.bump_height, low=0.0,
+                                             low_inclusive=True, high=1.0))
+        set_(self, "bump_spacing", check_real(o, "bump_spacing", self.bump_spacing,
+                                              low=0.01, high=100.0))
+        set_(self, "extent", check_real(o, "extent", self.extent, low=0.5, high=1000.0))
+        set_(self, "solref_timeconst", check_real(o, "solref_timeconst",
+                                                  self.solref_timeconst, low=0.0,
+                                                  high=1.0))
+
+
+@dataclass(frozen=True)
+class LateralPush:
+    """A horizontal force across the heading (+ to the left, +y_b) on the body.
+
+    Parameters
+    ----------
+    t, force, duration : float
+        Start [s], force [N] and length [s] (the impulse is ``force * duration``).
+    height : float, optional
+        Application point along the body above the axle [m] (default: ``com_height``).
+    """
+
+    t: float
+    force: float
+    duration: float = 0.1
+    height: float | None = None
+
+    def mean_force(self, t0: float, dt: float) -> float:
+        """The force averaged over [t0, t0 + dt] [N]."""
+        overlap = min(t0 + dt, self.t + self.duration) - max(t0, self.t)
+        return self.force * overlap / dt if overlap > 0.0 else 0.0
+
+
+def _bump_field(g: GroundSpec, n: int) -> np.ndarray:
+    """Height field in [0, 1] (row-major, y rows): smoothed seeded noise."""
+    from scipy.ndimage import gaussian_filter
+
+    rng = np.random.default_rng(g.bump_seed)
+    cell = 2.0 * g.extent / (n - 1)
+    z = gaussian_filter(rng.standard_normal((n, n)), sigma=max(g.bump_spacing / cell, 0.5),
+                        mode="wrap")
+    z -= z.min()
+    return z / z.max()
+
+
+def _hfield_n(g: GroundSpec) -> int:
+    return int(min(1001, max(64, math.ceil(2.0 * g.extent / min(0.05, g.bump_spacing / 4)))))
+
+
+def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
+             ground: GroundSpec | None = None, landmark: Any = None, camera: Any = None,
+             wheel_half_width: float = 0.02) -> str:
+    """MJCF of the WIP built from ``p`` (the module docstring lists what it holds).
+
+    Parameters
+    ----------
+    p : WIPParams
+    timestep : float
+        MuJoCo's timestep [s] (:class:`MuJoCoPlant` sets it to dt / substeps).
+    integrator : {"RK4", "implicitfast", "implicit", "Euler"}
+    ground : GroundSpec, optional
+        Friction, slope, bumps (default: flat, friction 1).
+    landmark : LandmarkParams, optional
+        Adds the landmark plate (needs ``camera`` for its default height).
+    camera : CameraParams, optional
+        Adds the body camera ``"cam"`` at ``camera.mount_height`` and sizes the offscreen
+        buffer to the image.
+    wheel_half_width : float
+        Half width of the cylinder wheels [m] (contact only; the inertias are ``p``'s).
+
+    Returns
+    -------
+    str
+        The MJCF document. A height field's data are filled by :func:`compile_model`.
+    """
+    if integrator not in _INTEGRATORS:
+        raise ValueError(f"integrator = {integrator!r}: allowed {', '.join(_INTEGRATORS)}")
+    g = ground or GroundSpec()
+    R, W, L = p.wheel_radius, p.track_width, p.com_height
+    sl, hd = g.slope, g.slope_heading
+    grav = (-p.gravity * math.sin(sl) * math.cos(hd), -p.gravity * math.sin(sl) * math.sin(hd),
+            -p.gravity * math.cos(sl))
+    condim = 6 if g.rolling > 0.0 else 4 if g.torsional > 0.0 else 3
+    fr = f"{g.friction} {g.torsional} {g.rolling}"
+    sol = f'solref="{g.solref_timeconst} 1" priority="1"'
+    visual = ['<headlight ambient="1 1 1" diffuse="0 0 0" specular="0 0 0"/>',
+              '<quality shadowsize="0"/>']
+    if camera is not None:
+        visual.append(f'<global offwidth="{camera.width_px}" offheight="{camera.height_px}"/>')
+    assets = ['<texture name="sky" type="skybox" builtin="flat" rgb1="0.6 0.6 0.6" '
+              'rgb2="0.6 0.6 0.6" width="8" height="8"/>']
+    if g.bump_height > 0.0:
+        n = _hfield_n(g)
+        assets.append(f'<hfield name="bumps" nrow="{n}" ncol="{n}" '
+                      f'size="{g.extent} {g.extent} {g.bump_height} 0.1"/>')
+        floor = (f'<geom name="floor" type="hfield" hfield="bumps" friction="{fr}" '
+                 f'condim="{condim}" {sol} rgba="0.5 0.5 0.5 1"/>')
+    else:
+        floor = (f'<geom name="floor" type="plane" size="0 0 0.1" friction="{fr}" '
+                 f'condim="{condim}" {sol} rgba="0.5 0.5 0.5 1"/>')
+    world = [floor]
+    if landmark is not None:
+        world.append(_landmark_mjcf(landmark, camera, p))
+    cam = ""
+    if camera is not None:
+        fovy = math.degrees(2.0 * math.atan(0.5 * camera.height_px / camera.focal_px))
+        cam = (f'<camera name="cam" pos="0 0 {camera.mount_height}" '
+               f'xyaxes="0 -1 0 0 0 1" fovy="{fovy!r}"/>')
+    wheels = []
+    for side, y in (("l", W / 2), ("r", -W / 2)):
+        wheels.append(f"""
+      <body name="wheel_{side}" pos="0 {y!r} 0">
+        <joint name="hinge_{side}" type="hinge" axis="0 1 0" damping="{p.motor_damping!r}"/>
+        <inertial pos="0 0 0" mass="{p.wheel_mass!r}"
+                  diaginertia="{p.wheel_inertia_diameter!r} {p.wheel_inertia_axle!r}
+                               {p.wheel_inertia_diameter!r}"/>
+        <geom name="wheel_{side}" type="cylinder" size="{R!r} {wheel_half_width!r}"
+              euler="90 0 0" mass="0" friction="{fr}" condim="{condim}" {sol}
+              rgba="0.1 0.1 0.1 1"/>
+      </body>""")
+    lim = p.torque_limit
+    return f"""
+<mujoco model="wip">
+  <option timestep="{timestep!r}" integrator="{integrator}" cone="elliptic" impratio="10"
+          gravity="{grav[0]!r} {grav[1]!r} {grav[2]!r}"/>
+  <visual>{''.join(visual)}</visual>
+  <asset>{''.join(assets)}</asset>
+  <worldbody>
+    {''.join(world)}
+    <body name="body" pos="0 0 {R!r}">
+      <freejoint name="base"/>
+      <inertial pos="0 0 {L!r}" mass="{p.body_mass!r}"
+                diaginertia="{p.inertia_roll!r} {p.inertia_pitch!r} {p.inertia_yaw!r}"/>
+      <geom type="box" size="0.1 0.2 {p.body_height / 2!r}" pos="0 0 {p.body_height / 2!r}"
+            mass="0" contype="0" conaffinity="0" group="3"/>
+      {cam}{''.join(wheels)}
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="tau_l" joint="hinge_l" gear="{p.motor_gain!r}" ctrllimited="true"
+           ctrlrange="{-lim!r} {lim!r}"/>
+    <motor name="tau_r" joint="hinge_r" gear="{p.motor_gain!r}" ctrllimited="true"
+           ctrlrange="{-lim!r} {lim!r}"/>
+  </actuator>
+</mujoco>"""
+
+
+def _landmark_mjcf(landmark: Any, camera: Any, p: WIPParams) -> str:
+    """The landmark: a white plate facing ``facing`` with five black discs."""
+    from ..vision.landmark import landmark_dots
+
+    hz = landmark.resolved_height(camera, p)
+    cx, cy = landmark.position_xy
+    f = landmark.facing
+    b = landmark.size
+    dots = landmark_dots((cx, cy, hz), f, b)
+    rdot = b / 12.0
+    nx, ny = math.cos(f), math.sin(f)
+    # plate frame: x = normal (facing), z up; a thin box behind the dots
+    plate = (f'<geom name="plate" type="box" size="0.002 {0.8 * b!r} {0.8 * b!r}" '
+             f'pos="{cx - 0.003 * nx!r} {cy - 0.003 * ny!r} {hz!r}" '
+             f'euler="0 0 {math.degrees(f)!r}" rgba="1 1 1 1" contype="0" conaffinity="0"/>')
+    discs = []
+    for i, d in enumerate(dots):
+        # a disc: a cylinder whose axis is the plate normal
+        discs.append(f'<geom name="dot{i}" type="cylinder" size="{rdot!r} 0.0005" '
+                     f'pos="{d[0]!r} {d[1]!r} {d[2]!r}" zaxis="{nx!r} {ny!r} 0" '
+                     f'rgba="0 0 0 1" contype="0" conaffinity="0"/>')
+    return plate + "".join(discs)
+
+
+def compile_model(xml: str, ground: GroundSpec | None = None) -> Any:
+    """``MjModel`` of :func:`wip_mjcf`'s document, with the bump field filled in."""
+    mujoco = require_mujoco()
+    m = mujoco.MjModel.from_xml_string(xml)
+    g = ground or GroundSpec()
+    if g.bump_height > 0.0:
+        n = _hfield_n(g)
+        m.hfield_data[:] = _bump_field(g, n).ravel()
+    return m
+
+
+def _quat_yaw_pitch_roll(psi: float, rho: float, phi: float = 0.0) -> np.ndarray:
+    """Quaternion (w, x, y, z) of Rz(psi) Ry(rho) Rx(phi)."""
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    cp, sp = math.cos(rho / 2), math.sin(rho / 2)
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    return np.array([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
+                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr])
+
+
+def _quat_mat(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+class MuJoCoPlant:
+    """The WIP simulated by MuJoCo, as a plant hook of the one tick.
+
+    Parameters
+    ----------
+    params : WIPParams
+        Robot parameters (the MJCF is built from them).
+    ground : GroundSpec, optional
+        Friction, slope and bumps (default: flat ground, friction 1).
+    pushes : sequence of Push, optional
+        Horizontal forces along the heading (:class:`wipservo.sim.Push`).
+    lateral_pushes : sequence of LateralPush, optional
+        Horizontal forces across the heading (they roll the body).
+    integrator : {"RK4", "implicitfast", "implicit", "Euler"}
+    substeps : int
+        MuJoCo steps per plant step (MuJoCo's timestep = dt / substeps).
+    slip_tol : float
+        Slip speed [m/s] above which :attr:`slipped` is set.
+
+    Attributes
+    ----------
+    position : ndarray, shape (3,)
+        World position of the axle midpoint [m] after the last step.
+    rotation : ndarray, shape (3, 3)
+        World-from-body rotation (columns x_b, y_b, z_b of the pitching, rolling body).
+    roll : float
+        Body roll [rad] (ZYX Euler angle about x; > 0 tilts the top to the right).
+    max_slip : float
+        Largest slip speed of a wheel's contact (|ground speed of the wheel centre -
+        R theta_dot| along the heading) seen in the run [m/s].
+    slipped : bool
+        ``max_slip > slip_tol``.
+    """
+
+    name = "mujoco"
+    input_names = ("tau_l", "tau_r")
+    needs_controller = True
+
+    def __init__(self, params: WIPParams, *, ground: GroundSpec | None = None,
+                 pushes: Sequence[Any] = (), lateral_pushes: Sequence[LateralPush] = (),
+                 integrator: str = "RK4", substeps: int = 2, slip_tol: float = 0.05,
+                 landmark: Any = None, camera: Any = None) -> None:
+        self.mujoco = require_mujoco()
+        if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
+            raise ValueError(f"substeps = {substeps!r}: allowed an integer >= 1")
+        self.params = params
+        self.limit = params.torque_limit
+        self.ground = ground or GroundSpec()
+        self.pushes = tuple(pushes)
+        self.lateral_pushes = tuple(lateral_pushes)
+        self.integrator = integrator
+        self.substeps = substeps
+        self.slip_tol = float(slip_tol)
+        self.xml = wip_mjcf(params, integrator=integrator, ground=self.ground,
+                            landmark=landmark, camera=camera)
+        self.model = compile_model(self.xml, self.ground)
+        self.data = self.mujoco.MjData(self.model)
+        mj = self.mujoco
+        self._body = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, "body")
+        self._wheels = (mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, "wheel_l"),
+                        mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, "wheel_r"))
+        self._z_rest = self._rest_height()
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def __repr__(self) -> str:
+        g = self.ground
+        return (f"MuJoCoPlant(friction={g.friction:g}, slope={g.slope:g}, "
+                f"bump_height={g.bump_height:g}, integrator={self.integrator!r}, "
+                f"substeps={self.substeps})")
+
+    def reset(self) -> None:
+        """Forget the run: the next :meth:`step` starts MuJoCo from its state ``s``."""
+        self._need_init = True
+        self._t = 0.0
+        self._last = np.full(9, np.nan)
+        self.max_slip = 0.0
+        self.slipped = False
+        self.position = np.zeros(3)
+        self.rotation = np.eye(3)
+        self.roll = 0.0
+
+    def _rest_height(self) -> float:
+        """Axle height at which the soft contact carries the robot's weight at rest."""
+        mj, m, d = self.mujoco, self.model, self.data
+        R = self.params.wheel_radius
+        lo, hi = R - 0.02, R + 1e-4
+        for _ in range(50):
+            z = 0.5 * (lo + hi)
+            mj.mj_resetData(m, d)
+            d.qpos[2] = z
+            mj.mj_forward(m, d)
+            if d.qacc[2] > 0.0:  # pushed up: too deep
+                lo = z
+            else:
+                hi = z
+        return 0.5 * (lo + hi) - R
+
+    def ground_height(self, x: float, y: float) -> float:
+        """Height of the bump field at world (x, y) [m] (0 on flat ground)."""
+        g = self.ground
+        if g.bump_height <= 0.0:
+            return 0.0
+        m = self.model
+        n = int(m.hfield_nrow[0])
+        z = m.hfield_data.reshape(n, n)
+        u = (x + g.extent) / (2 * g.extent) * (n - 1)
+        v = (y + g.extent) / (2 * g.extent) * (n - 1)
+        i0, j0 = int(np.clip(math.floor(v), 0, n - 2)), int(np.clip(math.floor(u), 0, n - 2))
+        fv, fu = v - i0, u - j0
+        h = ((1 - fv) * ((1 - fu) * z[i0, j0] + fu * z[i0, j0 + 1])
+             + fv * ((1 - fu) * z[i0 + 1, j0] + fu * z[i0 + 1, j0 + 1]))
+        return float(h) * g.bump_height
+
+    def _init_from(self, s: np.ndarray) -> None:
+        mj, m, d = self.mujoco, self.model, self.data
+        p = self.params
+        x, y, psi, rho, v, om, rhod, thl, thr = (float(a) for a in s)
+        mj.mj_resetData(m, d)
+        W, R = p.track_width, p.wheel_radius
+        zg = max(self.ground_height(x - 0.5 * W * math.sin(psi), y + 0.5 * W * math.cos(psi)),
+                 self.ground_height(x + 0.5 * W * math.sin(psi), y - 0.5 * W * math.cos(psi)))
+        d.qpos[0:3] = (x, y, R + self._z_rest + zg)
+        d.qpos[3:7] = _quat_yaw_pitch_roll(psi, rho)
+        d.qpos[7], d.qpos[8] = thl - rho, thr - rho
+        d.qvel[0:3] = (v * math.cos(psi), v * math.sin(psi), 0.0)
+        d.qvel[3:6] = (-om * math.sin(rho), rhod, om * math.cos(rho))
+        d.qvel[6] = (v - 0.5 * W * om) / R - rhod
+        d.qvel[7] = (v + 0.5 * W * om) / R - rhod
+        mj.mj_forward(m, d)
+        self._psi = psi
+        self._turns = (thl - rho - d.qpos[7], thr - rho - d.qpos[8])
+        self._need_init = False
+
+    # ------------------------------------------------------------------ the step
+    def step(self, s: np.ndarray, u: np.ndarray, dt: float) -> None:
+        """Advance ``s`` in place by ``dt`` with the wheel torques ``u`` held.
+
+        MuJoCo starts from ``s`` on the first step after :meth:`reset` (and whenever
+        ``s`` is not the state this plant wrote last).
+        """
+        mj, m, d = self.mujoco, self.model, self.data
+        if self._need_init or not np.array_equal(s, self._last):
+            self._init_from(s)
+        h = dt / self.substeps
+        if m.opt.timestep != h:
+            m.opt.timestep = h
+        d.ctrl[0], d.ctrl[1] = float(u[0]), float(u[1])
+        for _ in range(self.substeps):
+            self._apply_forces(h)
+            mj.mj_step(m, d)
+            self._t += h
+            self._slip()
+        self._write_state(s)
+        self._last = s.copy()
+
+    def _apply_forces(self, h: float) -> None:
+        """Pushes and ground damping into ``xfrc_applied`` for the next MuJoCo step."""
+        d, p = self.data, self.params
+        d.xfrc_applied[:] = 0.0
+        Rm = _quat_mat(d.qpos[3:7])
+        if self.pushes or self.lateral_pushes:
+            heading = np.array([Rm[0, 0], Rm[1, 0], 0.0])
+            heading /= max(np.linalg.norm(heading), 1e-12)
+            left = np.array([-heading[1], heading[0], 0.0])
+            F = np.zeros(3)
+            torque = np.zeros(3)
+            com = d.qpos[0:3] + Rm[:, 2] * p.com_height
+            for pushes, direction in ((self.pushes, heading), (self.lateral_pushes, left)):
+                for pu in pushes:
+                    f = pu.mean_force(self._t, h)
+                    if f == 0.0:
+                        continue
+                    hgt = p.com_height if pu.height is None else pu.height
+                    point = d.qpos[0:3] + Rm[:, 2] * hgt
+                    Fi = f * direction
+                    F += Fi
+                    torque += np.cross(point - com, Fi)
+            d.xfrc_applied[self._body, 0:3] = F
+            d.xfrc_applied[self._body, 3:6] = torque
+        bg = p.ground_damping
+        if bg > 0.0:
+            axle = Rm[:, 1]
+            wb = Rm @ d.qvel[3:6]  # body angular velocity in world
+            for i, wid in enumerate(self._wheels):
+                w_abs = float(axle @ wb) + d.qvel[6 + i]
+                d.xfrc_applied[wid, 3:6] = -bg * w_abs * axle
+
+    def _slip(self) -> None:
+        d, p = self.data, self.params
+        Rm = _quat_mat(d.qpos[3:7])
+        heading = np.array([Rm[0, 0], Rm[1, 0], 0.0])
+        heading /= max(np.linalg.norm(heading), 1e-12)
+        wb = Rm @ d.qvel[3:6]
+        v = float(heading @ d.qvel[0:3])
+        yaw_rate = float(wb[2])
+        rhod = float(Rm[:, 1] @ wb)
+        W, R = p.track_width, p.wheel_radius
+        for side, j in ((+1.0, 6), (-1.0, 7)):
+            v_centre = v - side * 0.5 * W * yaw_rate
+            slip = abs(v_centre - R * (d.qvel[j] + rhod))
+            if slip > self.max_slip:
+                self.max_slip = slip
+        if self.max_slip > self.slip_tol:
+            self.slipped = True
+
+    def _write_state(self, s: np.ndarray) -> None:
+        d = self.data
+        Rm = _quat_mat(d.qpos[3:7])
+        rho = math.asin(max(-1.0, min(1.0, -Rm[2, 0])))
+        phi = math.atan2(Rm[2, 1], Rm[2, 2])
+        psi_w = math.atan2(Rm[1, 0], Rm[0, 0])
+        psi = self._psi + (psi_w - self._psi + math.pi) % (2 * math.pi) - math.pi
+        self._psi = psi
+        wx, wy, wz = d.qvel[3:6]
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        rhod = cphi * wy - sphi * wz
+        crho = math.cos(rho)
+        psid = (sphi * wy + cphi * wz) / crho if abs(crho) > 1e-9 else math.nan
+        vx, vy = d.qvel[0], d.qvel[1]
+        s[0], s[1], s[2], s[3] = d.qpos[0], d.qpos[1], psi, rho
+        s[4] = math.cos(psi) * vx + math.sin(psi) * vy
+        s[5], s[6] = psid, rhod
+        s[7] = d.qpos[7] + rho + self._turns[0]
+        s[8] = d.qpos[8] + rho + self._turns[1]
+        self.position = np.array(d.qpos[0:3])
+        self.rotation = Rm
+        self.roll = phi
+
+    # ------------------------------------------------------------------ rules of the loop
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """Clip the torques to the motor limit."""
+        return np.clip(u, -self.limit, self.limit)
+
+    def fell(self, s: np.ndarray, fall_limit: float) -> bool:
+        """True when the body is past the fall limit (pitch)."""
+        return abs(s[3]) > fall_limit
+
+    def camera_pose(self, mount_height: float) -> tuple[np.ndarray, np.ndarray]:
+        """(R_cw, centre) of a camera ``mount_height`` up the body, roll included.
+
+        Same convention as :func:`wipservo.vision.camera.camera_pose` (rows x_c = -y_b,
+        y_c = -z_b, z_c = x_b of the body's full 3-D rotation).
+        """
+        Rm = self.rotation
+        R_cw = np.stack([-Rm[:, 1], -Rm[:, 2], Rm[:, 0]])
+        return R_cw, self.position + mount_height * Rm[:, 2]
+
+
+# --------------------------------------------------------------------------- rendering
+class GLUnavailableError(RuntimeError):
+    """No offscreen OpenGL backend (EGL or OSMesa) could be started."""
+
+
+def gl_backend() -> str:
+    """The offscreen GL backend in use: ``$MUJOCO_GL`` or the first of egl, osmesa that
+    loads; raises :class:`GLUnavailableError` (one line) when none does."""
+    import ctypes.util
+    import os
+
+    env = os.environ.get("MUJOCO_GL")
+    if env:
+        return env
+    for name, lib in (("egl", "EGL"), ("osmesa", "OSMesa")):
+        if ctypes.util.find_library(lib):
+            os.environ["MUJOCO_GL"] = name
+            return name
+    raise GLUnavailableError("offscreen rendering needs EGL (libegl1) or OSMesa (libosmesa6); "
+                             "neither was found; allowed: install one, or MUJOCO_GL=...")
+
+
+def render_gray(plant: MuJoCoPlant, camera: Any, renderer: Any = None) -> np.ndarray:
+    """Grayscale image [0, 1] of the body camera after the last step, shape (H, W).
+
+    ``plant`` must be built with ``landmark`` and ``camera``; the image is what MuJoCo's
+    renderer sees from the camera ``"cam"`` (body pose incl. roll). About 50 ms a frame
+    at 800 x 600 on 2 cores (EGL): for single runs and figures, not studies. Pass a
+    ``mujoco.Renderer`` to reuse it between frames.
+    """
+    gl_backend()
+    mj = plant.mujoco
+    if abs(camera.cx - camera.width_px / 2) > 1e-9 or abs(camera.cy - camera.height_px / 2) > 1e-9:
+        raise ValueError(f"camera.cx, cy = {camera.cx:g}, {camera.cy:g}: the MuJoCo renderer "
+                         "needs the principal point at the image centre; allowed "
+                         f"{camera.width_px / 2:g}, {camera.height_px / 2:g}")
+    try:
+        r = renderer or mj.Renderer(plant.model, camera.height_px, camera.width_px)
+    except Exception as exc:  # noqa: BLE001 - GL start-up fails in many ways
+        raise GLUnavailableError(f"offscreen rendering failed to start ({exc}); allowed: "
+                                 "MUJOCO_GL=egl or osmesa with its library") from None
+    mj.mj_forward(plant.model, plant.data)
+    r.update_scene(plant.data, camera="cam")
+    rgb = r.render()
+    if renderer is None:
+        r.close()
+    return (rgb.astype(float) @ np.array([0.299, 0.587, 0.114])) / 255.0

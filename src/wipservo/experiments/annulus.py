@@ -32,6 +32,7 @@ from ..sim import (
 from ..vision import landmark_points, project_points
 from ._engine import default_engine
 from .controllers import make_controller
+from .physics import describe_plant, make_plant, plant_model
 
 __all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
            "guard_model",
@@ -137,7 +138,8 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
                 camera: CameraParams | None = None, task: AnnulusTask | None = None,
                 config: SimConfig | None = None,
                 controller_options: dict[str, Any] | None = None,
-                servo: Any = None, engine: str | None = None) -> SimResult:
+                servo: Any = None, engine: str | None = None,
+                physics: dict[str, Any] | None = None) -> SimResult:
     """Run the annulus task for one plant and return the result with its metrics in meta.
 
     Parameters
@@ -153,6 +155,9 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
         default is the switched controller with ``task.servo``.
     engine : {"auto", "compiled", "python"}, optional
         Simulation engine (default: :func:`~wipservo.experiments._engine.default_engine`).
+    physics : dict, optional
+        A ``[plant]`` table (:mod:`wipservo.experiments.physics`), e.g.
+        ``{"model": "mujoco"}``; default: the analytic model.
     """
     if plant not in PLANTS:
         raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)}")
@@ -171,14 +176,22 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     ctrl = make_controller(plant, robot, controller_options, config.control_dt)
     servo = servo or default_servo(task, camera, robot)
     source = VisualServoSource(servo, camera, task.landmark, robot, **task.source_options())
-    plant_obj = (UnicyclePlant(robot.wheel_radius, robot.track_width) if plant == "kinematic"
-                 else WIPPlant(robot))
+    if plant == "kinematic":
+        if physics and plant_model(physics) != "analytic":
+            raise ValueError(f"plant.model = {physics['model']!r}: the kinematic plant has "
+                             "no physics; allowed with plant lqr or pfl")
+        plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
+    elif physics:
+        plant_obj = make_plant(robot, physics)
+    else:
+        plant_obj = WIPPlant(robot)
     meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
             "camera": camera.to_dict(), "controller_options": _jsonable(controller_options)}
     res = simulate(plant_obj, ctrl, start_state(task), reference=source, config=config,
                    meta=meta, engine=engine or default_engine())
     res.plant_kind = plant  # type: ignore[attr-defined]
     res.meta["metrics"] = annulus_metrics(res, task, camera)
+    res.meta["physics"] = describe_plant(plant_obj)
     return res
 
 

@@ -33,7 +33,7 @@ from ..control.pfl import PFLController, pfl_equivalent_kv
 from ..dynamics.state import WIPState
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
-from ..sim import SimConfig, SimResult, WIPPlant, simulate
+from ..sim import SimConfig, SimResult, simulate
 from ._engine import default_engine
 from .claims import REPRODUCED, Claim, jsonable, status_all_any, status_primary_fallback
 from .controllers import LQR_WEIGHTS
@@ -74,7 +74,7 @@ _OVERRIDES = {
     "controller_friction", "lqr_weights", "lqr_Q", "lqr_R", "lqr_Q_diag", "lqr_R_diag",
     "lqr_reference", "lqr_discrete",
     "pfl_K1", "pfl_K2", "pfl_k_rho", "pfl_rho_max", "pfl_k_omega", "pfl_mode", "pfl_variant",
-    "fall_limit",
+    "fall_limit", "physics",
 }
 
 
@@ -145,9 +145,12 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
     **overrides
         Scenario options: ``rho0``, ``duration``, ``v_d``, ``omega_d``, ``dt``,
         ``control_dt``, ``fall_limit``, ``params`` (a ``WIPParams``), ``ground_damping``,
-        ``controller_friction`` and the controller options of :func:`make_controller`.
-        Unknown names raise ``ValueError``.
+        ``controller_friction``, ``physics`` (a ``[plant]`` table,
+        :mod:`wipservo.experiments.physics`: ``{"model": "mujoco", ...}``) and the
+        controller options of :func:`make_controller`. Unknown names raise ``ValueError``.
     """
+    from .physics import describe_plant, make_plant
+
     o = scenario_options(scenario, friction, overrides)
     plant_p, ctrl_p = scenario_params(o)
     cfg = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
@@ -157,9 +160,11 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         ctrl = make_controller(kind, ctrl_p, o)
         meta = {"scenario": scenario, "controller": repr(ctrl),
                 "options": jsonable({k: v for k, v in o.items() if k != "params"})}
-        out[kind] = simulate(WIPPlant(plant_p), ctrl, WIPState(rho=float(o["rho0"])),
+        plant_obj = make_plant(plant_p, o.get("physics"))
+        out[kind] = simulate(plant_obj, ctrl, WIPState(rho=float(o["rho0"])),
                              reference=(o["v_d"], o["omega_d"]), config=cfg, meta=meta,
                              engine=default_engine())
+        out[kind].meta["physics"] = describe_plant(plant_obj)
     return out
 
 
@@ -249,6 +254,7 @@ def _summary(scenario: str, o: Mapping[str, Any], results: Mapping[str, SimResul
         out["results"][name] = {
             "status": res.status, "message": res.message,
             "controller": res.meta.get("controller", ""),
+            "physics": res.meta.get("physics", {"model": "analytic"}),
             "metrics": jsonable(scenario_metrics(res, v_d=o["v_d"], omega_d=o["omega_d"],
                                                  rho0=o["rho0"])),
         }

@@ -96,10 +96,13 @@ def check_document(path: Path, data: dict[str, Any], names: tuple[str, ...],
         raise ValueError(f"{path}:{toml_line(path, 'scenario') or 1}: scenario = {name!r}: "
                          f"allowed {', '.join(names)}")
     for key in ("plant", "description"):
+        if key == "plant" and isinstance(data.get(key), dict):
+            continue  # a [plant] table (model, controller, ...): checked with the tables
         if key in data and not isinstance(data[key], str):
             raise ValueError(f"{path}:{toml_line(path, key) or 1}: {key} = {data[key]!r} "
                              f"({type(data[key]).__name__}): expected a word")
-    tables = {k: v for k, v in data.items() if k not in ("scenario", "plant", "description")}
+    tables = {k: v for k, v in data.items() if k not in ("scenario", "description")
+              and (k != "plant" or isinstance(v, dict))}
     check_tables(tables, source=str(path), scenario=name,
                  allowed_tables=SCENARIO_TABLES[name] + extra_tables)
     return name
@@ -112,7 +115,10 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
     # a study file is a scenario file plus [study] (wipservo study); a single run ignores it
     name = check_document(path, data, SCENARIO_NAMES, ("study",))
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
-    return ScenarioSpec(name, data.get("plant"), tables, str(path))
+    plant = data.get("plant")
+    if isinstance(plant, dict):
+        plant = plant.get("controller")
+    return ScenarioSpec(name, plant, tables, str(path))
 
 
 def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict[str, Any]:
@@ -153,6 +159,12 @@ def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
     return out
 
 
+def physics_table(tables: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
+    """The ``[plant]`` table without its ``controller`` word (``None`` when empty)."""
+    t = {k: v for k, v in tables.get("plant", {}).items() if k != "controller"}
+    return t or None
+
+
 def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
                  out_dir: str | Path | None = None) -> dict[str, Any]:
     """Run a scenario and return its JSON-able summary (key ``status`` always present).
@@ -163,8 +175,8 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
     name = spec.scenario
     if name not in SCENARIO_NAMES:
         raise ValueError(f"scenario = {name!r}: allowed {', '.join(SCENARIO_NAMES)}")
-    plant = plant or spec.plant
     t = spec.tables
+    plant = plant or spec.plant or t.get("plant", {}).get("controller")
     check_tables(t, source=spec.source, scenario=name)
     if name != "annulus":
         check_physics(name, t, source=spec.source)
@@ -178,12 +190,13 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         if plant not in PLANTS:
             raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)} for annulus")
         extra = set(t) - {"robot", "camera", "landmark", "task", "servo", "noise", "sim",
-                          "controller"}
+                          "controller", "plant"}
         if extra:
             raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
-        res = run_annulus(plant, **build_annulus(spec))
+        res = run_annulus(plant, **build_annulus(spec), physics=physics_table(t))
         summary = {"scenario": name, "plant": plant, "status": res.status,
-                   "message": res.message, "metrics": res.meta["metrics"]}
+                   "message": res.message, "metrics": res.meta["metrics"],
+                   "physics": res.meta["physics"]}
         if out is not None:
             from ..viz.annulus_plots import plot_annulus_run
 
@@ -197,10 +210,12 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         plant = plant or "both"
         if plant not in _BALANCE_PLANTS:
             raise ValueError(f"plant = {plant!r}: allowed {', '.join(_BALANCE_PLANTS)} for {name}")
-        extra = set(t) - {"robot", "options", "controller"}
+        extra = set(t) - {"robot", "options", "controller", "plant"}
         if extra:
             raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
         opts = dict(t.get("options", {}))
+        if physics_table(t):
+            opts["physics"] = physics_table(t)
         lqr_opts, pfl_opts = split_options(t.get("controller"))
         opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
         opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})

@@ -171,19 +171,33 @@ _STUDY = {"n_runs": Field("int", 1, 10**7), "seed": Field("int", 0, INT64_MAX),
           "worst": Field("int", 0, 10**7), "theta_tol": _r(0.0, math.pi),
           "perturbations": Field("table")}
 
+_PLANT = {"model": Field("str", choices=("analytic", "mujoco")),
+          "controller": Field("str", choices=("kinematic", "lqr", "pfl", "both")),
+          "friction": _r(0.0, 100.0, True), "torsional_friction": _r(0.0, 10.0),
+          "rolling_friction": _r(0.0, 10.0), "slope": _r(-0.5, 0.5),
+          "slope_heading": _ANGLE, "bump_height": _r(0.0, 1.0),
+          "bump_spacing": _r(0.01, 100.0), "bump_seed": Field("int", 0, 2**32 - 1),
+          "push_force": _r(-1e5, 1e5), "push_time": _r(0.0, 1e6),
+          "push_duration": _r(0.0, 1e3, True),
+          "push_direction": Field("str", choices=("heading", "lateral")),
+          "integrator": Field("str", choices=("RK4", "implicitfast", "implicit", "Euler")),
+          "substeps": Field("int", 1, 1000), "wheel_width": _r(0.0, 1.0, True)}
+
 #: Table name -> key -> :class:`Field` (``options`` depends on the scenario).
 TABLES: dict[str, dict[str, Field]] = {
     "robot": _ROBOT, "camera": _CAMERA, "landmark": _LANDMARK, "task": _TASK,
     "servo": _SERVO, "noise": _NOISE, "sim": _SIM, "controller": _CONTROLLER,
     "options": {**_BALANCE_OPTIONS, **_PITCH_OPTIONS, **_FEATURE_OPTIONS}, "study": _STUDY,
+    "plant": _PLANT,
 }
 _OPTIONS = {"balance": _BALANCE_OPTIONS, "constant_velocity": _BALANCE_OPTIONS,
             "pitch_correction": _PITCH_OPTIONS, "feature_errors": _FEATURE_OPTIONS}
 #: Tables each scenario takes (``study`` only in study files).
 SCENARIO_TABLES = {
-    "annulus": ("robot", "camera", "landmark", "task", "servo", "noise", "sim", "controller"),
-    "balance": ("robot", "options", "controller"),
-    "constant_velocity": ("robot", "options", "controller"),
+    "annulus": ("robot", "camera", "landmark", "task", "servo", "noise", "sim", "controller",
+                "plant"),
+    "balance": ("robot", "options", "controller", "plant"),
+    "constant_velocity": ("robot", "options", "controller", "plant"),
     "pitch_correction": ("options",), "feature_errors": ("options",),
 }
 #: (table, key) pairs that name the same value; at most one may be given.

@@ -71,9 +71,9 @@ SUCCESS_STATUS = {"annulus": "done", "balance": "completed", "constant_velocity"
 _PLANTS = {"annulus": ("kinematic", "lqr", "pfl"), "balance": ("lqr", "pfl"),
            "constant_velocity": ("lqr", "pfl")}
 _BASE_TABLES = {"annulus": {"robot", "camera", "landmark", "task", "servo", "noise", "sim",
-                            "controller"},
-                "balance": {"robot", "options", "controller"},
-                "constant_velocity": {"robot", "options", "controller"}}
+                            "controller", "plant"},
+                "balance": {"robot", "options", "controller", "plant"},
+                "constant_velocity": {"robot", "options", "controller", "plant"}}
 ENGINES = ("python", "compiled", "auto")
 _INF = math.inf
 
@@ -394,8 +394,20 @@ def _plant_params(nominal: WIPParams, values: Mapping[str, Any]) -> WIPParams:
     return nominal.replace(**changes) if changes else nominal
 
 
-def _make_plant(nominal: WIPParams, values: Mapping[str, Any]) -> Any:
+def _make_plant(nominal: WIPParams, values: Mapping[str, Any],
+                physics: Mapping[str, Any] | None = None) -> Any:
     p = _plant_params(nominal, values)
+    if physics and any(k != "controller" for k in physics):
+        from .physics import make_plant
+
+        pushes = ()
+        if values.get("push_force"):
+            pushes = (Push(t=values.get("push_time", 1.0), force=values["push_force"],
+                           duration=values.get("push_duration", 0.1),
+                           height=values.get("push_height")),)
+        return make_plant(p, physics, pushes=pushes, slope=values.get("slope"),
+                          slope_heading=values.get("slope_heading"),
+                          motor_tau=values.get("motor_tau", 0.0))
     keys = ("motor_tau", "push_force", "slope")
     if not any(k in values for k in keys):
         return WIPPlant(p)
@@ -460,7 +472,7 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
             plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
             sensors = None
         else:
-            plant_obj = _make_plant(robot, values)
+            plant_obj = _make_plant(robot, values, tables.get("plant"))
             sensors = _make_sensors(robot, values)
         state0 = _offset_state(start_state(task).to_array(), values)
         meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
@@ -484,7 +496,7 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
     ctrl = balance.make_controller(plant, ctrl_p, o)
     config = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
                        fall_limit=o["fall_limit"], seed=sim_seed)
-    plant_obj = _make_plant(nominal_plant, values)
+    plant_obj = _make_plant(nominal_plant, values, tables.get("plant"))
     sensors = _make_sensors(ctrl_p, values)
     state0 = _offset_state(WIPState(rho=float(o["rho0"])).to_array(), values)
     meta = {"scenario": scenario, "controller": repr(ctrl),
@@ -1027,7 +1039,10 @@ def load_study_file(path: str | Path) -> StudySpec:
     check_unknown_keys(f"{path} [study]", st, _STUDY_KEYS)
     pert = st.get("perturbations", {})
     tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
-    return StudySpec(scenario=str(data["scenario"]), plant=data.get("plant"), tables=tables,
+    plant = data.get("plant")
+    if isinstance(plant, dict):  # a [plant] table: its controller word
+        plant = plant.get("controller")
+    return StudySpec(scenario=str(data["scenario"]), plant=plant, tables=tables,
                      n_runs=st.get("n_runs"), seed=st.get("seed"), perturbations=dict(pert),
                      n_jobs=st.get("jobs"), engine=st.get("engine"), n_worst=st.get("worst"),
                      theta_tol=st.get("theta_tol"), source=str(path))

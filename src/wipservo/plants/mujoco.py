@@ -163,7 +163,7 @@ def _hfield_n(g: GroundSpec) -> int:
 
 def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
              ground: GroundSpec | None = None, landmark: Any = None, camera: Any = None,
-             wheel_half_width: float = 0.02) -> str:
+             wheel_half_width: float = 1e-4) -> str:
     """MJCF of the WIP built from ``p`` (the module docstring lists what it holds).
 
     Parameters
@@ -181,6 +181,9 @@ def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
         buffer to the image.
     wheel_half_width : float
         Half width of the cylinder wheels [m] (contact only; the inertias are ``p``'s).
+        MuJoCo's cylinder-plane contact puts points at both rims: a wide wheel scrubs
+        when the robot turns (a 4 cm wide wheel turns 28 % slower than the point-contact
+        model at omega_d = 1 rad/s), so the default is a thin disc (0.2 mm).
 
     Returns
     -------
@@ -328,6 +331,10 @@ class MuJoCoPlant:
         MuJoCo steps per plant step (MuJoCo's timestep = dt / substeps).
     slip_tol : float
         Slip speed [m/s] above which :attr:`slipped` is set.
+    wheel_width : float
+        Width of the cylinder wheels' contact [m] (see :func:`wip_mjcf`).
+    landmark, camera : optional
+        Add the landmark plate and the body camera (for :func:`render_gray`).
 
     Attributes
     ----------
@@ -342,6 +349,8 @@ class MuJoCoPlant:
         R theta_dot| along the heading) seen in the run [m/s].
     slipped : bool
         ``max_slip > slip_tol``.
+    max_roll : float
+        Largest |roll| seen in the run [rad].
     """
 
     name = "mujoco"
@@ -351,7 +360,7 @@ class MuJoCoPlant:
     def __init__(self, params: WIPParams, *, ground: GroundSpec | None = None,
                  pushes: Sequence[Any] = (), lateral_pushes: Sequence[LateralPush] = (),
                  integrator: str = "RK4", substeps: int = 2, slip_tol: float = 0.05,
-                 landmark: Any = None, camera: Any = None) -> None:
+                 wheel_width: float = 2e-4, landmark: Any = None, camera: Any = None) -> None:
         self.mujoco = require_mujoco()
         if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
             raise ValueError(f"substeps = {substeps!r}: allowed an integer >= 1")
@@ -363,8 +372,11 @@ class MuJoCoPlant:
         self.integrator = integrator
         self.substeps = substeps
         self.slip_tol = float(slip_tol)
+        self.wheel_width = check_real("MuJoCoPlant", "wheel_width", wheel_width, low=0.0,
+                                      high=1.0)
         self.xml = wip_mjcf(params, integrator=integrator, ground=self.ground,
-                            landmark=landmark, camera=camera)
+                            landmark=landmark, camera=camera,
+                            wheel_half_width=0.5 * self.wheel_width)
         self.model = compile_model(self.xml, self.ground)
         self.data = self.mujoco.MjData(self.model)
         mj = self.mujoco
@@ -391,6 +403,7 @@ class MuJoCoPlant:
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
         self.roll = 0.0
+        self.max_roll = 0.0
 
     def _rest_height(self) -> float:
         """Axle height at which the soft contact carries the robot's weight at rest."""
@@ -538,6 +551,8 @@ class MuJoCoPlant:
         self.position = np.array(d.qpos[0:3])
         self.rotation = Rm
         self.roll = phi
+        if abs(phi) > self.max_roll:
+            self.max_roll = abs(phi)
 
     # ------------------------------------------------------------------ rules of the loop
     def saturate(self, u: np.ndarray) -> np.ndarray:

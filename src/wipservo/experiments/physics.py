@@ -125,5 +125,6 @@ def describe_plant(plant: Any) -> dict[str, Any]:
                 "bump_height": g.bump_height, "integrator": plant.integrator,
                 "substeps": plant.substeps, "wheel_width": plant.wheel_width,
                 "max_slip_m_s": float(plant.max_slip),
-                "slipped": bool(plant.slipped), "max_abs_roll_rad": float(plant.max_roll)}
+                "slipped": bool(plant.slipped), "max_abs_roll_rad": float(plant.max_roll),
+                "tipped": bool(plant.tipped)}
     return {"model": "analytic"}

@@ -8,7 +8,8 @@
   centre of mass;
 * two cylinder wheels (radius ``wheel_radius``) on hinge joints about the axle (body +y,
   left), ``track_width`` apart, each with ``wheel_mass`` and the inertias
-  ``wheel_inertia_diameter`` (about x and z) and ``wheel_inertia_axle`` (about y);
+  ``wheel_inertia_diameter`` (about x and z; at least ``wheel_inertia_axle / 2``, see
+  :func:`wheel_inertia_diameter`) and ``wheel_inertia_axle`` (about y);
 * torque motors on the hinges (gear ``motor_gain``; the reaction acts on the body, as in
   equations.md 1.4), ``motor_damping`` as hinge damping (torque -b_m phi_dot on the
   wheel, +b_m phi_dot on the body, equations.md 1.7); ``ground_damping`` b_g as a torque
@@ -47,8 +48,8 @@ import numpy as np
 from ..params import WIPParams
 from ..params._validate import check_real
 
-__all__ = ["wip_mjcf", "MuJoCoPlant", "GroundSpec", "LateralPush", "require_mujoco",
-           "render_gray", "gl_backend", "GLUnavailableError"]
+__all__ = ["wip_mjcf", "wheel_inertia_diameter", "MuJoCoPlant", "GroundSpec", "LateralPush",
+           "require_mujoco", "compile_model", "render_gray", "gl_backend", "GLUnavailableError"]
 
 _INTEGRATORS = ("RK4", "implicitfast", "implicit", "Euler")
 
@@ -161,6 +162,16 @@ def _hfield_n(g: GroundSpec) -> int:
     return int(min(1001, max(64, math.ceil(2.0 * g.extent / min(0.05, g.bump_spacing / 4)))))
 
 
+def wheel_inertia_diameter(p: WIPParams) -> float:
+    """The wheel's inertia about a diameter in the MJCF: ``max(K_w, J_w / 2)``.
+
+    A rigid body's principal inertias obey the triangle inequality (K_w + K_w >= J_w;
+    a thin disc has K_w = J_w / 2 exactly), which MuJoCo enforces; parameter sets that
+    round K_w below J_w / 2 (``WIPParams.pathak``: 0.0781 < 0.1563 / 2) get J_w / 2.
+    """
+    return max(p.wheel_inertia_diameter, 0.5 * p.wheel_inertia_axle)
+
+
 def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
              ground: GroundSpec | None = None, landmark: Any = None, camera: Any = None,
              wheel_half_width: float = 1e-4) -> str:
@@ -223,14 +234,14 @@ def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
         fovy = math.degrees(2.0 * math.atan(0.5 * camera.height_px / camera.focal_px))
         cam = (f'<camera name="cam" pos="0 0 {camera.mount_height}" '
                f'xyaxes="0 -1 0 0 0 1" fovy="{fovy!r}"/>')
+    kw = wheel_inertia_diameter(p)
     wheels = []
     for side, y in (("l", W / 2), ("r", -W / 2)):
         wheels.append(f"""
       <body name="wheel_{side}" pos="0 {y!r} 0">
         <joint name="hinge_{side}" type="hinge" axis="0 1 0" damping="{p.motor_damping!r}"/>
         <inertial pos="0 0 0" mass="{p.wheel_mass!r}"
-                  diaginertia="{p.wheel_inertia_diameter!r} {p.wheel_inertia_axle!r}
-                               {p.wheel_inertia_diameter!r}"/>
+                  diaginertia="{kw!r} {p.wheel_inertia_axle!r} {kw!r}"/>
         <geom name="wheel_{side}" type="cylinder" size="{R!r} {wheel_half_width!r}"
               euler="90 0 0" mass="0" friction="{fr}" condim="{condim}" {sol}
               rgba="0.1 0.1 0.1 1"/>
@@ -333,6 +344,10 @@ class MuJoCoPlant:
         Slip speed [m/s] above which :attr:`slipped` is set.
     wheel_width : float
         Width of the cylinder wheels' contact [m] (see :func:`wip_mjcf`).
+    roll_limit : float
+        |roll| [rad] past which the robot has fallen sideways: :attr:`tipped` is set and
+        the state's pitch reports the body's total tilt from vertical, so the loop's fall
+        rule ends the run as ``fell`` (the analytic model has no roll to fall over).
     landmark, camera : optional
         Add the landmark plate and the body camera (for :func:`render_gray`).
 
@@ -351,6 +366,8 @@ class MuJoCoPlant:
         ``max_slip > slip_tol``.
     max_roll : float
         Largest |roll| seen in the run [rad].
+    tipped : bool
+        The body rolled past ``roll_limit`` (a sideways fall).
     """
 
     name = "mujoco"
@@ -360,7 +377,8 @@ class MuJoCoPlant:
     def __init__(self, params: WIPParams, *, ground: GroundSpec | None = None,
                  pushes: Sequence[Any] = (), lateral_pushes: Sequence[LateralPush] = (),
                  integrator: str = "RK4", substeps: int = 2, slip_tol: float = 0.05,
-                 wheel_width: float = 2e-4, landmark: Any = None, camera: Any = None) -> None:
+                 wheel_width: float = 2e-4, roll_limit: float = 0.6, landmark: Any = None,
+                 camera: Any = None) -> None:
         self.mujoco = require_mujoco()
         if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
             raise ValueError(f"substeps = {substeps!r}: allowed an integer >= 1")
@@ -372,6 +390,8 @@ class MuJoCoPlant:
         self.integrator = integrator
         self.substeps = substeps
         self.slip_tol = float(slip_tol)
+        self.roll_limit = check_real("MuJoCoPlant", "roll_limit", roll_limit, low=0.0,
+                                     high=math.pi)
         self.wheel_width = check_real("MuJoCoPlant", "wheel_width", wheel_width, low=0.0,
                                       high=1.0)
         self.xml = wip_mjcf(params, integrator=integrator, ground=self.ground,
@@ -404,6 +424,7 @@ class MuJoCoPlant:
         self.rotation = np.eye(3)
         self.roll = 0.0
         self.max_roll = 0.0
+        self.tipped = False
 
     def _rest_height(self) -> float:
         """Axle height at which the soft contact carries the robot's weight at rest."""
@@ -553,6 +574,12 @@ class MuJoCoPlant:
         self.roll = phi
         if abs(phi) > self.max_roll:
             self.max_roll = abs(phi)
+        if abs(phi) > self.roll_limit:
+            # a sideways fall: report the body's total tilt from vertical as the pitch, so
+            # that the loop's fall rule (|rho| > fall_limit) ends the run as "fell"
+            self.tipped = True
+            tilt = math.acos(max(-1.0, min(1.0, Rm[2, 2])))
+            s[3] = math.copysign(tilt, rho if rho != 0.0 else 1.0)
 
     # ------------------------------------------------------------------ rules of the loop
     def saturate(self, u: np.ndarray) -> np.ndarray:

@@ -1,0 +1,174 @@
+"""The MuJoCo plant (wipservo.plants.mujoco): its MJCF against WIPParams, its agreement
+with the analytic model where both should agree, and honest ends where they do not."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+mujoco = pytest.importorskip("mujoco")
+
+from wipservo import WIPParams  # noqa: E402
+from wipservo.cli.main import cli  # noqa: E402
+from wipservo.dynamics.state import WIPState  # noqa: E402
+from wipservo.experiments.balance import make_controller  # noqa: E402
+from wipservo.plants.mujoco import (  # noqa: E402
+    GroundSpec,
+    LateralPush,
+    MuJoCoPlant,
+    wheel_inertia_diameter,
+)
+from wipservo.sim import SimConfig, WIPPlant, simulate  # noqa: E402
+from wipservo.sim.pack import NotCompilableError  # noqa: E402
+
+P = WIPParams.pathak()  # not the default set: nothing may be hard-coded in the MJCF
+CFG = SimConfig(dt=1e-3, control_dt=1e-3, duration=10.0, fall_limit=0.6)
+
+
+def test_mjcf_mass_com_and_inertia_equal_wipparams():
+    pl = MuJoCoPlant(P)
+    m = pl.model
+    bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "body")
+    assert m.body_mass[bid] == pytest.approx(P.body_mass, rel=1e-12)
+    np.testing.assert_allclose(m.body_ipos[bid], [0.0, 0.0, P.com_height], atol=1e-12)
+    np.testing.assert_allclose(m.body_inertia[bid],
+                               [P.inertia_roll, P.inertia_pitch, P.inertia_yaw], rtol=1e-12)
+    np.testing.assert_allclose(np.abs(m.body_quat[bid]), [1, 0, 0, 0], atol=1e-12)
+    for side, y in (("wheel_l", P.track_width / 2), ("wheel_r", -P.track_width / 2)):
+        wid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, side)
+        assert m.body_mass[wid] == pytest.approx(P.wheel_mass, rel=1e-12)
+        np.testing.assert_allclose(m.body_pos[wid], [0.0, y, 0.0], atol=1e-12)
+        # a rigid wheel needs 2 K_w >= J_w: pathak's K_w = 0.0781 < J_w / 2 = 0.07815
+        kw = max(P.wheel_inertia_diameter, P.wheel_inertia_axle / 2)
+        assert kw == wheel_inertia_diameter(P) == P.wheel_inertia_axle / 2
+        np.testing.assert_allclose(m.body_inertia[wid], [kw, P.wheel_inertia_axle, kw],
+                                   rtol=1e-12)
+        gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, side)
+        assert m.geom_size[gid][0] == pytest.approx(P.wheel_radius, rel=1e-12)
+    assert mujoco.mj_getTotalmass(m) == pytest.approx(P.body_mass + 2 * P.wheel_mass)
+    np.testing.assert_allclose(m.opt.gravity, [0.0, 0.0, -P.gravity])
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[-P.torque_limit, P.torque_limit]] * 2)
+
+
+@pytest.mark.parametrize("kind", ["lqr", "pfl"])
+def test_no_slip_balance_agrees_with_the_analytic_plant(kind):
+    """Balance from rho0 = 0.1 rad, 10 s, friction 1, flat ground; MuJoCo RK4 at 0.5 ms
+    (2 substeps of the 1 ms plant step), contact time constant 2 ms. Measured: max |delta
+    rho| = 2.4e-7 rad (LQR), 3.7e-7 rad (PFL); bounded here at 1e-4 rad (the issue asks
+    for <= 1e-3)."""
+    p = WIPParams.segway_rmp200()
+    a = simulate(WIPPlant(p), make_controller(kind, p, {}), WIPState(rho=0.1), config=CFG,
+                 engine="python")
+    plant = MuJoCoPlant(p)
+    b = simulate(plant, make_controller(kind, p, {}), WIPState(rho=0.1), config=CFG,
+                 engine="auto")
+    assert a.status == b.status == "completed"
+    assert len(a.t) == len(b.t)
+    assert np.max(np.abs(a["rho"] - b["rho"])) <= 1e-4
+    assert np.max(np.abs(a["x"] - b["x"])) <= 1e-4
+    assert not plant.slipped and plant.max_roll < 1e-9
+
+
+def test_turning_agrees_with_a_thin_wheel_and_not_with_a_wide_one():
+    """v_d = 0.5 m/s, omega_d = 1 rad/s for 4 s: the point-contact model's yaw is
+    matched by a thin wheel; a 4 cm wide cylinder scrubs (its two rim contacts)."""
+    p = WIPParams.segway_rmp200()
+    cfg = CFG.replace(duration=4.0)
+    ref = (0.5, 1.0)
+    a = simulate(WIPPlant(p), make_controller("lqr", p, {}), WIPState(), ref, cfg,
+                 engine="python")
+    thin = simulate(MuJoCoPlant(p), make_controller("lqr", p, {}), WIPState(), ref, cfg)
+    wide = simulate(MuJoCoPlant(p, wheel_width=0.04), make_controller("lqr", p, {}),
+                    WIPState(), ref, cfg)
+    assert np.max(np.abs(a["psi"] - thin["psi"])) < 0.01
+    assert np.max(np.abs(a["psi"] - wide["psi"])) > 0.1
+
+
+def test_low_friction_ends_honestly():
+    """Friction 0.05 cannot carry the balance torques from rho0 = 0.1: the wheels spin
+    (slip flag) and the run ends as ``fell`` or ``completed`` with finite records."""
+    p = WIPParams.segway_rmp200()
+    plant = MuJoCoPlant(p, ground=GroundSpec(friction=0.05))
+    res = simulate(plant, make_controller("lqr", p, {}), WIPState(rho=0.1),
+                   config=CFG.replace(duration=3.0))
+    assert res.status in ("fell", "completed")
+    assert res.status == "fell" or plant.slipped
+    assert plant.slipped and plant.max_slip > 0.05
+    assert np.all(np.isfinite(res.states))
+
+
+@pytest.mark.parametrize("force, status", [(600.0, "completed"), (2500.0, "fell")])
+def test_lateral_push_rolls_the_body_and_a_sideways_fall_is_fell(force, status):
+    """A 0.1 s push across the heading at the CoM: 600 N rolls the body (0.016 rad) and
+    it rights itself; 2500 N tips it over, which ends the run as ``fell``."""
+    p = WIPParams.segway_rmp200()
+    plant = MuJoCoPlant(p, lateral_pushes=[LateralPush(t=0.5, force=force, duration=0.1)])
+    res = simulate(plant, make_controller("lqr", p, {}), WIPState(),
+                   config=CFG.replace(duration=2.0))
+    assert res.status == status
+    assert plant.max_roll > 1e-3
+    assert plant.tipped == (status == "fell")
+    assert np.all(np.isfinite(res.states))
+    R_cw, centre = plant.camera_pose(0.45)
+    np.testing.assert_allclose(R_cw @ R_cw.T, np.eye(3), atol=1e-9)
+
+
+def test_compiled_engine_names_the_plant():
+    p = WIPParams.segway_rmp200()
+    with pytest.raises(NotCompilableError, match="MuJoCoPlant"):
+        simulate(MuJoCoPlant(p), make_controller("lqr", p, {}), WIPState(rho=0.1),
+                 config=CFG.replace(duration=0.1), engine="compiled")
+
+
+def test_cli_run_balance_on_mujoco():
+    r = CliRunner().invoke(cli, ["run", "--scenario", "balance", "--plant", "lqr",
+                                 "--set", "plant.model=mujoco", "--set", "options.duration=2",
+                                 "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert d["results"]["lqr"]["physics"]["model"] == "mujoco"
+    assert d["results"]["lqr"]["status"] == "completed"
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--set", "plant.model=bullet"], "plant.model = 'bullet'"),
+    (["--set", "plant.friction=0.5"], "plant.friction = 0.5"),
+    (["--set", "plant.model=mujoco", "--set", "plant.friction=-1"], "plant.friction = -1"),
+])
+def test_cli_bad_plant_values_exit_2(args, needle):
+    r = CliRunner().invoke(cli, ["run", "--scenario", "balance", "--plant", "lqr",
+                                 "--set", "options.duration=0.5", *args])
+    assert r.exit_code == 2, r.output
+    assert needle in r.output
+    assert len(r.output.strip().splitlines()) == 1
+
+
+def test_scenario_file_plant_table(tmp_path):
+    from wipservo.experiments.scenarios import load_scenario
+
+    f = tmp_path / "s.toml"
+    f.write_text('scenario = "balance"\n[plant]\nmodel = "mujoco"\ncontroller = "pfl"\n'
+                 'friction = 0.8\n[options]\nduration = 0.5\n')
+    spec = load_scenario(f)
+    assert spec.plant == "pfl" and spec.tables["plant"]["model"] == "mujoco"
+    r = CliRunner().invoke(cli, ["run", str(f), "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert d["results"]["pfl"]["physics"]["friction"] == 0.8
+
+
+@pytest.mark.slow
+def test_annulus_completion_time_agrees():
+    """The annulus task (LQR) completes on MuJoCo within 1 s of the analytic plant.
+    Measured: 60.38 s against 60.42 s (PFL: 56.24 s against 56.44 s)."""
+    from wipservo.experiments.annulus import run_annulus
+
+    a = run_annulus("lqr")
+    b = run_annulus("lqr", physics={"model": "mujoco"})
+    assert a.status == b.status == "done"
+    ta, tb = a.meta["metrics"]["completion_time"], b.meta["metrics"]["completion_time"]
+    assert math.isfinite(tb) and abs(ta - tb) <= 1.0

@@ -1,7 +1,7 @@
 """Closed-loop speed of wipservo's engines against peers, side by side in one process.
 
 Run ``python benchmarks/run.py [--quick] [--json out.json]`` (MuJoCo rows need
-``pip install wipservo[bench]``). Every row simulates the same robot
+``pip install wipservo[mujoco]``). Every row simulates the same robot
 (``WIPParams.segway_rmp200()``) balancing at 1 kHz with zero-order hold:
 
 a. compiled closed loop (the one tick, numba): balance with PFL / LQR, and the full
@@ -194,47 +194,10 @@ def bench_solve_ivp(rows: list[dict[str, Any]], quick: bool) -> None:
 
 # --------------------------------------------------------------------------- (d), (e)
 def wip_mjcf(p: WIPParams, timestep: float = 1e-3, integrator: str = "implicitfast") -> str:
-    """MJCF of the WIP built from ``p``: a free body and two wheels on hinge joints.
+    """The library's MJCF of the WIP (:func:`wipservo.plants.mujoco.wip_mjcf`)."""
+    from wipservo.plants.mujoco import wip_mjcf as build
 
-    The body's mass and principal inertias are ``p``'s (centre of mass ``com_height``
-    above the axle); each wheel is a cylinder with the wheel mass and its axle/diameter
-    inertias, touching a ground plane (friction 1, no slip in practice). Motors are
-    torque actuators on the hinges (reaction on the body, as in equations.md 1.4).
-    """
-    R, W, L = p.wheel_radius, p.track_width, p.com_height
-    return f"""
-<mujoco model="wip">
-  <option timestep="{timestep}" integrator="{integrator}" gravity="0 0 {-p.gravity}"/>
-  <default><geom friction="1.0 0.005 0.0001" condim="3"/></default>
-  <worldbody>
-    <geom name="floor" type="plane" size="50 50 0.1"/>
-    <body name="body" pos="0 0 {R}">
-      <freejoint/>
-      <inertial pos="0 0 {L}" mass="{p.body_mass}"
-                diaginertia="{p.inertia_roll} {p.inertia_pitch} {p.inertia_yaw}"/>
-      <geom type="box" size="0.1 0.2 {p.body_height / 2}" pos="0 0 {p.body_height / 2}"
-            mass="0" contype="0" conaffinity="0"/>
-      <body name="wheel_l" pos="0 {W / 2} 0">
-        <joint name="hinge_l" type="hinge" axis="0 1 0"/>
-        <inertial pos="0 0 0" mass="{p.wheel_mass}"
-                  diaginertia="{p.wheel_inertia_diameter} {p.wheel_inertia_axle}
-                               {p.wheel_inertia_diameter}"/>
-        <geom type="cylinder" size="{R} 0.03" euler="90 0 0" mass="0"/>
-      </body>
-      <body name="wheel_r" pos="0 {-W / 2} 0">
-        <joint name="hinge_r" type="hinge" axis="0 1 0"/>
-        <inertial pos="0 0 0" mass="{p.wheel_mass}"
-                  diaginertia="{p.wheel_inertia_diameter} {p.wheel_inertia_axle}
-                               {p.wheel_inertia_diameter}"/>
-        <geom type="cylinder" size="{R} 0.03" euler="90 0 0" mass="0"/>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>
-    <motor joint="hinge_l" ctrlrange="-{p.torque_limit} {p.torque_limit}" ctrllimited="true"/>
-    <motor joint="hinge_r" ctrlrange="-{p.torque_limit} {p.torque_limit}" ctrllimited="true"/>
-  </actuator>
-</mujoco>"""
+    return build(p, timestep=timestep, integrator=integrator)
 
 
 def _mj_state(d: Any) -> tuple[float, float, float, float, float, float]:
@@ -250,7 +213,7 @@ def bench_mujoco(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
     try:
         import mujoco
     except ImportError:
-        print("  (d) MuJoCo not installed: pip install wipservo[bench]")
+        print("  (d) MuJoCo not installed: pip install wipservo[mujoco]")
         return {}
     m_rk4 = mujoco.MjModel.from_xml_string(wip_mjcf(P, integrator="RK4"))
     m = mujoco.MjModel.from_xml_string(wip_mjcf(P))
@@ -285,6 +248,19 @@ def bench_mujoco(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
     rho_end = _mj_state(d)[0]
     _row(rows, "(d) MuJoCo mj_step + Python LQR law (balance)", sec, n, group="d",
          task="balance", controller="LQR", rho_end=rho_end)
+    # the MuJoCo plant in the one tick (wipservo.plants.mujoco, interpreted loop)
+    from wipservo.dynamics.state import WIPState
+    from wipservo.plants.mujoco import MuJoCoPlant
+    from wipservo.sim import SimConfig, simulate
+
+    cfg = SimConfig(dt=1e-3, control_dt=1e-3, duration=n * 1e-3)
+    for sub in (1, 2):
+        sec = _best(lambda sub=sub: simulate(MuJoCoPlant(P, substeps=sub),
+                                             LQRController(P), WIPState(rho=0.05),
+                                             config=cfg, engine="auto"), 2)
+        _row(rows, f"(d) MuJoCo plant in the one tick (RK4, {sub} substep"
+             f"{'s' if sub > 1 else ''}) + LQR (balance)", sec, n, group="d",
+             task="balance", controller="LQR")
     # (e) mujoco.rollout, open loop, all cores
     from mujoco import rollout
 

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import wipservo.plants.mujoco  # noqa: E402, F401  (sets $MUJOCO_GL before MuJoCo loads)
+
 mujoco = pytest.importorskip("mujoco")
 
 from wipservo import WIPParams  # noqa: E402
@@ -172,3 +174,52 @@ def test_annulus_completion_time_agrees():
     assert a.status == b.status == "done"
     ta, tb = a.meta["metrics"]["completion_time"], b.meta["metrics"]["completion_time"]
     assert math.isfinite(tb) and abs(ta - tb) <= 1.0
+
+
+def _gl_or_skip() -> None:
+    from wipservo.plants.mujoco import GLUnavailableError, gl_backend
+
+    try:
+        gl_backend()
+    except GLUnavailableError as exc:
+        pytest.skip(f"no offscreen GL backend (EGL or OSMesa) on this machine: {exc}")
+
+
+@pytest.mark.parametrize("roll", [0.0, 0.05])
+def test_rendered_landmark_dots_sit_at_the_pinhole_projection(roll):
+    """MuJoCo's offscreen image of the landmark plate: each dot's centroid lies within
+    1 px of the pinhole projection of its centre from the camera's full 3-D pose (pitch
+    0.06 rad, yaw 0.05 rad, and a roll), principal point at the image centre, pixel
+    centres at (u + 0.5, v + 0.5)."""
+    _gl_or_skip()
+    from scipy import ndimage
+
+    from wipservo.params import CameraParams, LandmarkParams
+    from wipservo.plants.mujoco import GLUnavailableError, _quat_yaw_pitch_roll, render_gray
+    from wipservo.vision.landmark import landmark_dots
+
+    p = WIPParams.segway_rmp200()
+    cam = CameraParams(mount_height=0.45, width_px=800, height_px=600)
+    lm = LandmarkParams(position_xy=(2.5, 0.3), facing=math.pi + 0.2, size=0.3)
+    plant = MuJoCoPlant(p, landmark=lm, camera=cam)
+    s = np.array([0.0, 0.0, 0.05, 0.06, 0.0, 0.0, 0.0, 0.0, 0.0])
+    plant._init_from(s)
+    plant.data.qpos[3:7] = _quat_yaw_pitch_roll(0.05, 0.06, roll)
+    plant._write_state(s)
+    assert plant.roll == pytest.approx(roll, abs=1e-12)
+    try:
+        img = render_gray(plant, cam)
+    except GLUnavailableError as exc:
+        pytest.skip(f"offscreen GL did not start: {exc}")
+    assert img.shape == (600, 800)
+    lab, n = ndimage.label(img < 0.3)
+    assert n == 5
+    blobs = np.array(ndimage.center_of_mass(np.ones_like(img), lab, range(1, n + 1)))
+    R_cw, centre = plant.camera_pose(cam.mount_height)
+    dots = landmark_dots((*lm.position_xy, lm.resolved_height(cam, p)), lm.facing, lm.size)
+    pc = (dots - centre) @ R_cw.T
+    u = cam.focal_px * pc[:, 0] / pc[:, 2] + cam.cx - 0.5
+    v = cam.focal_px * pc[:, 1] / pc[:, 2] + cam.cy - 0.5
+    for ui, vi in zip(u, v, strict=True):
+        d = np.hypot(blobs[:, 1] - ui, blobs[:, 0] - vi)
+        assert d.min() <= 1.0, (ui, vi, blobs)

@@ -163,10 +163,13 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
 @click.option("--out", "out_dir", default="results", show_default=True,
               type=click.Path(file_okay=False), help="Output folder.")
 @click.option("--quick", is_flag=True, help="Skip display-only sensitivity runs (for CI).")
+@click.option("--extended", is_flag=True,
+              help="Also run the paper scenarios on the MuJoCo plant (needs the mujoco "
+              "extra): task-table rows, fig7_mujoco.png, fig8_mujoco.png, agreement.")
 @click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
               help=_ENGINE_HELP)
 @handle_errors
-def reproduce(out_dir: str, quick: bool, engine: str | None) -> None:
+def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> None:
     """Regenerate the paper figures 2-8, metrics.json and report.md (claims C1-C13).
 
     Exit code 0 whatever the claims' statuses.
@@ -185,7 +188,11 @@ def reproduce(out_dir: str, quick: bool, engine: str | None) -> None:
             stage["n"] += 1
             bar.update(min(12, 100 - bar.pos), text)
 
-        metrics = run_all(out_dir, quick=quick, progress=progress)
+        if extended:
+            from ..plants.mujoco import require_mujoco
+
+            require_mujoco()
+        metrics = run_all(out_dir, quick=quick, progress=progress, extended=extended)
         bar.update(100 - bar.pos, "done")
     click.echo(claims_table(metrics["claims"]))
     click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json and report.md to "

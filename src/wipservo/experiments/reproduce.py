@@ -38,7 +38,8 @@ CLAIM_FIGURES: dict[str, tuple[str, ...]] = {
 
 
 def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
-              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+              progress: Callable[[str], None] | None = None,
+              extended: bool = False) -> dict[str, Any]:
     """Run all paper scenarios and write figures, ``metrics.json`` and ``report.md``.
 
     Parameters
@@ -49,6 +50,10 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         Skip the display-only sensitivity runs (the claim statuses use the same runs).
     progress : callable, optional
         Called with a short text before each stage.
+    extended : bool
+        Also run the paper's scenarios on the MuJoCo plant (:func:`mujoco_extension`):
+        task-table rows ``lqr (mujoco)``, ``pfl (mujoco)``, the overlays
+        ``fig7_mujoco.png``, ``fig8_mujoco.png`` and the balance agreement.
 
     Returns
     -------
@@ -85,6 +90,12 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         results[plant].save(out / f"annulus_{plant}.npz")
     save_figure(plot_annulus_overlay(results), out / "fig_annulus_overlay.png", dpi=110)
     timings["annulus"] = time.perf_counter() - t
+    mj_section = None
+    if extended:
+        say("the paper scenarios on the MuJoCo plant (--extended)")
+        t = time.perf_counter()
+        mj_section, mj_results = mujoco_extension(results, out)
+        timings["mujoco"] = time.perf_counter() - t
 
     claims.sort(key=lambda c: int(c["id"][1:]))
     for c in claims:
@@ -95,18 +106,83 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         "provenance": provenance(),
         "quick": quick,
         "claims": claims,
-        "task_metrics": {k: r.meta["metrics"] for k, r in results.items()},
+        "task_metrics": {**{k: r.meta["metrics"] for k, r in results.items()},
+                         **({f"{k} (mujoco)": r.meta["metrics"]
+                             for k, r in mj_results.items()} if extended else {})},
+        "mujoco": mj_section,
         "lqr_sensitivity": sensitivity,
         "region_of_attraction": roa,
         "timings_s": timings,
         "wall_time_s": time.perf_counter() - t0,
-        "figures": [f for f in FIGURES if (out / f).exists()],
+        "figures": [f for f in FIGURES if (out / f).exists()]
+        + (["fig7_mujoco.png", "fig8_mujoco.png"] if extended else []),
     }
     metrics = jsonable(metrics)
     write_json(out / "metrics.json", metrics)
     write_text(out / "report.md", render_report(metrics))
     write_text(out / "report.html", render_report_html(metrics))
     return metrics
+
+
+def mujoco_extension(results: Mapping[str, Any], out: Path) -> tuple[dict[str, Any],
+                                                                     dict[str, Any]]:
+    """The paper's scenarios on the MuJoCo plant beside the analytic ones.
+
+    Runs the annulus task (LQR, PFL; Figs. 7, 8 overlays ``fig7_mujoco.png``,
+    ``fig8_mujoco.png``), and the balance (rho0 = 0.1 rad) and constant-velocity
+    scenarios on both plants, with friction 1 on flat ground. The kinematic unicycle
+    (Fig. 6) has no physics to swap. Returns (the ``mujoco`` section of metrics.json,
+    the annulus results).
+    """
+    import numpy as np
+
+    from ..viz.annulus_plots import plot_annulus_overlay
+    from .annulus import run_annulus
+    from .balance import simulate_scenario
+
+    physics = {"model": "mujoco"}
+    mj = {k: run_annulus(k, physics=physics) for k in ("lqr", "pfl")}
+    for fig, k in (("fig7_mujoco.png", "lqr"), ("fig8_mujoco.png", "pfl")):
+        save_figure(plot_annulus_overlay({k: results[k], f"{k} (mujoco)": mj[k]}),
+                    out / fig, dpi=110)
+        mj[k].save(out / f"annulus_{k}_mujoco.npz")
+    section: dict[str, Any] = {"physics": mj["lqr"].meta["physics"], "annulus": {},
+                               "agreement": {}}
+    for k in ("lqr", "pfl"):
+        ta = results[k].meta["metrics"]["completion_time"]
+        tb = mj[k].meta["metrics"]["completion_time"]
+        section["annulus"][k] = {"status_analytic": results[k].status,
+                                 "status_mujoco": mj[k].status, "completion_time_analytic": ta,
+                                 "completion_time_mujoco": tb,
+                                 "max_slip_m_s": mj[k].meta["physics"]["max_slip_m_s"]}
+    for sc in ("balance", "constant_velocity"):
+        a = simulate_scenario(sc, "both")
+        b = simulate_scenario(sc, "both", physics=physics)
+        section["agreement"][sc] = {
+            k: {"status_analytic": a[k].status, "status_mujoco": b[k].status,
+                "max_abs_delta_rho": float(np.max(np.abs(a[k]["rho"] - b[k]["rho"]))),
+                "max_abs_delta_psi": float(np.max(np.abs(a[k]["psi"] - b[k]["psi"]))),
+                "max_abs_delta_x": float(np.max(np.abs(a[k]["x"] - b[k]["x"])))}
+            for k in a}
+    return section, mj
+
+
+def mujoco_table(section: Mapping[str, Any]) -> str:
+    """Markdown table of the analytic-vs-MuJoCo agreement (``reproduce --extended``)."""
+    lines = ["| scenario | controller | analytic | MuJoCo | agreement |", "|---|---|---|---|---|"]
+    for k, r in section["annulus"].items():
+        lines.append(f"| annulus | {k.upper()} | {r['status_analytic']} "
+                     f"{_fmt(r['completion_time_analytic'])} s | {r['status_mujoco']} "
+                     f"{_fmt(r['completion_time_mujoco'])} s | completion time differs by "
+                     f"{_fmt(abs(r['completion_time_analytic'] - r['completion_time_mujoco']))}"
+                     " s |")
+    for sc, by in section["agreement"].items():
+        for k, r in by.items():
+            lines.append(f"| {sc} | {k.upper()} | {r['status_analytic']} | "
+                         f"{r['status_mujoco']} | max abs delta rho "
+                         f"{r['max_abs_delta_rho']:.2e} rad, delta psi "
+                         f"{r['max_abs_delta_psi']:.2e} rad |")
+    return "\n".join(lines)
 
 
 def provenance() -> dict[str, Any]:
@@ -260,6 +336,10 @@ def render_report(metrics: Mapping[str, Any]) -> str:
         "## Annulus task metrics",
         "",
         task_table(metrics["task_metrics"]),
+        *(["", "## The paper scenarios on MuJoCo (--extended)", "",
+           "Friction 1 on flat ground, RK4 at 0.5 ms (2 substeps of the 1 ms plant step); "
+           "the kinematic unicycle (Fig. 6) has no physics to swap.", "",
+           mujoco_table(metrics["mujoco"])] if metrics.get("mujoco") else []),
     ]
     lines += ["", "LQR sensitivity on the task (claims C11, C13):", "",
               "| configuration | status | completion time [s] | ratio to kinematic | "

@@ -54,6 +54,27 @@ __all__ = ["wip_mjcf", "wheel_inertia_diameter", "MuJoCoPlant", "GroundSpec", "L
 _INTEGRATORS = ("RK4", "implicitfast", "implicit", "Euler")
 
 
+def _default_gl() -> str | None:
+    """Set ``$MUJOCO_GL`` to egl (else osmesa) when unset and the library exists.
+
+    MuJoCo picks its OpenGL backend when it is imported (glfw, which needs a display,
+    by default), so this runs before :func:`require_mujoco` imports it.
+    """
+    import ctypes.util
+    import os
+
+    if os.environ.get("MUJOCO_GL"):
+        return os.environ["MUJOCO_GL"]
+    for name, lib in (("egl", "EGL"), ("osmesa", "OSMesa")):
+        if ctypes.util.find_library(lib):
+            os.environ["MUJOCO_GL"] = name
+            return name
+    return None
+
+
+_default_gl()
+
+
 def require_mujoco() -> Any:
     """Import and return the ``mujoco`` module, or raise ``ImportError`` (one line)."""
     try:
@@ -291,8 +312,9 @@ def _landmark_mjcf(landmark: Any, camera: Any, p: WIPParams) -> str:
     discs = []
     for i, d in enumerate(dots):
         # a disc: a cylinder whose axis is the plate normal
+        px, py, pz = (float(c) for c in d)
         discs.append(f'<geom name="dot{i}" type="cylinder" size="{rdot!r} 0.0005" '
-                     f'pos="{d[0]!r} {d[1]!r} {d[2]!r}" zaxis="{nx!r} {ny!r} 0" '
+                     f'pos="{px!r} {py!r} {pz!r}" zaxis="{nx!r} {ny!r} 0" '
                      f'rgba="0 0 0 1" contype="0" conaffinity="0"/>')
     return plate + "".join(discs)
 
@@ -609,16 +631,9 @@ class GLUnavailableError(RuntimeError):
 def gl_backend() -> str:
     """The offscreen GL backend in use: ``$MUJOCO_GL`` or the first of egl, osmesa that
     loads; raises :class:`GLUnavailableError` (one line) when none does."""
-    import ctypes.util
-    import os
-
-    env = os.environ.get("MUJOCO_GL")
-    if env:
-        return env
-    for name, lib in (("egl", "EGL"), ("osmesa", "OSMesa")):
-        if ctypes.util.find_library(lib):
-            os.environ["MUJOCO_GL"] = name
-            return name
+    name = _default_gl()
+    if name:
+        return name
     raise GLUnavailableError("offscreen rendering needs EGL (libegl1) or OSMesa (libosmesa6); "
                              "neither was found; allowed: install one, or MUJOCO_GL=...")
 

@@ -280,10 +280,17 @@ def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, None)
 
 
-@njit(error_model="numpy", _nrt=False)
-def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
-    """One recorded episode with a jitted user balance controller ``ctrl``."""
-    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, None)
+#: The rendered camera with the ROI detector, jitted: the camera hook of the compiled
+#: kernels. It allocates its image patches, so the kernels that take hooks keep numba's
+#: runtime (the refcount cost per step is small beside a rendered frame).
+roi_camera_jit = njit(cache=True, error_model="numpy")(_imaging.roi_camera)
+
+
+@njit(error_model="numpy")
+def run_episode_kernel_hooks(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
+    """One recorded episode with jitted hooks: a user balance controller ``ctrl`` and/or
+    the camera ``cam`` (either may be ``None``)."""
+    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, cam)
 
 
 @njit(cache=True, parallel=True, error_model="numpy", _nrt=False)
@@ -302,12 +309,12 @@ def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
                              None, None, None, None)
 
 
-@njit(error_model="numpy", _nrt=False)
-def _batch_ctrl(PP, II, XX, REC, FRAMES, ctrl):  # noqa: ANN001, ANN201
+@njit(error_model="numpy")
+def _batch_hooks(PP, II, XX, REC, FRAMES, ctrl, cam):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in range(n):
         _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
-                             None, None, None, None)
+                             None, None, None, cam)
 
 
 def _scratch(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -326,9 +333,14 @@ def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
     call_kernel(_batch_serial, PP, II, XX, *_scratch(XX.shape[0]))
 
 
-def run_batch_kernel_ctrl(PP, II, XX, ctrl):  # noqa: ANN001, ANN201
-    """:func:`run_batch_serial` with a jitted user controller."""
-    call_kernel(_batch_ctrl, PP, II, XX, *_scratch(XX.shape[0]), ctrl)
+def run_batch_kernel_hooks(PP, II, XX, ctrl, cam):  # noqa: ANN001, ANN201
+    """:func:`run_batch_serial` with jitted hooks (a user controller, the camera)."""
+    call_kernel(_batch_hooks, PP, II, XX, *_scratch(XX.shape[0]), ctrl, cam)
+
+
+def camera_kernel(name: str | None):  # noqa: ANN201
+    """The jitted camera hook for an episode's ``jit_camera`` code (None: none)."""
+    return {None: None, "roi": roi_camera_jit}[name]
 
 
 # --------------------------------------------------------------------------- camera

@@ -113,9 +113,9 @@ def run_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
         if hasattr(obj, "reset") and not hasattr(obj, "py_func"):
             obj.reset()
     J = _jit()
-    if ep.jit_controller is not None:
-        J.call_kernel(J.run_episode_kernel_ctrl, ep.P, ep.I, X, rec, frames,
-                      ep.jit_controller)
+    if ep.jit_controller is not None or ep.jit_camera is not None:
+        J.call_kernel(J.run_episode_kernel_hooks, ep.P, ep.I, X, rec, frames,
+                      ep.jit_controller, J.camera_kernel(ep.jit_camera))
     else:
         J.call_kernel(J.run_episode_kernel, ep.P, ep.I, X, rec, frames)
     _leave_servo(ep, X)
@@ -283,9 +283,10 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
     S0 = np.ascontiguousarray(S0, dtype=float)
     if S0.shape != (n, N_STATE) or len(seeds) != n:
         raise ValueError(f"run_batch_packed: {n} episodes, S0 {S0.shape}, {len(seeds)} seeds")
-    jits = {id(ep.jit_controller) for ep in episodes}
+    jits = {(id(ep.jit_controller), ep.jit_camera) for ep in episodes}
     if len(jits) > 1:
-        raise ValueError("run_batch_packed: all lanes must share the jitted controller")
+        raise ValueError("run_batch_packed: all lanes must share the jitted controller "
+                         "and the camera model")
     n_p = max(len(ep.P) for ep in episodes)
     xs = [init_state(ep.P, ep.I, S0[i], seeds[i]) for i, ep in enumerate(episodes)]
     n_x = max(len(x) for x in xs)
@@ -298,8 +299,9 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
     J = _jit()
     t0 = time.perf_counter()
     ctrl = episodes[0].jit_controller if n else None
-    if ctrl is not None:
-        J.run_batch_kernel_ctrl(PP, II, XX, ctrl)
+    cam = episodes[0].jit_camera if n else None
+    if ctrl is not None or cam is not None:
+        J.run_batch_kernel_hooks(PP, II, XX, ctrl, J.camera_kernel(cam))
     else:
         (J.run_batch_kernel if parallel else J.run_batch_serial)(PP, II, XX)
     wall = time.perf_counter() - t0

@@ -193,6 +193,17 @@ def render_detect_roi(P: np.ndarray, X: np.ndarray) -> None:
         X[X_FVIS + i] = 1.0 if code == 0 else 0.0
 
 
+def roi_camera(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
+    """The rendered camera with the ROI detector as the tick's camera hook.
+
+    The tick's kernels run without numba's reference-counting runtime, and the renderer
+    allocates its patches; so the compiled mode calls this function jitted on its own
+    (:data:`wipservo.sim._jit.roi_camera_jit`, a first-class function argument of the
+    kernel), the interpreted mode as plain Python: the same source in both.
+    """
+    render_detect_roi(P, X)
+
+
 def render_frame(P: np.ndarray, X: np.ndarray, img: np.ndarray, noise: bool) -> None:
     """The whole image (height, width) of the frame at the state in ``X`` into ``img``.
 

@@ -305,6 +305,8 @@ class Episode:
         interpreted mode.
     jit_controller : callable or None
         A numba-jitted user controller (passed to the compiled kernel).
+    jit_camera : str or None
+        ``"roi"``: the compiled kernel takes the jitted ROI camera as its camera hook.
     python_only : list of str
         The components that only run interpreted (why the run cannot compile).
     input_names : tuple of str
@@ -317,6 +319,7 @@ class Episode:
     I: np.ndarray
     hooks: tuple[Any, Any, Any, Any, Any, Any]
     jit_controller: Any
+    jit_camera: Any
     python_only: list[str]
     input_names: tuple[str, ...]
     has_goal: bool
@@ -366,6 +369,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     ctx = _Ctx()
     python_only: list[str] = []
     ctrl_hook = sens_hook = ref_hook = servo_hook = plant_hook = camera_hook = None
+    jit_camera = None
     jit_ctrl = None
     n_push = len(getattr(plant, "pushes", ()))
     P = np.zeros(lay.p_size(n_push))
@@ -453,6 +457,11 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
                 camera_hook = OpenCVCameraHook(src)
                 python_only.append("camera: the OpenCV detector (camera.image.detector = "
                                    "'opencv') runs interpreted only ('roi' compiles)")
+            elif src.image.rendered:
+                from .imaging import roi_camera
+
+                camera_hook = roi_camera
+                jit_camera = "roi"
             if type(src.servo) is SwitchedServoController:
                 _pack_servo(src.servo, P, I)
             else:
@@ -467,7 +476,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     I[lay.I_HAS_GOAL] = int(bool(src.has_goal))
     return Episode(P=P, I=I, hooks=(ctrl_hook, sens_hook, ref_hook, servo_hook, plant_hook,
                                                 camera_hook),
-                   jit_controller=jit_ctrl, python_only=python_only,
+                   jit_controller=jit_ctrl, jit_camera=jit_camera, python_only=python_only,
                    input_names=tuple(plant.input_names), has_goal=bool(src.has_goal),
                    frame_kind=frame_kind,
                    components={"plant": plant, "controller": controller, "sensors": sensors,

@@ -38,7 +38,6 @@ from ..vision._kernels import (
     triangulate_theta_error,
 )
 from ..vision._kernels import wrap_angle as vision_wrap_angle
-from .imaging import render_detect_roi
 from .layout import (
     CAMERA_RENDERED,
     CAUSE_CONTROLLER,
@@ -285,8 +284,8 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
 
     The camera model ``I[I_CAMERA_MODEL]``: ``CAMERA_POINTS`` projects the dot centres
     and adds the Gaussian pixel noise; ``CAMERA_RENDERED`` renders the image and detects
-    the dots on it (:func:`wipservo.sim.imaging.render_detect_roi`, or ``camera_hook``,
-    the interpreted mode's OpenCV detector); its centroids (``nan`` for a dot not found)
+    the dots on it through ``camera_hook`` (:func:`wipservo.sim.imaging.roi_camera`, the
+    same source jitted in the compiled mode, or the interpreted mode's OpenCV detector); its centroids (``nan`` for a dot not found)
     and validity flags go through the same correction, bearing and estimation.
     """
     x, y, psi, rho = X[X_S], X[X_S + 1], X[X_S + 2], X[X_S + 3]
@@ -299,11 +298,10 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     nvis = 0
     n_in = 0
     rendered = I[I_CAMERA_MODEL] == CAMERA_RENDERED
-    if rendered:
-        if camera_hook is not None:
-            camera_hook(P, I, X, t)
-        else:
-            render_detect_roi(P, X)
+    if rendered and camera_hook is not None:
+        # the image camera (:func:`wipservo.sim.imaging.roi_camera`, jitted in the
+        # compiled mode, or the OpenCV reference): detections into X_FH/X_FN/X_FVIS
+        camera_hook(P, I, X, t)
     for i in range(N_DOTS):
         o = P_PTS + 3 * i
         hi, ni, zc = project_point(P[o], P[o + 1], P[o + 2], x, y, psi, rho, axle_h,

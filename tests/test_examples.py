@@ -17,6 +17,7 @@ CASES = {
     "03_annulus_task.py": ["annulus_overlay.png", "annulus_pfl.gif"],
     "04_custom_robot_and_camera.py": ["my_robot.toml", "custom_robot_annulus.png"],
     "05_gym_env.py": ["gym_balance_episode.png", "gym_balance_frame.png", "gym_servo.gif"],
+    "06_jitted_controller.py": ["jitted_controller.png"],
 }
 
 

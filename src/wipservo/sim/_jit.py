@@ -286,7 +286,7 @@ def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
 roi_camera_jit = njit(cache=True, error_model="numpy")(_imaging.roi_camera)
 
 
-@njit(error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def run_episode_kernel_hooks(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
     """One recorded episode with jitted hooks: a user balance controller ``ctrl`` and/or
     the camera ``cam`` (either may be ``None``)."""
@@ -309,7 +309,7 @@ def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
                              None, None, None, None)
 
 
-@njit(error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _batch_hooks(PP, II, XX, REC, FRAMES, ctrl, cam):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in range(n):

@@ -285,8 +285,9 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     The camera model ``I[I_CAMERA_MODEL]``: ``CAMERA_POINTS`` projects the dot centres
     and adds the Gaussian pixel noise; ``CAMERA_RENDERED`` renders the image and detects
     the dots on it through ``camera_hook`` (:func:`wipservo.sim.imaging.roi_camera`, the
-    same source jitted in the compiled mode, or the interpreted mode's OpenCV detector); its centroids (``nan`` for a dot not found)
-    and validity flags go through the same correction, bearing and estimation.
+    same source jitted in the compiled mode, or the interpreted mode's OpenCV detector);
+    its centroids (``nan`` for a dot not found) and validity flags go through the same
+    correction, bearing and estimation.
     """
     x, y, psi, rho = X[X_S], X[X_S + 1], X[X_S + 2], X[X_S + 3]
     lam, axle_h, mount_h = P[P_LAM], P[P_AXLE], P[P_MOUNT]

@@ -57,11 +57,14 @@ def main(out: Path) -> None:
                                                         encoder_counts_per_rev=4096))
     cfg = SimConfig(duration=6.0, seed=42)
     runs = {}
+    # the first compiled call loads (or, once per installation, compiles) the kernel
+    simulate(plant, pd_balance, WIPState(rho=0.05), (0.3, 0.0), cfg.replace(duration=0.01),
+             sensors=sensors, engine="compiled")
     for engine in ("compiled", "python"):
         t0 = time.perf_counter()
         runs[engine] = simulate(plant, pd_balance, WIPState(rho=0.05), (0.3, 0.0), cfg,
                                 sensors=sensors, engine=engine)
-        print(f"{engine:>8}: {runs[engine].status}, {time.perf_counter() - t0:.2f} s wall")
+        print(f"{engine:>8}: {runs[engine].status}, {time.perf_counter() - t0:.3f} s wall")
     a, b = runs["compiled"], runs["python"]
     same = np.array_equal(a.states, b.states) and np.array_equal(a.u, b.u)
     print(f"same bits in both modes: {same}; final v = {a['v'][-1]:.3f} m/s, "

@@ -30,7 +30,7 @@ import warnings
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
 from numba.extending import overload, register_jitable
 
 from ..control import base as _base
@@ -226,6 +226,8 @@ def call_kernel(kernel: Any, *args: Any) -> Any:
     on every call until someone deletes it. Here the kernel's cache is flushed and the
     call compiles afresh (and saves a good entry).
     """
+    if isinstance(kernel, _Lazy):
+        kernel = kernel.dispatcher
     try:
         return kernel(*args)
     except _CACHE_ERRORS as exc:
@@ -280,17 +282,92 @@ def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, None)
 
 
-#: The rendered camera with the ROI detector, jitted: the camera hook of the compiled
-#: kernels. It allocates its image patches, so the kernels that take hooks keep numba's
-#: runtime (the refcount cost per step is small beside a rendered frame).
-roi_camera_jit = njit(cache=True, error_model="numpy")(_imaging.roi_camera)
+# Hooks of the compiled mode are first-class function arguments with declared types, so
+# one cached kernel serves every user function of that signature (a dispatcher argument
+# would compile, and not cache, the whole tick again for each function), and the hook
+# itself is compiled on its own, with numba's runtime where it allocates (the camera).
+_F8 = types.float64
+_A1 = types.Array(types.float64, 1, "C")
+_A2 = types.Array(types.float64, 2, "C")
+_A3 = types.Array(types.float64, 3, "C")
+_I1 = types.Array(types.int64, 1, "C")
+_I2 = types.Array(types.int64, 2, "C")
+#: ``ctrl(t, measured_state, v_d, omega_d) -> (tau_l, tau_r)``
+CTRL_TYPE = types.FunctionType(types.UniTuple(_F8, 2)(_F8, _A1, _F8, _F8))
+#: ``cam(P, I, X, t)``: the detections of one frame into ``X``
+CAM_TYPE = types.FunctionType(types.none(_A1, _I1, _A1, _F8))
 
 
-@njit(cache=True, error_model="numpy")
-def run_episode_kernel_hooks(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
-    """One recorded episode with jitted hooks: a user balance controller ``ctrl`` and/or
-    the camera ``cam`` (either may be ``None``)."""
+
+class _Lazy:
+    """A kernel with a declared signature, compiled (or loaded from the cache) at its
+    first call rather than at import (``njit(signature)`` compiles eagerly)."""
+
+    def __init__(self, fn: Any, sig: Any, **options: Any) -> None:
+        self.fn, self.sig, self.options = fn, sig, options
+        self._dispatcher: Any = None
+
+    @property
+    def dispatcher(self) -> Any:
+        """The compiled dispatcher (built on first use; a damaged cache is rebuilt)."""
+        if self._dispatcher is None:
+            try:
+                self._dispatcher = njit(self.sig, **self.options)(self.fn)
+            except _CACHE_ERRORS as exc:
+                if not _is_cache_error(exc):
+                    raise
+                warnings.warn(f"wipservo: the compiled-kernel cache of {self.fn.__name__} "
+                              f"was damaged ({type(exc).__name__}); rebuilding it",
+                              RuntimeWarning, stacklevel=3)
+                disp = njit(**{k: v for k, v in self.options.items() if k != "cache"})(
+                    self.fn)
+                _purge_cache(disp._cache)  # noqa: SLF001 - numba's cache object
+                self._dispatcher = njit(self.sig, **self.options)(self.fn)
+        return self._dispatcher
+
+    def __call__(self, *args: Any) -> Any:
+        return self.dispatcher(*args)
+
+
+def _lazy(sig: Any, **options: Any) -> Any:
+    return lambda fn: _Lazy(fn, sig, **options)
+
+
+#: The rendered camera with the ROI detector, jitted: the compiled kernels' camera hook.
+roi_camera_jit = _Lazy(_imaging.roi_camera, types.none(_A1, _I1, _A1, _F8), cache=True,
+                       error_model="numpy")
+
+_EP = (_A1, _I1, _A1, _A2, _A2)
+_BATCH = (_A2, _I2, _A2, _A3, _A3)
+
+
+@_lazy(types.int64(*_EP, CTRL_TYPE), cache=True, error_model="numpy", _nrt=False)
+def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
+    """One recorded episode with a jitted user balance controller ``ctrl``."""
+    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, None)
+
+
+@_lazy(types.int64(*_EP, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
+def run_episode_kernel_cam(P, I, X, rec, frames, cam):  # noqa: ANN001, ANN201
+    """One recorded episode with the jitted camera ``cam`` (the rendered camera)."""
+    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, cam)
+
+
+@_lazy(types.int64(*_EP, CTRL_TYPE, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
+def run_episode_kernel_ctrl_cam(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
+    """One recorded episode with a jitted user controller and the jitted camera."""
     return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, cam)
+
+
+def run_episode_kernel_hooks(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
+    """One recorded episode with jitted hooks (either may be ``None``)."""
+    if ctrl is None and cam is None:
+        return call_kernel(run_episode_kernel, P, I, X, rec, frames)
+    if cam is None:
+        return call_kernel(run_episode_kernel_ctrl, P, I, X, rec, frames, ctrl)
+    if ctrl is None:
+        return call_kernel(run_episode_kernel_cam, P, I, X, rec, frames, cam)
+    return call_kernel(run_episode_kernel_ctrl_cam, P, I, X, rec, frames, ctrl, cam)
 
 
 @njit(cache=True, parallel=True, error_model="numpy", _nrt=False)
@@ -309,10 +386,23 @@ def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
                              None, None, None, None)
 
 
-@njit(cache=True, error_model="numpy")
-def _batch_hooks(PP, II, XX, REC, FRAMES, ctrl, cam):  # noqa: ANN001, ANN201
-    n = XX.shape[0]
-    for e in range(n):
+@_lazy(types.none(*_BATCH, CTRL_TYPE), cache=True, error_model="numpy", _nrt=False)
+def _batch_ctrl(PP, II, XX, REC, FRAMES, ctrl):  # noqa: ANN001, ANN201
+    for e in range(XX.shape[0]):
+        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
+                             None, None, None, None)
+
+
+@_lazy(types.none(*_BATCH, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
+def _batch_cam(PP, II, XX, REC, FRAMES, cam):  # noqa: ANN001, ANN201
+    for e in range(XX.shape[0]):
+        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
+                             None, None, None, cam)
+
+
+@_lazy(types.none(*_BATCH, CTRL_TYPE, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
+def _batch_ctrl_cam(PP, II, XX, REC, FRAMES, ctrl, cam):  # noqa: ANN001, ANN201
+    for e in range(XX.shape[0]):
         _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
                              None, None, None, cam)
 
@@ -334,13 +424,21 @@ def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
 
 
 def run_batch_kernel_hooks(PP, II, XX, ctrl, cam):  # noqa: ANN001, ANN201
-    """:func:`run_batch_serial` with jitted hooks (a user controller, the camera)."""
-    call_kernel(_batch_hooks, PP, II, XX, *_scratch(XX.shape[0]), ctrl, cam)
+    """:func:`run_batch_serial` with jitted hooks (a user controller and/or the camera)."""
+    REC, FRAMES = _scratch(XX.shape[0])
+    if ctrl is None and cam is None:
+        call_kernel(_batch_serial, PP, II, XX, REC, FRAMES)
+    elif cam is None:
+        call_kernel(_batch_ctrl, PP, II, XX, REC, FRAMES, ctrl)
+    elif ctrl is None:
+        call_kernel(_batch_cam, PP, II, XX, REC, FRAMES, cam)
+    else:
+        call_kernel(_batch_ctrl_cam, PP, II, XX, REC, FRAMES, ctrl, cam)
 
 
 def camera_kernel(name: str | None):  # noqa: ANN201
     """The jitted camera hook for an episode's ``jit_camera`` code (None: none)."""
-    return {None: None, "roi": roi_camera_jit}[name]
+    return {None: None, "roi": roi_camera_jit.dispatcher if name else None}[name]
 
 
 # --------------------------------------------------------------------------- camera

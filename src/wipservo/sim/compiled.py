@@ -114,8 +114,8 @@ def run_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
             obj.reset()
     J = _jit()
     if ep.jit_controller is not None or ep.jit_camera is not None:
-        J.call_kernel(J.run_episode_kernel_hooks, ep.P, ep.I, X, rec, frames,
-                      ep.jit_controller, J.camera_kernel(ep.jit_camera))
+        J.run_episode_kernel_hooks(ep.P, ep.I, X, rec, frames, ep.jit_controller,
+                                   J.camera_kernel(ep.jit_camera))
     else:
         J.call_kernel(J.run_episode_kernel, ep.P, ep.I, X, rec, frames)
     _leave_servo(ep, X)

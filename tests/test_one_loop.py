@@ -39,7 +39,14 @@ from wipservo.sim import (  # noqa: E402
     simulate,
 )
 from wipservo.sim.compiled import run_batch, run_compiled  # noqa: E402
-from wipservo.sim.rng import M1, M2, mrg32k3a_next, rng_normal, seed_state  # noqa: E402
+from wipservo.sim.rng import (  # noqa: E402
+    M1,
+    M2,
+    N_RNG,
+    mrg32k3a_next,
+    rng_normal,
+    seed_state,
+)
 
 P = WIPParams.segway_rmp200()
 TRUE = P.replace(body_mass=P.body_mass * 1.1)  # the plant is not the controller's model
@@ -181,14 +188,19 @@ def test_normals_moments_and_independent_streams():
     n = 20000
     X = seed_state(3, 2)
     a = np.array([rng_normal(X, 0) for _ in range(n)])
-    b = np.array([rng_normal(X, 6) for _ in range(n)])
+    b = np.array([rng_normal(X, N_RNG) for _ in range(n)])
     for z in (a, b):
         assert abs(z.mean()) < 4 / math.sqrt(n)
         assert abs(z.var() - 1.0) < 4 * math.sqrt(2 / n)
     Y = seed_state(4, 1)
     c = np.array([rng_normal(Y, 0) for _ in range(n)])
-    for u, v in ((a, b), (a, c)):
-        assert abs(np.corrcoef(u, v)[0, 1]) < 4 / math.sqrt(n)
+    # streams independent, and consecutive deviates (a Box-Muller pair) uncorrelated
+    for u, v in ((a, b), (a, c), (a[:-1], a[1:]), (a[::2], a[1::2])):
+        assert abs(np.corrcoef(u, v)[0, 1]) < 4 / math.sqrt(len(u))
+    # the normal law itself: Kolmogorov-Smirnov against the standard normal CDF
+    from scipy.stats import kstest
+
+    assert kstest(a, "norm").pvalue > 1e-3
 
 
 def test_full_64_bit_seeds_are_not_truncated():
@@ -367,3 +379,35 @@ def test_external_plant_runs_as_an_interpreted_hook():
 
     with pytest.raises(NotCompilableError, match="plant: MyPlant"):
         simulate(MyPlant(P), PFLController(P), engine="compiled")
+
+
+# ----------------------------------------------------------------------------- messages
+def test_lost_landmark_message_names_the_bound_crossed(engine):
+    """Facing away: the centre dot is behind the camera. A 2 m/s spiral: the LQR robot
+    pitches so far that the centre leaves through the image's vertical edge while it is
+    falling; the PFL robot turns it out through the horizontal edge (beta > half FOV)."""
+    away = WIPState(x=3.0, y=-3.0, psi=-math.pi / 4)
+    res = simulate(WIPPlant(P), LQRController(P), away, _source(VisionNoise()),
+                   SimConfig(duration=5.0), engine=engine)
+    assert res.status == "lost_landmark"
+    assert "behind the camera" in res.message and "0 of 5 dots" in res.message
+    from wipservo.experiments.annulus import AnnulusTask, default_servo
+
+    task = AnnulusTask()
+    task = task.replace(servo=task.servo.replace(v0=2.0))
+    cam = CameraParams.for_robot(P)
+    src = VisualServoSource(default_servo(task, cam, P), cam, task.landmark, P,
+                            **task.source_options())
+    res = simulate(WIPPlant(P), LQRController(P), ANNULUS_START, src,
+                   SimConfig(duration=30.0), engine=engine)
+    n_last = res.frames["n0"][-1]
+    assert res.status == "lost_landmark" and abs(n_last) > cam.n_limits[1]
+    assert "vertical edge" in res.message and f"n = {n_last:.1f} px" in res.message
+    assert "falling" in res.message and "beta" not in res.message
+    src = VisualServoSource(default_servo(task, cam, P), cam, task.landmark, P,
+                            **task.source_options())
+    res = simulate(WIPPlant(P), PFLController(P), ANNULUS_START, src,
+                   SimConfig(duration=30.0), engine=engine)
+    beta = res.frames["beta_true"][-1]
+    assert res.status == "lost_landmark" and abs(beta) > cam.half_fov_h
+    assert "horizontal edge" in res.message and f"beta = {beta:.3f} rad" in res.message

@@ -20,7 +20,7 @@ from .wip import xi_accel_sc
 
 __all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace", "wip_deriv_scalar",
            "wip_rk4_scalar", "wip_rk4_dist_scalar", "wip_deriv_dist_scalar",
-           "disturbance_forces"]
+           "disturbance_forces", "slope_push_forces"]
 
 
 def wip_deriv_scalar(
@@ -43,6 +43,24 @@ def wip_deriv(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, out: np
         out[i] = d[i]
 
 
+def slope_push_forces(pa: np.ndarray, s: float, c: float, psi: float, push_force: float,
+                      push_height: float, tan_slope: float, slope_heading: float
+                      ) -> tuple[float, float]:
+    """:func:`disturbance_forces` in the plant step's form: ``s, c = sin, cos(rho)``
+    given, the slope by its tangent (computed once per run; ``sin``/``cos`` of the
+    incline along the heading follow from ``tan(gamma_e)`` without an arctangent)."""
+    q_v = push_force
+    q_rho = push_force * push_height * c
+    if tan_slope != 0.0:
+        te = tan_slope * sincos(psi - slope_heading)[1]  # tan(gamma_e)
+        cg = 1.0 / math.sqrt(1.0 + te * te)
+        sg = te * cg
+        g = pa[P_G]
+        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * sg
+        q_rho += pa[P_MB] * g * pa[P_L] * ((cg - 1.0) * s - sg * c)
+    return q_v, q_rho
+
+
 def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float,
                        push_height: float, slope: float, slope_heading: float
                        ) -> tuple[float, float]:
@@ -57,51 +75,49 @@ def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float
     - sin(gamma_e) cos(rho)]`` (a small-slope model: the camera still sees flat ground).
     """
     s, c = sincos(rho)
-    q_v = push_force
-    q_rho = push_force * push_height * c
-    if slope != 0.0:
-        ge = math.atan(math.tan(slope) * sincos(psi - slope_heading)[1])
-        sg, cg = sincos(ge)
-        g = pa[P_G]
-        q_v -= (pa[P_MB] + 2.0 * pa[P_MW]) * g * sg
-        q_rho += pa[P_MB] * g * pa[P_L] * ((cg - 1.0) * s - sg * c)
-    return q_v, q_rho
+    return slope_push_forces(pa, s, c, psi, push_force, push_height, math.tan(slope),
+                             slope_heading)
 
 
 def wip_deriv_dist_scalar(
     pa: np.ndarray, psi: float, rho: float, v: float, omega: float, rhodot: float,
-    tau_l: float, tau_r: float, push_force: float, push_height: float, slope: float,
+    tau_l: float, tau_r: float, push_force: float, push_height: float, tan_slope: float,
     slope_heading: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """:func:`wip_deriv_scalar` plus the accelerations of :func:`disturbance_forces`.
+    """:func:`wip_deriv_scalar` plus the accelerations of :func:`disturbance_forces`
+    (the slope given by its tangent ``tan_slope``).
 
     With no push and no slope this is :func:`wip_deriv_scalar` bit for bit.
     """
-    d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_scalar(pa, psi, rho, v, omega, rhodot,
-                                                          tau_l, tau_r)
-    if push_force == 0.0 and slope == 0.0:
-        return d0, d1, d2, d3, d4, d5, d6, d7, d8
-    q_v, q_rho = disturbance_forces(pa, rho, psi, push_force, push_height, slope,
-                                    slope_heading)
+    if push_force == 0.0 and tan_slope == 0.0:
+        return wip_deriv_scalar(pa, psi, rho, v, omega, rhodot, tau_l, tau_r)
+    sr, cr = sincos(rho)
+    vdot, wdot, rhoddot = xi_accel_sc(pa, sr, cr, v, omega, rhodot, tau_l, tau_r)
+    sp, cp = sincos(psi)
+    inv_r, W = 1.0 / pa[P_R], pa[P_W]
+    q_v, q_rho = slope_push_forces(pa, sr, cr, psi, push_force, push_height, tan_slope,
+                                   slope_heading)
     # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
-    m12 = pa[P_MB] * pa[P_L] * sincos(rho)[1]
+    m12 = pa[P_MB] * pa[P_L] * cr
     mx, ip = pa[P_MX], pa[P_IP]
     det = mx * ip - m12 * m12
-    return (d0, d1, d2, d3, d4 + (ip * q_v - m12 * q_rho) / det, d5,
-            d6 + (mx * q_rho - m12 * q_v) / det, d7, d8)
+    return (v * cp, v * sp, omega, rhodot, vdot + (ip * q_v - m12 * q_rho) / det, wdot,
+            rhoddot + (mx * q_rho - m12 * q_v) / det,
+            (v - 0.5 * W * omega) * inv_r, (v + 0.5 * W * omega) * inv_r)
 
 
 def wip_rk4_dist_scalar(
     pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
     rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
-    push_force: float, push_height: float, slope: float, slope_heading: float,
+    push_force: float, push_height: float, tan_slope: float, slope_heading: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """One classical RK4 step of ``dt`` with torques and disturbances held; the new state.
+    """One classical RK4 step of ``dt`` with torques and disturbances held; the new state
+    (the slope given by its tangent, see :func:`wip_deriv_dist_scalar`).
 
     The plant's one RK4: :func:`wip_rk4_scalar` is this with the disturbances off.
     """
     h = 0.5 * dt
-    f, hp, sl, sh = push_force, push_height, slope, slope_heading
+    f, hp, sl, sh = push_force, push_height, tan_slope, slope_heading
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = wip_deriv_dist_scalar(
         pa, psi, rho, v, omega, rhodot, tau_l, tau_r, f, hp, sl, sh)
     b0, b1, b2, b3, b4, b5, b6, b7, b8 = wip_deriv_dist_scalar(

@@ -56,7 +56,7 @@ JITABLE_FUNCTIONS = (
     _wip.generalized_forces, _wip.xi_bias, _wip.xi_bias_sc, _wip.yaw_inertia, _wip.xi_accel,
     _wip.xi_accel_sc, _wip.torque_free_row, _wip.torque_free_row_sc,
     _integrate.wip_deriv_scalar, _integrate.wip_deriv, _integrate.wip_rk4_scalar,
-    _integrate.wip_rk4_inplace, _integrate.disturbance_forces,
+    _integrate.wip_rk4_inplace, _integrate.disturbance_forces, _integrate.slope_push_forces,
     _integrate.wip_deriv_dist_scalar, _integrate.wip_rk4_dist_scalar,
     _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
     _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
@@ -84,7 +84,7 @@ JITABLE_FUNCTIONS = (
 INLINED_FUNCTIONS = (
     _integrate.wip_deriv_scalar, _integrate.wip_deriv_dist_scalar,
     _integrate.wip_rk4_dist_scalar, _integrate.wip_rk4_scalar,
-    _lqr.lqr_law, _pfl.pfl_law, _pfl.pfl_outer_loop,
+    _lqr.lqr_law, _pfl.pfl_law, _pfl.pfl_outer_loop, _integrate.slope_push_forces,
     _stages.plant_step, _stages.next_event_k, _episode.record_row, _stages.balance_control,
     _stages.builtin_law, _stages.apply_command, _stages.sense,
 )

@@ -80,7 +80,7 @@ def _pack_actuated(plant: ActuatedWIPPlant, P: np.ndarray, I: np.ndarray, ctx: _
         P[lay.P_LAG_A] = a
         P[lay.P_LAG_FRAC] = tau_m / dt * (1.0 - a)  # mean of exp(-t / tau_m) over a step
     I[lay.I_SLOPE] = int(plant.slope != 0.0)
-    P[lay.P_SLOPE], P[lay.P_SLOPE_HEADING] = plant.slope, plant.slope_heading
+    P[lay.P_TAN_SLOPE], P[lay.P_SLOPE_HEADING] = math.tan(plant.slope), plant.slope_heading
     ctx.pushes = list(plant.pushes)
 
 

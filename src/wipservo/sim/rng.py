@@ -17,8 +17,11 @@ State: ``X[o:o + 6] = (s10, s11, s12, s20, s21, s22)`` with the first triple in
 run's seed through :class:`numpy.random.SeedSequence` (any non-negative integer, no
 truncation to 32 or 64 bits).
 
-Normal deviates use the Box-Muller transform on two uniforms (one deviate per pair: no
-hidden cache, so the state fully describes the stream).
+Normal deviates use the Box-Muller transform on two uniforms, which gives two independent
+deviates; the second is kept in the stream's state (``X[o + 6]``, flag ``X[o + 7]``) for
+the next draw, so the state still describes the stream completely. Its sine and cosine
+come from the branch-free :func:`wipservo.dynamics.trig.sincos`, the same bits in both
+execution modes.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from ..dynamics.trig import sincos
 
 __all__ = ["M1", "M2", "N_RNG", "mrg32k3a_next", "rng_uniform", "rng_normal", "seed_state"]
 
@@ -37,8 +42,8 @@ _A21 = 527612.0
 _A23N = 1370589.0
 _NORM = 2.328306549295727688e-10  # 1 / (m1 + 1)
 _TWO_PI = 2.0 * math.pi
-#: Floats of state per stream.
-N_RNG = 6
+#: Floats of state per stream: the six of MRG32k3a, the spare normal and its flag.
+N_RNG = 8
 
 
 def mrg32k3a_next(X: np.ndarray, o: int) -> float:
@@ -49,22 +54,16 @@ def mrg32k3a_next(X: np.ndarray, o: int) -> float:
     s10, s11, s12 = float(X[o]), float(X[o + 1]), float(X[o + 2])
     s20, s21, s22 = float(X[o + 3]), float(X[o + 4]), float(X[o + 5])
     # component 1
-    p1 = _A12 * s11 - _A13N * s10
-    k = math.floor(p1 / M1)
-    p1 -= k * M1
-    if p1 < 0.0:
-        p1 += M1
+    q1 = _A12 * s11 - _A13N * s10
+    q1 = q1 - math.floor(q1 / M1) * M1
+    p1 = q1 + M1 if q1 < 0.0 else q1
     # component 2
-    p2 = _A21 * s22 - _A23N * s20
-    k = math.floor(p2 / M2)
-    p2 -= k * M2
-    if p2 < 0.0:
-        p2 += M2
+    q2 = _A21 * s22 - _A23N * s20
+    q2 = q2 - math.floor(q2 / M2) * M2
+    p2 = q2 + M2 if q2 < 0.0 else q2
     X[o], X[o + 1], X[o + 2] = s11, s12, p1
     X[o + 3], X[o + 4], X[o + 5] = s21, s22, p2
-    if p1 <= p2:
-        return (p1 - p2 + M1) * _NORM
-    return (p1 - p2) * _NORM
+    return (p1 - p2 + M1) * _NORM if p1 <= p2 else (p1 - p2) * _NORM
 
 
 def rng_uniform(X: np.ndarray, o: int) -> float:
@@ -73,10 +72,21 @@ def rng_uniform(X: np.ndarray, o: int) -> float:
 
 
 def rng_normal(X: np.ndarray, o: int) -> float:
-    """A standard normal deviate (Box-Muller on two uniforms) from the stream at ``X[o:]``."""
+    """A standard normal deviate from the stream at ``X[o:o + 8]``.
+
+    Box-Muller: ``r = sqrt(-2 ln u1)``, ``(r cos 2 pi u2, r sin 2 pi u2)``; the cosine
+    deviate is returned, the sine one kept for the next call.
+    """
+    if X[o + 7] != 0.0:
+        X[o + 7] = 0.0
+        return X[o + 6]
     u1 = mrg32k3a_next(X, o)
     u2 = mrg32k3a_next(X, o)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
+    r = math.sqrt(-2.0 * math.log(u1))
+    sn, cs = sincos(_TWO_PI * u2)
+    X[o + 6] = r * sn
+    X[o + 7] = 1.0
+    return r * cs
 
 
 def seed_state(seed: int | np.random.SeedSequence, n_streams: int = 1) -> np.ndarray:
@@ -93,8 +103,8 @@ def seed_state(seed: int | np.random.SeedSequence, n_streams: int = 1) -> np.nda
 
     Returns
     -------
-    ndarray, shape (n_streams * 6,)
-        The states, stream after stream (float64 integers).
+    ndarray, shape (n_streams * N_RNG,)
+        The states, stream after stream (six float64 integers, no spare normal).
     """
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(
         int(seed))
@@ -103,11 +113,12 @@ def seed_state(seed: int | np.random.SeedSequence, n_streams: int = 1) -> np.nda
         # child j of ss, derived without mutating ss (SeedSequence.spawn would count)
         child = np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (j,),
                                        pool_size=ss.pool_size)
-        words = child.generate_state(N_RNG, np.uint64)
+        words = child.generate_state(6, np.uint64)
         st = [float(int(w) % int(M1 if i < 3 else M2)) for i, w in enumerate(words)]
         if st[0] == st[1] == st[2] == 0.0:
             st[0] = 12345.0
         if st[3] == st[4] == st[5] == 0.0:
             st[3] = 12345.0
-        out[j * N_RNG:(j + 1) * N_RNG] = st
+        out[j * N_RNG:j * N_RNG + 6] = st
+        out[j * N_RNG + 6:(j + 1) * N_RNG] = 0.0
     return out

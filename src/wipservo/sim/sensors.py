@@ -178,7 +178,7 @@ class NoisySensors:
         generator stream (seeded by ``SimConfig.seed``); this method is not used there.
         """
         from . import layout as lay
-        from .rng import seed_state
+        from .rng import N_RNG, seed_state
 
         if rng is None:
             seed = 0
@@ -192,7 +192,7 @@ class NoisySensors:
 
         PACKERS[NoisySensors](self, P, I, None)
         X = np.zeros(lay.x_size(0))
-        X[lay.X_RNG_SENS:lay.X_RNG_SENS + 6] = seed_state(seed, 2)[6:]
+        X[lay.X_RNG_SENS:lay.X_RNG_SENS + N_RNG] = seed_state(seed, 2)[N_RNG:]
         self._episode = (P, I, X)
 
     def measure(self, t: float, state: np.ndarray) -> np.ndarray:

@@ -115,8 +115,8 @@ from .layout import (
     P_S_TILT_TAU,
     P_S_W,
     P_SIZE,
-    P_SLOPE,
     P_SLOPE_HEADING,
+    P_TAN_SLOPE,
     P_TAU_CTRL,
     P_TAU_PLANT,
     P_TRACKER,
@@ -674,10 +674,10 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
                 if f != 0.0:
                     f_push += f
                     h_push = P[o + 3]
-        slope = P[P_SLOPE] if I[I_SLOPE] != 0 else 0.0
+        tan_slope = P[P_TAN_SLOPE] if I[I_SLOPE] != 0 else 0.0
         n = wip_rk4_dist_scalar(P, X[s], X[s + 1], X[s + 2], X[s + 3],
                                 X[s + 4], X[s + 5], X[s + 6], X[s + 7], X[s + 8], u0, u1,
-                                dt, f_push, h_push, slope, P[P_SLOPE_HEADING])
+                                dt, f_push, h_push, tan_slope, P[P_SLOPE_HEADING])
         for i in range(9):
             X[s + i] = n[i]
     else:

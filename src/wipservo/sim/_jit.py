@@ -71,7 +71,7 @@ JITABLE_FUNCTIONS = (
     _render.exposure_poses, _render.plane_dots,
     _imaging.sensor_dn, _imaging.roi_window, _imaging._detect_undistort,
     _imaging.roi_measure_dot, _imaging.roi_detect_image, _imaging.render_detect_roi,
-    _imaging.render_frame,
+    _imaging.render_frame, _imaging.roi_camera,
     _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
     _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
     _stages.balance_control, _stages.builtin_law, _stages.apply_command,
@@ -333,8 +333,14 @@ def _lazy(sig: Any, **options: Any) -> Any:
     return lambda fn: _Lazy(fn, sig, **options)
 
 
+def _roi_camera(P, I, X, t):  # noqa: ANN001, ANN202
+    # defined here, not in imaging.py, so that its cache entry carries the digest of
+    # every compiled source (the layout's offsets included; see _install_cache_locator)
+    _imaging.roi_camera(P, I, X, t)
+
+
 #: The rendered camera with the ROI detector, jitted: the compiled kernels' camera hook.
-roi_camera_jit = _Lazy(_imaging.roi_camera, types.none(_A1, _I1, _A1, _F8), cache=True,
+roi_camera_jit = _Lazy(_roi_camera, types.none(_A1, _I1, _A1, _F8), cache=True,
                        error_model="numpy")
 
 _EP = (_A1, _I1, _A1, _A2, _A2)

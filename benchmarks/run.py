@@ -157,10 +157,13 @@ def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
     _row(rows, "(b) Python Simulator annulus task PFL + camera + servo", sec, dur * 3 / 1e-3,
          group="b", task="annulus", controller="PFL")
     plant, c, src, sens = _realistic_annulus(PFLController(P))
-    sec = _best(lambda: py_simulate(plant, c, S_ANN, src, cfg, engine="python",
-                                    sensors=sens), 1)
+    res = py_simulate(plant, c, S_ANN, src, cfg.replace(seed=1), engine="python",
+                      sensors=sens)
+    sec = _best(lambda: py_simulate(plant, c, S_ANN, src, cfg.replace(seed=1),
+                                    engine="python", sensors=sens), 1)
     _row(rows, "(b) Python Simulator annulus task PFL, every realistic option on", sec,
-         dur * 3 / 1e-3, group="b", task="annulus_realistic", controller="PFL")
+         round(res.t_end / 1e-3), group="b", task="annulus_realistic", controller="PFL",
+         status=res.status)
 
 
 # --------------------------------------------------------------------------- (c)

@@ -243,8 +243,23 @@ from .sweep_cmd import sweep as _sweep_cmd  # noqa: E402
 cli.add_command(_sweep_cmd)
 
 
+def _log_to_stderr() -> None:
+    """The package's log lines (e.g. why ``--engine auto`` runs a component interpreted)
+    as one ``wipservo: ...`` line each on stderr."""
+    import logging
+
+    log = logging.getLogger("wipservo")
+    if not log.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("wipservo: %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+
+
 def main() -> None:
     """Console-script entry point."""
+    _log_to_stderr()
     cli(prog_name="wipservo")
 
 

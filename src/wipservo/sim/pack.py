@@ -335,7 +335,7 @@ class Episode:
         """Why the run cannot compile (``None`` when it can)."""
         if not self.python_only:
             return None
-        return "; ".join(self.python_only) + " (run interpreted: engine='python')"
+        return "; ".join(self.python_only)
 
 
 def _as_source(reference: Any) -> Any:

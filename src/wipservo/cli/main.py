@@ -170,7 +170,7 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
               help=_ENGINE_HELP)
 @handle_errors
 def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> None:
-    """Regenerate the paper figures 2-8, metrics.json and report.md (claims C1-C13).
+    """Regenerate the paper figures 2-8, metrics.json, report.md and report.html (claims C1-C13).
 
     Exit code 0 whatever the claims' statuses.
     """
@@ -195,8 +195,8 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
         metrics = run_all(out_dir, quick=quick, progress=progress, extended=extended)
         bar.update(100 - bar.pos, "done")
     click.echo(claims_table(metrics["claims"]))
-    click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json and report.md to "
-               f"{out_dir}/ in {metrics['wall_time_s']:.1f} s")
+    click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json, report.md and "
+               f"report.html to {out_dir}/ in {metrics['wall_time_s']:.1f} s")
 
 
 @cli.command(epilog=EXIT_CODES_EPILOG)

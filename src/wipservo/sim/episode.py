@@ -79,7 +79,6 @@ from .layout import (
     X_K,
     X_LAST_T,
     X_LOST_NMAX,
-    X_LOST_NV,
     X_LOST_WHY,
     X_MAX_RHO,
     X_MAX_TAU,
@@ -304,7 +303,7 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
         else:
             bound = _LOST_BOUND.get(why, "not in the image")
         msg = (f"landmark centre out of view at t = {t:.2f} s: {bound}; "
-               f"{int(X[X_LOST_NV])} of {N_DOTS} dots in the image")
+               f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots in the image")
         notes = []
         rho = X[X_S + 3]
         if I[I_PLANT] == PLANT_WIP and abs(rho) > 0.5 * P[P_FALL]:

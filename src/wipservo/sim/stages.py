@@ -151,7 +151,6 @@ from .layout import (
     X_INFO,
     X_K,
     X_LOST_NMAX,
-    X_LOST_NV,
     X_LOST_WHY,
     X_LQR,
     X_MEAS,
@@ -392,7 +391,6 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     f = X_FMEAS
     X[f], X[f + 1], X[f + 2], X[f + 3] = beta, beta_true, r, r_true
     X[f + 4], X[f + 5], X[f + 6], X[f + 7] = theta, theta_true, float(nvis), rho_meas
-    X[X_LOST_NV] = float(nvis)
     # running frame statistics (the study metrics of a run without a recording);
     # ``not (a <= b)`` also replaces the nan of the first frame
     s = X_FSTAT

@@ -1,11 +1,15 @@
 """The visual-servo loop as a reference source: camera -> features -> pitch correction ->
-servo controller -> (v_d, omega_d), run at the camera frame rate (SPEC.md 2).
+servo controller -> (v_d, omega_d), at the camera frame rate (SPEC.md 2).
 
-The camera is this source's sensor: it projects the landmark dots through the full pose
-of the pitching camera (equations.md 5.1), adds the configured pixel noise and dropout,
-corrects the features with the measured pitch (5.4) and hands the servo controller the
-features, the range and the angular position error (image triangulation, 5.2, or the
-simulator's true value when ``theta_source="true"``).
+:class:`VisualServoSource` describes the loop (camera, landmark, feature method, theta
+source, noise, latency, tracker, servo controller); the loop itself runs as stages of the
+closed loop's one tick (:func:`wipservo.sim.stages.measure_frame` and
+:func:`~wipservo.sim.stages.camera_frame`), interpreted and compiled alike: the camera
+projects the landmark dots through the full pose of the pitching camera (equations.md
+5.1), adds the configured pixel noise and dropout, corrects the features with the measured
+pitch (5.4) and hands the servo controller the features, the range and the angular
+position error (image triangulation, 5.2, or the simulator's true value when
+``theta_source="true"``).
 """
 
 from __future__ import annotations

@@ -65,7 +65,7 @@ def store_options(f: Any) -> Any:
 @click.option("--plant", type=click.Choice(["kinematic", "lqr", "pfl"]),
               help="Plant (default pfl; kinematic for the annulus only).")
 @click.option("--runs", "n_runs", type=int, help="Number of runs (default 20).")
-@click.option("--seed", type=int, help="Study seed (default 0, at most 2^63 - 1).")
+@click.option("--seed", type=int, help="Study seed (default 0, at most 2^64 - 1).")
 @click.option("--perturb", "perturbs", multiple=True, metavar="KEY=VALUE",
               help="Perturbation, e.g. pixel_std=0.5, latency_frames=[0,2], "
               "gyro_bias='{dist=\"normal\",mean=0,std=0.01}' (repeatable).")

@@ -33,9 +33,11 @@ from typing import Any
 
 __all__ = ["Field", "TABLES", "check_tables", "check_table_value", "parse_set_value",
            "check_physics", "record_bytes", "MAX_RECORD_BYTES", "SYNONYMS", "toml_line",
-           "merge_sets", "INT64_MAX"]
+           "merge_sets", "INT64_MAX", "SEED_MAX"]
 
 INT64_MAX = 2**63 - 1
+#: Seeds are full 64-bit (they seed a SeedSequence, never an int64 array).
+SEED_MAX = 2**64 - 1
 _BIG = 1e9
 
 
@@ -141,7 +143,7 @@ _NOISE = {"pixel_std": _r(0.0, 1e4), "range_std": _r(0.0, 1e3), "pitch_std": _r(
 _SIM = {"dt": _r(0.0, 1.0, True), "control_dt": _r(0.0, 10.0, True),
         "frame_dt": _r(0.0, 10.0, True), "duration": _TIME,
         "fall_limit": _r(0.0, math.pi, True), "record_every": Field("int", 1, 10**9),
-        "seed": Field("int", 0, INT64_MAX)}
+        "seed": Field("int", 0, SEED_MAX)}
 _CONTROLLER = {"Q": Field("matrix"), "R": Field("matrix"), "Q_diag": Field("reals"),
                "R_diag": Field("reals"), "weights": Field("str", choices=("default", "mild")),
                "reference": Field("str", choices=("integrated", "velocity", "literal")),
@@ -165,7 +167,7 @@ _FEATURE_OPTIONS = {"rho0": _r(-1.5, 1.5), "distance": _r(0.0, 1e3, True),
                     "method": _TASK["method"], "duration": _TIME,
                     "landmark_size": _r(1e-4, 100.0), "lqr_Q": Field("matrix"),
                     "lqr_R": Field("matrix"), "dt": _r(0.0, 1.0, True)}
-_STUDY = {"n_runs": Field("int", 1, 10**7), "seed": Field("int", 0, INT64_MAX),
+_STUDY = {"n_runs": Field("int", 1, 10**7), "seed": Field("int", 0, SEED_MAX),
           "jobs": Field("int", 1, 4096),
           "engine": Field("str", choices=("auto", "compiled", "python")),
           "worst": Field("int", 0, 10**7), "theta_tol": _r(0.0, math.pi),

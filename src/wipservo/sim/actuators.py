@@ -45,13 +45,6 @@ from ..params._validate import check_real, check_unknown_keys
 __all__ = ["MotorLag", "Push", "ActuatedWIPPlant", "disturbance_forces"]
 
 
-class _NoController:
-    """Placeholder controller for packing a plant on its own."""
-
-    def __call__(self, t: float, s: np.ndarray, v_d: float, omega_d: float) -> tuple:
-        return 0.0, 0.0
-
-
 @dataclass(frozen=True)
 class MotorLag:
     """First-order torque lag and an optional extra torque limit of the wheel motors.
@@ -191,14 +184,15 @@ class ActuatedWIPPlant:
         between calls (for use outside a simulator).
         """
         from . import layout as lay
-        from .pack import build_episode
+        from .pack import PACKERS, pack_context
         from .stages import plant_step
 
         if self._episode is None or self._episode[0][lay.P_DT] != dt:
-            from .config import SimConfig
-
-            ep = build_episode(self, _NoController(), (0.0, 0.0), SimConfig(dt=dt))
-            self._episode = (ep.P, ep.I, np.zeros(lay.x_size(0)))
+            P = np.zeros(lay.p_size(len(self.pushes)))
+            I = np.zeros(lay.N_I, dtype=np.int64)
+            P[lay.P_DT] = dt
+            PACKERS[ActuatedWIPPlant](self, P, I, pack_context())
+            self._episode = (P, I, np.zeros(lay.x_size(0)))
         P, I, X = self._episode
         X[lay.X_S:lay.X_S + 9] = s
         X[lay.X_U], X[lay.X_U + 1] = float(u[0]), float(u[1])

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -55,7 +55,11 @@ class _Ctx:
     """What packers need from each other (e.g. the robot for the sensors)."""
 
     robot: Any = None
-    pushes: list[Any] = field(default_factory=list)
+
+
+def pack_context() -> _Ctx:
+    """A fresh packing context (for packing one component on its own)."""
+    return _Ctx()
 
 
 # --------------------------------------------------------------------------- plants
@@ -81,7 +85,11 @@ def _pack_actuated(plant: ActuatedWIPPlant, P: np.ndarray, I: np.ndarray, ctx: _
         P[lay.P_LAG_FRAC] = tau_m / dt * (1.0 - a)  # mean of exp(-t / tau_m) over a step
     I[lay.I_SLOPE] = int(plant.slope != 0.0)
     P[lay.P_TAN_SLOPE], P[lay.P_SLOPE_HEADING] = math.tan(plant.slope), plant.slope_heading
-    ctx.pushes = list(plant.pushes)
+    for i, p in enumerate(plant.pushes):  # the P tail (sized by build_episode)
+        o = lay.P_PUSHES + lay.N_PUSH_FIELDS * i
+        P[o:o + 4] = (p.t, p.force, p.duration,
+                      p.height if p.height is not None else P[lay.P_PUSH_H0])
+    I[lay.I_N_PUSH] = len(plant.pushes)
 
 
 @register_packer(UnicyclePlant)
@@ -402,11 +410,6 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
                                       getattr(plant, "omega_limit", math.inf))
         plant_hook = PlantHook(plant)
         python_only.append(f"plant: {type(plant).__name__} has no compiled form")
-    for i, p in enumerate(ctx.pushes):
-        o = lay.P_PUSHES + lay.N_PUSH_FIELDS * i
-        P[o:o + 4] = (p.t, p.force, p.duration,
-                      p.height if p.height is not None else P[lay.P_PUSH_H0])
-    I[lay.I_N_PUSH] = len(ctx.pushes)
     # controller
     P[lay.P_CPA:lay.P_CPA + 21] = P[lay.P_PA:lay.P_PA + 21]
     if controller is None:

@@ -60,7 +60,7 @@ from .layout import (
 from .rng import rng_normal
 
 __all__ = ["sensor_dn", "roi_window", "roi_measure_dot", "roi_detect_image",
-           "render_detect_roi", "render_frame", "DETECT_CODES"]
+           "render_detect_roi", "render_frame", "render_view", "DETECT_CODES"]
 
 _NAN = math.nan
 #: Detector result codes (:func:`roi_measure_dot`).
@@ -222,3 +222,62 @@ def render_frame(P: np.ndarray, X: np.ndarray, img: np.ndarray, noise: bool) -> 
         for i in range(img.shape[0]):
             for j in range(img.shape[1]):
                 img[i, j] = img[i, j] / G[IM_GAIN]
+
+
+def render_view(state: np.ndarray, *, robot: object = None, camera: object = None,
+                landmark: object = None, image: object = None, seed: int = 0,
+                noise: bool = True) -> np.ndarray:
+    """The camera image of the landmark seen from one robot state (a convenience).
+
+    Parameters
+    ----------
+    state : array_like, shape (9,)
+        Robot state in the order of :data:`wipservo.dynamics.state.STATE_NAMES`
+        (x, y, psi [rad], rho [rad], v [m/s], omega [rad/s], rho_dot [rad/s], wheel
+        angles); the rates give the motion blur of the exposure.
+    robot : WIPParams, optional
+        Default :meth:`WIPParams.segway_rmp200` (its wheel radius is the axle height).
+    camera : CameraParams, optional
+        Default :meth:`CameraParams.for_robot`.
+    landmark : LandmarkParams, optional
+        Default: at the origin, facing -y.
+    image : ImageParams, optional
+        Default ``ImageParams(model="rendered")``.
+    seed : int
+        Seed of the camera's noise stream (the loop's MRG32k3a stream).
+    noise : bool
+        With the sensor (shot and read noise, 8 bits; ``uint8`` result) or the mean
+        level in DN (``float64``, not rounded).
+
+    Returns
+    -------
+    ndarray, shape (height_px, width_px)
+    """
+    from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
+    from . import _jit
+    from . import layout as lay
+    from . import pack as pk
+    from .episode import init_state
+    from .visual import VisualServoSource
+
+    robot = robot if robot is not None else WIPParams.segway_rmp200()
+    camera = camera if camera is not None else CameraParams.for_robot(robot)
+    landmark = (landmark if landmark is not None
+                else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
+    image = image if image is not None else ImageParams(model="rendered")
+    if not image.rendered:
+        image = image.replace(model="rendered")
+    s = np.asarray(state, dtype=float).reshape(-1)
+    if s.shape != (9,) or not np.all(np.isfinite(s)):
+        raise ValueError(f"state = {state!r}: expected 9 finite numbers "
+                         "(x, y, psi, rho, v, omega, rho_dot, phi_r, phi_l)")
+    src = VisualServoSource(lambda m: None, camera, landmark, robot, image=image)
+    P = np.zeros(lay.p_size(0))
+    I = np.zeros(lay.N_I, dtype=np.int64)
+    pk._pack_visual(src, P, I, pk._Ctx())
+    X = init_state(P, I, s, int(seed))
+    img = np.zeros((int(camera.height_px), int(camera.width_px)))
+    _jit.render_frame_kernel(P, X, img, bool(noise))
+    if noise:
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    return img

@@ -155,3 +155,45 @@ def test_rendered_loop_same_bits_in_both_modes():
     p = _short_run("compiled", ImageParams())
     assert np.nanmax(np.abs(b.frames["h0"] - p.frames["h0"])) < 0.5
     assert np.any(b.frames["h0"] != p.frames["h0"])
+
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_sphere_on_the_axis_images_as_its_tangent_cone(side):
+    """A ball of radius R at distance Z on the optical axis images as a circle of radius
+    lambda R / sqrt(Z^2 - R^2) (the tangent cone's half angle is asin(R / Z)), seen the
+    same from either side of the landmark's plane (form "spheres")."""
+    from wipservo.vision import render as rd
+
+    lm = LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2, form="spheres",
+                        dot_radius=0.05)
+    P, I, cam, lm, robot = packed(QUIET, landmark=lm)
+    dist = 1.3
+    img, X = render(P, I, cam, (0.0, side * dist, -side * math.pi / 2, 0, 0, 0, 0, 0, 0))
+    G = P[lay.P_IMG:]
+    bg, dot = G[rd.IM_BG_E] / G[rd.IM_GAIN], G[rd.IM_DOT_E] / G[rd.IM_GAIN]
+    lam, R = cam.focal_px, lm.dot_radius
+    half = 45
+    win = img[int(cam.cy) - half:int(cam.cy) + half, int(cam.cx) - half:int(cam.cx) + half]
+    cover = (bg - win) / (bg - dot)
+    area = cover.sum()
+    assert area == pytest.approx(math.pi * (lam * R / math.sqrt(dist**2 - R**2)) ** 2,
+                                 rel=2e-3)
+    rows, cols = np.mgrid[0:2 * half, 0:2 * half]
+    assert (cover * (cols + 0.5)).sum() / area + int(cam.cx) - half == pytest.approx(
+        cam.cx, abs=2e-3)
+    assert (cover * (rows + 0.5)).sum() / area + int(cam.cy) - half == pytest.approx(
+        cam.cy, abs=2e-3)
+
+
+def test_plate_from_behind_shows_its_blank_back():
+    """The dots are printed on the plate's front: from behind, no dot is dark."""
+    P, I, cam, lm, robot = packed(QUIET)
+    front, _ = render(P, I, cam, (0.0, -2.0, math.pi / 2, 0, 0, 0, 0, 0, 0))
+    back, _ = render(P, I, cam, (0.0, 2.0, -math.pi / 2, 0, 0, 0, 0, 0, 0))
+    from wipservo.vision import render as rd
+
+    G = P[lay.P_IMG:]
+    plate, bg = G[rd.IM_PLATE_E] / G[rd.IM_GAIN], G[rd.IM_BG_E] / G[rd.IM_GAIN]
+    assert front.min() < 0.5 * bg  # the dots, darker than anything else
+    assert back.min() >= bg - 1e-9  # nothing darker than the background
+    assert back.max() == pytest.approx(plate)  # the plate's back is there

@@ -80,15 +80,16 @@ def _parse_set(items: tuple[str, ...], scenario: str | None = None,
     Values are TOML, except that a string field takes a bare word
     (:func:`wipservo.experiments.schema.parse_set_value`).
     """
-    from ..experiments.schema import check_tables, parse_set_value
+    from ..experiments.schema import check_tables, parse_set_value, split_key
 
     out: dict[str, dict[str, Any]] = {}
     for item in items:
         key = item.split("=", 1)[0].strip()
-        if "=" not in item or "." not in key or not all(key.split(".", 1)):
-            raise ValueError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. servo.v0=0.3")
+        table, name = split_key(key)
+        if "=" not in item or not table or not name or not all(table.split(".")):
+            raise ValueError(f"--set {item!r}: expected TABLE.KEY=VALUE, e.g. servo.v0=0.3 "
+                             "or camera.image.model=rendered")
         raw = item.split("=", 1)[1].strip()
-        table, name = key.split(".", 1)
         out.setdefault(table, {})[name] = parse_set_value(table, name, raw)
     if scenario is not None:
         check_tables(out, source="--set", scenario=scenario, allowed_tables=allowed_tables)

@@ -61,7 +61,7 @@ def sweep(scenario: str, grid_items: tuple[str, ...], plant: str | None,
     flags override it.
     """
     from ..experiments._engine import default_engine
-    from ..experiments.scenarios import check_document, read_toml
+    from ..experiments.scenarios import check_document, read_toml, scenario_tables
     from ..experiments.schema import SCENARIO_TABLES, merge_sets
     from ..experiments.study import STUDY_SCENARIOS
     from ..experiments.sweep import parse_grid, run_sweep
@@ -81,7 +81,7 @@ def sweep(scenario: str, grid_items: tuple[str, ...], plant: str | None,
         check_unknown_keys(f"{path} [sweep]", sw, _SWEEP_KEYS)
         name = check_document(path, data, STUDY_SCENARIOS, ("study",))
         pert = dict(data.get("study", {}).get("perturbations", {}))
-        tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
+        tables = scenario_tables(data)
         file_plant = data.get("plant")
     else:
         _check_scenario_name(scenario, STUDY_SCENARIOS)

@@ -29,21 +29,28 @@ from typing import Any
 
 from .._atomic import ensure_writable_dir, save_figure, write_json
 from ..control.servo import ServoParams
-from ..params import CameraParams, LandmarkParams, WIPParams
+from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
 from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, VisionNoise
 from .annulus import PLANTS, AnnulusTask, run_annulus
 from .claims import jsonable
 from .controllers import split_options
-from .schema import SCENARIO_TABLES, check_physics, check_robot, check_tables, toml_line
+from .schema import (
+    SCENARIO_TABLES,
+    check_physics,
+    check_robot,
+    check_tables,
+    flatten_tables,
+    toml_line,
+)
 
 __all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario", "read_toml",
-           "build_annulus"]
+           "build_annulus", "scenario_tables"]
 
 SCENARIO_NAMES = ("balance", "constant_velocity", "pitch_correction", "feature_errors",
                   "annulus")
-_TABLES = {"scenario", "plant", "robot", "camera", "landmark", "task", "servo", "noise", "sim",
-           "controller", "options", "description", "study"}
+_TABLES = {"scenario", "plant", "robot", "camera", "camera.image", "landmark", "task", "servo",
+           "noise", "sim", "controller", "options", "description", "study"}
 _BALANCE_PLANTS = ("lqr", "pfl", "both")
 
 
@@ -101,8 +108,8 @@ def check_document(path: Path, data: dict[str, Any], names: tuple[str, ...],
         if key in data and not isinstance(data[key], str):
             raise ValueError(f"{path}:{toml_line(path, key) or 1}: {key} = {data[key]!r} "
                              f"({type(data[key]).__name__}): expected a word")
-    tables = {k: v for k, v in data.items() if k not in ("scenario", "description")
-              and (k != "plant" or isinstance(v, dict))}
+    tables = {k: v for k, v in flatten_tables(data).items()
+              if k not in ("scenario", "description") and (k != "plant" or isinstance(v, dict))}
     check_tables(tables, source=str(path), scenario=name,
                  allowed_tables=SCENARIO_TABLES[name] + extra_tables)
     return name
@@ -114,11 +121,18 @@ def load_scenario(path: str | Path) -> ScenarioSpec:
     data = read_toml(path, "scenario file")
     # a study file is a scenario file plus [study] (wipservo study); a single run ignores it
     name = check_document(path, data, SCENARIO_NAMES, ("study",))
-    tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
+    tables = scenario_tables(data)
     plant = data.get("plant")
     if isinstance(plant, dict):
         plant = plant.get("controller")
     return ScenarioSpec(name, plant, tables, str(path))
+
+
+def scenario_tables(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The parameter tables of a checked scenario, study or sweep document (sub-tables
+    such as ``[camera.image]`` under their dotted name; not ``[study]``)."""
+    return {k: v for k, v in flatten_tables(data).items()
+            if isinstance(v, dict) and k != "study"}
 
 
 def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict[str, Any]:
@@ -148,7 +162,8 @@ def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
                                         "theta_source", "lost_timeout", "theta_tracking"})
     servo = ServoParams.from_dict(t.get("servo", {}))
     noise = VisionNoise.from_dict(t.get("noise", {}))
-    task = AnnulusTask(landmark=lm, servo=servo, noise=noise, **task_d)
+    image = ImageParams.from_dict(t.get("camera.image", {}))
+    task = AnnulusTask(landmark=lm, servo=servo, noise=noise, image=image, **task_d)
     sim_d = dict(t.get("sim", {}))
     if "duration" in sim_d:
         raise ValueError("sim.duration: set the annulus time limit as task.duration")
@@ -189,8 +204,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         plant = plant or "pfl"
         if plant not in PLANTS:
             raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)} for annulus")
-        extra = set(t) - {"robot", "camera", "landmark", "task", "servo", "noise", "sim",
-                          "controller", "plant"}
+        extra = set(t) - set(SCENARIO_TABLES["annulus"])
         if extra:
             raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
         res = run_annulus(plant, **build_annulus(spec), physics=physics_table(t))
@@ -210,7 +224,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         plant = plant or "both"
         if plant not in _BALANCE_PLANTS:
             raise ValueError(f"plant = {plant!r}: allowed {', '.join(_BALANCE_PLANTS)} for {name}")
-        extra = set(t) - {"robot", "options", "controller", "plant"}
+        extra = set(t) - set(SCENARIO_TABLES[name])
         if extra:
             raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
         opts = dict(t.get("options", {}))

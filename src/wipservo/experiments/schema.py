@@ -31,9 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..params.image import CAMERA_MODELS, DETECTORS
+
 __all__ = ["Field", "TABLES", "check_tables", "check_table_value", "parse_set_value",
            "check_physics", "record_bytes", "MAX_RECORD_BYTES", "SYNONYMS", "toml_line",
-           "merge_sets", "INT64_MAX", "SEED_MAX"]
+           "merge_sets", "INT64_MAX", "SEED_MAX", "SUBTABLES", "split_key", "flatten_tables"]
 
 INT64_MAX = 2**63 - 1
 #: Seeds are full 64-bit (they seed a SeedSequence, never an int64 array).
@@ -123,7 +125,9 @@ _CAMERA = {"focal_px": _r(0.0, 1e6, True), "width_px": Field("int", 1, 100_000),
            "cy": _r(0.0, 100_000.0), "mount_height": _LENGTH}
 _LANDMARK = {"position_xy": Field("pair", -1e4, 1e4), "facing": _ANGLE,
              "facing_deg": _r(-1e5, 1e5), "size": _r(1e-4, 100.0),
-             "height": _r(0.0, 100.0)}
+             "height": _r(0.0, 100.0), "dot_radius": _r(1e-4, 10.0),
+             "plate_size": _r(1e-4, 100.0), "dot_reflectance": _r(0.0, 0.999),
+             "form": Field("str", choices=("plate", "spheres"))}
 _TASK = {"r0": _r(0.0, 1e4, True), "theta0": _ANGLE, "theta0_deg": _r(-1e5, 1e5),
          "beta0": _r(-math.pi, math.pi), "beta0_deg": _r(-180.0, 180.0),
          "duration": _TIME,
@@ -185,19 +189,31 @@ _PLANT = {"model": Field("str", choices=("analytic", "mujoco")),
           "integrator": Field("str", choices=("RK4", "implicitfast", "implicit", "Euler")),
           "substeps": Field("int", 1, 1000), "wheel_width": _r(0.0, 1.0, True)}
 
+_IMAGE = {"model": Field("str", choices=CAMERA_MODELS),
+          "detector": Field("str", choices=DETECTORS),
+          "exposure": _r(0.0, 1.0), "blur_samples": Field("int", 1, 64),
+          "supersample": Field("int", 1, 32), "k1": _r(-1.0, 1.0), "k2": _r(-1.0, 1.0),
+          "plate_flux": _r(0.0, 1e12, True), "background_level": _r(0.0, 10.0),
+          "read_noise": _r(0.0, 1e6), "gain": _r(0.0, 1e6, True),
+          "shot_noise": Field("bool"), "threshold": _r(0.0, 255.0),
+          "margin": _r(0.0, 100.0), "min_area": _r(0.0, 1e6)}
+
 #: Table name -> key -> :class:`Field` (``options`` depends on the scenario).
 TABLES: dict[str, dict[str, Field]] = {
     "robot": _ROBOT, "camera": _CAMERA, "landmark": _LANDMARK, "task": _TASK,
     "servo": _SERVO, "noise": _NOISE, "sim": _SIM, "controller": _CONTROLLER,
     "options": {**_BALANCE_OPTIONS, **_PITCH_OPTIONS, **_FEATURE_OPTIONS}, "study": _STUDY,
-    "plant": _PLANT,
+    "plant": _PLANT, "camera.image": _IMAGE,
 }
+#: Sub-tables (``[camera.image]`` in TOML, ``camera.image.KEY`` in flags): kept flat
+#: under their dotted name (:func:`flatten_tables`).
+SUBTABLES = ("camera.image",)
 _OPTIONS = {"balance": _BALANCE_OPTIONS, "constant_velocity": _BALANCE_OPTIONS,
             "pitch_correction": _PITCH_OPTIONS, "feature_errors": _FEATURE_OPTIONS}
 #: Tables each scenario takes (``study`` only in study files).
 SCENARIO_TABLES = {
-    "annulus": ("robot", "camera", "landmark", "task", "servo", "noise", "sim", "controller",
-                "plant"),
+    "annulus": ("robot", "camera", "camera.image", "landmark", "task", "servo", "noise", "sim",
+                "controller", "plant"),
     "balance": ("robot", "options", "controller", "plant"),
     "constant_velocity": ("robot", "options", "controller", "plant"),
     "pitch_correction": ("options",), "feature_errors": ("options",),
@@ -205,6 +221,28 @@ SCENARIO_TABLES = {
 #: (table, key) pairs that name the same value; at most one may be given.
 SYNONYMS = {("landmark", "facing"): "facing_deg", ("task", "theta0"): "theta0_deg",
             ("task", "beta0"): "beta0_deg", ("servo", "beta_s"): "beta_s_deg"}
+
+
+def split_key(key: str) -> tuple[str, str]:
+    """``TABLE.KEY`` -> (table, key); the table may be a sub-table (``camera.image.model``
+    -> ``("camera.image", "model")``)."""
+    table, _, name = key.rpartition(".")
+    return table, name
+
+
+def flatten_tables(data: Mapping[str, Any]) -> dict[str, Any]:
+    """The tables of a TOML document with each sub-table of :data:`SUBTABLES` under its
+    dotted name (``data["camera"]["image"]`` -> ``out["camera.image"]``); other values as
+    they are (a value where a table belongs is left for :func:`check_tables` to name)."""
+    out = dict(data)
+    for sub in SUBTABLES:
+        parent, _, child = sub.partition(".")
+        t = out.get(parent)
+        if isinstance(t, dict) and child in t:
+            t = dict(t)
+            out[sub] = t.pop(child)
+            out[parent] = t
+    return out
 
 
 def _fields(table: str, scenario: str | None) -> dict[str, Field]:

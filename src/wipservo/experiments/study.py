@@ -72,8 +72,8 @@ STUDY_SCENARIOS = ("annulus", "balance", "constant_velocity")
 SUCCESS_STATUS = {"annulus": "done", "balance": "completed", "constant_velocity": "completed"}
 _PLANTS = {"annulus": ("kinematic", "lqr", "pfl"), "balance": ("lqr", "pfl"),
            "constant_velocity": ("lqr", "pfl")}
-_BASE_TABLES = {"annulus": {"robot", "camera", "landmark", "task", "servo", "noise", "sim",
-                            "controller", "plant"},
+_BASE_TABLES = {"annulus": {"robot", "camera", "camera.image", "landmark", "task", "servo",
+                            "noise", "sim", "controller", "plant"},
                 "balance": {"robot", "options", "controller", "plant"},
                 "constant_velocity": {"robot", "options", "controller", "plant"}}
 ENGINES = ("python", "compiled", "auto")
@@ -1253,7 +1253,7 @@ def load_study_file(path: str | Path) -> StudySpec:
     ``[study.perturbations]`` table; the other tables are the scenario's (as for
     ``wipservo run``). Unknown keys raise ``ValueError`` naming them.
     """
-    from .scenarios import check_document, read_toml
+    from .scenarios import check_document, read_toml, scenario_tables
 
     path = Path(path)
     data = read_toml(path, "study file")
@@ -1261,7 +1261,7 @@ def load_study_file(path: str | Path) -> StudySpec:
     st = dict(data.get("study", {}))
     check_unknown_keys(f"{path} [study]", st, _STUDY_KEYS)
     pert = st.get("perturbations", {})
-    tables = {k: v for k, v in data.items() if isinstance(v, dict) and k != "study"}
+    tables = scenario_tables(data)
     plant = data.get("plant")
     if isinstance(plant, dict):  # a [plant] table: its controller word
         plant = plant.get("controller")

@@ -35,6 +35,7 @@ import numpy as np
 from .._atomic import save_figure, write_json
 from ..params._validate import check_int
 from .claims import jsonable
+from .schema import TABLES, split_key
 
 __all__ = ["parse_grid", "run_sweep", "SweepResult", "PSEUDO_AXES", "plot_sweep"]
 
@@ -73,7 +74,8 @@ def parse_grid(items: Sequence[str] | Mapping[str, str]) -> dict[str, list[float
             pairs.append((k, v))
     grid: dict[str, list[float]] = {}
     for k, v in pairs:
-        if k.count(".") != 1:
+        t, name = split_key(k)
+        if not t or not name or t not in TABLES:
             raise ValueError(f"--grid {k!r}: expected TABLE.KEY, e.g. task.r0")
         if k in grid:
             raise ValueError(f"--grid {k!r}: given twice")
@@ -90,7 +92,7 @@ def _point_base(base: Mapping[str, Any], point: Mapping[str, float]) -> dict[str
     for key, val in point.items():
         if key in PSEUDO_AXES:
             continue
-        t, k = key.split(".")
+        t, k = split_key(key)
         tables.setdefault(t, {})[k] = val
     return tables
 

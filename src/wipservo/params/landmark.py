@@ -11,7 +11,11 @@ from typing import Any
 
 from ._validate import check_real, check_unknown_keys
 
-__all__ = ["LandmarkParams"]
+__all__ = ["LandmarkParams", "LANDMARK_FORMS"]
+
+
+#: Physical forms of the landmark (:attr:`LandmarkParams.form`).
+LANDMARK_FORMS = ("plate", "spheres")
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,13 @@ class LandmarkParams:
         6 dot_radius``.
     dot_reflectance : float
         Brightness of a dot relative to the plate, in [0, 1) (the contrast).
+    form : {"plate", "spheres"}
+        What the rendered camera sees (the point model sees the five centres either way):
+        ``"plate"``, dots printed on the front of a white plate (seen edge-on, the dots
+        vanish; from behind, its blank back); ``"spheres"``, five dark balls of radius
+        ``dot_radius`` on a thin frame, seen from every side (a target for a path that
+        goes round it, as the paper's annulus task does: its start lies behind the
+        plane).
     """
 
     position_xy: tuple[float, float] = (0.0, 0.0)
@@ -50,9 +61,13 @@ class LandmarkParams:
     dot_radius: float = 0.02
     plate_size: float | None = None
     dot_reflectance: float = 0.1
+    form: str = "plate"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.form not in LANDMARK_FORMS:
+            raise ValueError(f"LandmarkParams.form = {self.form!r}: allowed "
+                             f"{', '.join(LANDMARK_FORMS)}")
         pos = self.position_xy
         if isinstance(pos, (str, bytes)) or not hasattr(pos, "__len__") or len(pos) != 2:
             raise ValueError(

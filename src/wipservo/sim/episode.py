@@ -44,13 +44,16 @@ from .layout import (
     N_REC_COLS,
     P_CTRL_RATIO,
     P_DT,
+    P_FACING,
     P_FALL,
     P_FRAME_RATIO,
     P_HMAX,
     P_HMIN,
+    P_IMG,
     P_LAM,
     P_NMAX,
     P_NMIN,
+    P_PTS,
     PLANT_WIP,
     R_INFO,
     R_REF,
@@ -280,6 +283,26 @@ _LOST_BOUND = {
 }
 
 
+def _view_notes(P: np.ndarray, X: np.ndarray) -> list[str]:
+    """How the rendered camera saw a plate landmark: from behind, or nearly edge-on."""
+    from ..vision.render import FORM_SPHERES, IM_FORM
+
+    if P[P_IMG + IM_FORM] == FORM_SPHERES:
+        return []
+    dx, dy = X[X_S] - P[P_PTS], X[X_S + 1] - P[P_PTS + 1]
+    d = math.hypot(dx, dy)
+    if d == 0.0:
+        return []
+    cos_off = (dx * math.cos(P[P_FACING]) + dy * math.sin(P[P_FACING])) / d
+    off = math.degrees(math.acos(max(-1.0, min(1.0, cos_off))))
+    if cos_off <= 0.0:
+        return [f"the camera is behind the plate ({off:.0f} deg from its normal: its blank "
+                "back faces the camera; landmark.form = 'spheres' is seen from every side)"]
+    if off > 70.0:
+        return [f"the plate is seen {off:.0f} deg from its normal (nearly edge-on)"]
+    return []
+
+
 def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
                 input_names: tuple[str, ...]) -> str:
     """The message of the end status in ``X``: what happened, where and when."""
@@ -302,9 +325,14 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
                      f"image n in [{P[P_NMIN]:g}, {P[P_NMAX]:g}] px)")
         else:
             bound = _LOST_BOUND.get(why, "not in the image")
-        msg = (f"landmark centre out of view at t = {t:.2f} s: {bound}; "
-               f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots in the image")
         notes = []
+        if why == LOST_UNDETECTED:
+            notes.extend(_view_notes(P, X))
+            shown = "detected"
+        else:
+            shown = "in the image"
+        msg = (f"landmark centre out of view at t = {t:.2f} s: {bound}; "
+               f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots {shown}")
         rho = X[X_S + 3]
         if I[I_PLANT] == PLANT_WIP and abs(rho) > 0.5 * P[P_FALL]:
             notes.append(f"the robot was falling (|rho| = {abs(rho):.3f} rad, fall_limit "

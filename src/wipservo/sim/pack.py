@@ -189,8 +189,12 @@ def _pack_image(src: VisualServoSource, P: np.ndarray, I: np.ndarray) -> None:
     G[rd.IM_BG_E] = plate * im.background_level
     G[rd.IM_READ_E], G[rd.IM_GAIN] = im.read_noise, im.gain
     G[rd.IM_SHOT] = float(im.shot_noise)
+    spheres = lm.form == "spheres"
+    G[rd.IM_FORM] = rd.FORM_SPHERES if spheres else rd.FORM_PLATE
+    # midway between the dots and what surrounds them (the plate, or the background)
+    around = G[rd.IM_BG_E] if spheres else G[rd.IM_PLATE_E]
     G[rd.IM_THRESH] = im.threshold if im.threshold is not None else \
-        0.5 * (G[rd.IM_PLATE_E] + G[rd.IM_DOT_E]) / im.gain
+        0.5 * (around + G[rd.IM_DOT_E]) / im.gain
     G[rd.IM_DOT_R] = lm.dot_radius
     half = 0.5 * lm.resolved_plate_size
     G[rd.IM_PLATE_HW] = G[rd.IM_PLATE_HH] = half

@@ -10,7 +10,12 @@ Image formation, per pixel:
 
 * the pixel's rays are traced back to the landmark plane (exact perspective: a disk of
   the plane images as an ellipse); the plate (a rectangle about the centre dot) reflects
-  ``plate_e`` electrons, a dot ``dot_e``, the background ``background_e``;
+  ``plate_e`` electrons, a dot ``dot_e``, the background ``background_e``. The dots are
+  printed on the plate's front (the side its normal ``facing`` points to): from behind,
+  the plate shows its blank back. A landmark of form ``"spheres"`` is instead five dark
+  balls of radius ``dot_radius`` on a thin frame (no plate), seen from every side: a
+  ray that passes within the radius of a ball's centre sees ``dot_e``, others the
+  background;
 * area coverage: a pixel whose centre lies within about one pixel footprint of a disk's or
   the plate's outline is supersampled on an S x S grid (others take the centre's level);
 * radial distortion (OpenCV's k1, k2 model, x_d = x_u (1 + k1 r^2 + k2 r^4)): each
@@ -42,14 +47,17 @@ from ._kernels import project_point
 __all__ = ["IM_CX", "IM_CY", "IM_W", "IM_H", "IM_K1", "IM_K2", "IM_EXPOSURE", "IM_PLATE_E",
            "IM_DOT_E", "IM_BG_E", "IM_READ_E", "IM_GAIN", "IM_SHOT", "IM_THRESH",
            "IM_DOT_R", "IM_PLATE_HW", "IM_PLATE_HH", "IM_MARGIN", "IM_MIN_AREA", "IM_SS",
-           "IM_BLUR_N", "N_IMG", "distort_point", "undistort_point", "pose_basis",
+           "IM_BLUR_N", "IM_FORM", "FORM_PLATE", "FORM_SPHERES", "N_IMG", "distort_point",
+           "undistort_point", "pose_basis",
            "render_patch", "detect_blob", "predict_dot", "exposure_poses", "plane_dots"]
 
 # indices into the packed image block (layout P_IMG)
 (IM_CX, IM_CY, IM_W, IM_H, IM_K1, IM_K2, IM_EXPOSURE, IM_PLATE_E, IM_DOT_E, IM_BG_E,
  IM_READ_E, IM_GAIN, IM_SHOT, IM_THRESH, IM_DOT_R, IM_PLATE_HW, IM_PLATE_HH, IM_MARGIN,
- IM_MIN_AREA, IM_SS, IM_BLUR_N) = range(21)
-N_IMG = 21
+ IM_MIN_AREA, IM_SS, IM_BLUR_N, IM_FORM) = range(22)
+N_IMG = 22
+#: ``G[IM_FORM]``: the landmark's physical form (``LandmarkParams.form``).
+FORM_PLATE, FORM_SPHERES = 0.0, 1.0
 _NAN = float("nan")
 
 
@@ -98,9 +106,32 @@ def pose_basis(x: float, y: float, psi: float, rho: float, axle_h: float, mount_
             ox * nx + oy * ny, ox * tx + oy * ty, oz)
 
 
+def _sphere_miss(b: tuple[float, ...], xn: float, yn: float, du: float, dv: float
+                 ) -> tuple[float, float]:
+    """Distance [m] of the ball centre (0, du, dv) (landmark normal, tangent, up) from the
+    ray (xn, yn) of pose ``b``, and the ray parameter s of the closest point (direction
+    length |(xn, yn, 1)| per unit of s); ``inf`` when the ball is behind the camera."""
+    dn = b[0] * xn + b[1] * yn + b[2]
+    dt = b[3] * xn + b[4] * yn + b[5]
+    dz = b[6] * xn + b[7] * yn + b[8]
+    wn, wt, wz = -b[9], du - b[10], dv - b[11]
+    dd = dn * dn + dt * dt + dz * dz
+    s = (wn * dn + wt * dt + wz * dz) / dd
+    if not s > 0.0:
+        return math.inf, s
+    ex, ey, ez = wn - s * dn, wt - s * dt, wz - s * dz
+    return math.sqrt(ex * ex + ey * ey + ez * ez), s
+
+
 def _level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray
            ) -> float:
     """Electrons of the scene point seen along the ray (xn, yn) for the pose ``b``."""
+    if G[IM_FORM] == FORM_SPHERES:
+        for i in range(dots.shape[0]):
+            miss, _s = _sphere_miss(b, xn, yn, dots[i, 0], dots[i, 1])
+            if miss <= G[IM_DOT_R]:
+                return G[IM_DOT_E]
+        return G[IM_BG_E]
     dn = b[0] * xn + b[1] * yn + b[2]
     if dn == 0.0:
         return G[IM_BG_E]
@@ -111,6 +142,8 @@ def _level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
     v = b[11] + s * (b[6] * xn + b[7] * yn + b[8])
     if abs(u) > G[IM_PLATE_HW] or abs(v) > G[IM_PLATE_HH]:
         return G[IM_BG_E]
+    if not b[9] > 0.0:  # the camera behind the plate: its blank back
+        return G[IM_PLATE_E]
     r2 = G[IM_DOT_R] * G[IM_DOT_R]
     for i in range(dots.shape[0]):
         du, dv = u - dots[i, 0], v - dots[i, 1]
@@ -122,6 +155,15 @@ def _level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
 def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray,
            lam: float) -> bool:
     """True when the pixel at (xn, yn) may straddle an outline (needs supersampling)."""
+    if G[IM_FORM] == FORM_SPHERES:
+        d2 = xn * xn + yn * yn + 1.0
+        for i in range(dots.shape[0]):
+            miss, s = _sphere_miss(b, xn, yn, dots[i, 0], dots[i, 1])
+            # one pixel spans about s |d|^2 / lambda metres at the ball (with margin)
+            fp = 2.0 * s * d2 / lam * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
+            if abs(miss - G[IM_DOT_R]) < fp:
+                return True
+        return False
     dn = b[0] * xn + b[1] * yn + b[2]
     if dn == 0.0:
         return True
@@ -135,6 +177,8 @@ def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
     v = b[11] + s * (b[6] * xn + b[7] * yn + b[8])
     if abs(abs(u) - G[IM_PLATE_HW]) < fp or abs(abs(v) - G[IM_PLATE_HH]) < fp:
         return True
+    if not b[9] > 0.0:
+        return False  # the blank back
     R = G[IM_DOT_R]
     for i in range(dots.shape[0]):
         d = math.sqrt((u - dots[i, 0]) ** 2 + (v - dots[i, 1]) ** 2)

@@ -151,10 +151,21 @@ def test_rendered_loop_same_bits_in_both_modes():
     for k in ("h0", "n0", "h3", "nc4", "beta", "theta_err", "r"):
         np.testing.assert_array_equal(a.frames[k], b.frames[k])
     np.testing.assert_array_equal(a.states, b.states)
-    # and they are measurements: near the point model's noise-free projections
-    p = _short_run("compiled", ImageParams())
-    assert np.nanmax(np.abs(b.frames["h0"] - p.frames["h0"])) < 0.5
-    assert np.any(b.frames["h0"] != p.frames["h0"])
+    # and they are measurements: near the noise-free projection of the centre dot at the
+    # run's own recorded states (the pinhole model, independent of the renderer)
+    from wipservo.params import CameraParams, WIPParams
+    from wipservo.vision._kernels import project_point
+
+    robot = WIPParams.segway_rmp200()
+    cam = CameraParams.for_robot(robot)
+    lm = LandmarkParams(facing=-math.pi / 4)
+    k = np.searchsorted(b.t, b.frames["t"] - 1e-9)
+    truth = np.array([project_point(*lm.position_xy, lm.resolved_height(cam, robot),
+                                    *b.states[j, :4], robot.wheel_radius, cam.mount_height,
+                                    cam.focal_px)[0] for j in k])
+    err = np.abs(b.frames["h0"] - truth)
+    assert np.nanmax(err) < 0.5
+    assert np.nanmax(err) > 0.0
 
 
 @pytest.mark.parametrize("side", [-1.0, 1.0])

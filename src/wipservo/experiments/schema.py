@@ -196,7 +196,8 @@ _IMAGE = {"model": Field("str", choices=CAMERA_MODELS),
           "plate_flux": _r(0.0, 1e12, True), "background_level": _r(0.0, 10.0),
           "read_noise": _r(0.0, 1e6), "gain": _r(0.0, 1e6, True),
           "shot_noise": Field("bool"), "threshold": _r(0.0, 255.0),
-          "margin": _r(0.0, 100.0), "min_area": _r(0.0, 1e6)}
+          "margin": _r(0.0, 100.0), "min_area": _r(0.0, 1e6),
+          "centroid_std": _r(0.0, 100.0, True)}
 
 #: Table name -> key -> :class:`Field` (``options`` depends on the scenario).
 TABLES: dict[str, dict[str, Field]] = {

@@ -47,11 +47,17 @@ class ImageParams:
     shot_noise : bool
         Photon shot noise on.
     threshold : float or None
-        Detection threshold [DN]; ``None``: midway between the plate and dot levels.
+        Detection threshold [DN]; ``None``: midway between the dot level and what
+        surrounds the dots (the plate, or the background for ``"spheres"``), each as the
+        sensor delivers it (at most 255 DN: a saturated plate). Both detectors use it.
     margin : float
         Pixels added around a dot's predicted outline for its region of interest.
     min_area : float
         Blobs with fewer pixels are rejected.
+    centroid_std : float
+        Centroid noise [px] the estimator assumes for this camera (the theta tracker's
+        bearing noise, :class:`wipservo.sim.ThetaTracking`, unless it sets its own
+        ``pixel_std``); ``wipservo characterize`` measures the detector's.
     """
 
     model: str = "points"
@@ -69,6 +75,7 @@ class ImageParams:
     threshold: float | None = None
     margin: float = 3.0
     min_area: float = 3.0
+    centroid_std: float = 0.05
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -100,6 +107,8 @@ class ImageParams:
                                         low_inclusive=True, high=100.0))
         set_(self, "min_area", check_real(o, "min_area", self.min_area, low=0.0,
                                           low_inclusive=True))
+        set_(self, "centroid_std", check_real(o, "centroid_std", self.centroid_std, low=0.0,
+                                              high=100.0))
 
     @property
     def rendered(self) -> bool:

@@ -184,10 +184,34 @@ def render_detect_roi(P: np.ndarray, X: np.ndarray) -> None:
     axle_h, mount_h, lam = P[P_AXLE], P[P_MOUNT], P[P_LAM]
     poses = exposure_poses(G, s, axle_h, mount_h, P[P_PTS], P[P_PTS + 1], P[P_PTS + 2],
                            P[P_FACING])
+    # every dot's window first: a region renders only the dots whose windows meet it
+    # (each window holds its dot's whole image over the exposure), not all five
+    win = np.empty((N_DOTS, 7))
     for i in range(N_DOTS):
         o = P_PTS + 3 * i
-        h, n, code = roi_measure_dot(G, dots, poses, P[o], P[o + 1], P[o + 2], s, axle_h,
-                                     mount_h, lam, X, X_RNG_CAM)
+        i0, i1, j0, j1, pc, pr, code = roi_window(G, P[o], P[o + 1], P[o + 2], s, axle_h,
+                                                  mount_h, lam)
+        win[i, 0], win[i, 1], win[i, 2], win[i, 3] = i0, i1, j0, j1
+        win[i, 4], win[i, 5], win[i, 6] = pc, pr, code
+    near = np.empty((N_DOTS, 2))
+    for i in range(N_DOTS):
+        h = n = _NAN
+        code = int(win[i, 6])
+        if code == 0:
+            i0, i1, j0, j1 = int(win[i, 0]), int(win[i, 1]), int(win[i, 2]), int(win[i, 3])
+            m = 0
+            for k in range(N_DOTS):
+                # a dot behind the camera or off the image cannot reach this region; one
+                # too close for a window (code 3) may cover it
+                if win[k, 6] == 3.0 or (win[k, 6] == 0.0 and (
+                        win[k, 0] < i1 and win[k, 1] > i0 and win[k, 2] < j1
+                        and win[k, 3] > j0)):
+                    near[m, 0], near[m, 1] = dots[k, 0], dots[k, 1]
+                    m += 1
+            patch = np.empty((i1 - i0, j1 - j0))
+            render_patch(G, near[:m], poses, lam, patch, i0, j0)
+            sensor_dn(patch, G, X, X_RNG_CAM)
+            h, n, code = _detect_undistort(G, patch, i0, j0, win[i, 4], win[i, 5], lam)
         X[X_FH + i] = h
         X[X_FN + i] = n
         X[X_FVIS + i] = 1.0 if code == 0 else 0.0

@@ -41,6 +41,7 @@ class OpenCVCameraHook:
 
     def __call__(self, P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         from ..vision.detect import detect_dots
+        from ..vision.render import IM_THRESH
         from .imaging import render_frame
 
         img = self._img
@@ -48,7 +49,7 @@ class OpenCVCameraHook:
         im = self.image
         det = detect_dots(np.clip(np.rint(img), 0, 255).astype(np.uint8), self.camera,
                           self.landmark, k1=getattr(im, "k1", 0.0), k2=getattr(im, "k2", 0.0),
-                          threshold=getattr(im, "threshold", None),
+                          threshold=float(P[lay.P_IMG + IM_THRESH]),  # as the ROI detector
                           min_area=getattr(im, "min_area", 3.0))
         self.last = det
         for i in range(lay.N_DOTS):

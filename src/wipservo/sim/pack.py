@@ -167,7 +167,8 @@ def _pack_visual(src: VisualServoSource, P: np.ndarray, I: np.ndarray, ctx: _Ctx
     P[lay.P_VPITCH_STD], P[lay.P_DROPOUT] = nz.pitch_std, nz.dropout
     _pack_image(src, P, I)
     tr = src.theta_tracking
-    P[lay.P_TRACKER:lay.P_TRACKER + 7] = (float(tr.enabled), tr.bearing_std(nz, cam.focal_px),
+    P[lay.P_TRACKER:lay.P_TRACKER + 7] = (float(tr.enabled), tr.bearing_std(nz, cam.focal_px,
+                                                                   src.image),
                                       tr.process_std, tr.min_quality, tr.gate, tr.llr_lock,
                                       float(tr.max_acquire_frames))
 
@@ -193,8 +194,9 @@ def _pack_image(src: VisualServoSource, P: np.ndarray, I: np.ndarray) -> None:
     G[rd.IM_FORM] = rd.FORM_SPHERES if spheres else rd.FORM_PLATE
     # midway between the dots and what surrounds them (the plate, or the background)
     around = G[rd.IM_BG_E] if spheres else G[rd.IM_PLATE_E]
+    # levels as the sensor delivers them: a bright scene saturates at 255 DN
     G[rd.IM_THRESH] = im.threshold if im.threshold is not None else \
-        0.5 * (around + G[rd.IM_DOT_E]) / im.gain
+        0.5 * (min(around / im.gain, 255.0) + min(G[rd.IM_DOT_E] / im.gain, 255.0))
     G[rd.IM_DOT_R] = lm.dot_radius
     half = 0.5 * lm.resolved_plate_size
     G[rd.IM_PLATE_HW] = G[rd.IM_PLATE_HH] = half

@@ -155,9 +155,19 @@ class ThetaTracking:
         """The fields as a dict."""
         return dataclasses.asdict(self)
 
-    def bearing_std(self, noise: VisionNoise, focal_px: float) -> float:
-        """The assumed bearing noise of one dot, pixel std / lambda [rad]."""
-        px = noise.pixel_std if self.pixel_std is None else self.pixel_std
+    def bearing_std(self, noise: VisionNoise, focal_px: float, image: Any = None) -> float:
+        """The assumed bearing noise of one dot, pixel std / lambda [rad].
+
+        ``pixel_std`` unless it is ``None``: then the rendered camera's
+        ``image.centroid_std`` (its pixel noise is in the image, not in
+        ``VisionNoise``), else ``noise.pixel_std``.
+        """
+        if self.pixel_std is not None:
+            px = self.pixel_std
+        elif image is not None and image.rendered:
+            px = image.centroid_std
+        else:
+            px = noise.pixel_std
         return px / focal_px
 
 

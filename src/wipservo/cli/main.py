@@ -241,6 +241,9 @@ cli.add_command(_study_cmd)
 from .sweep_cmd import sweep as _sweep_cmd  # noqa: E402
 
 cli.add_command(_sweep_cmd)
+from .characterize_cmd import characterize as _characterize_cmd  # noqa: E402
+
+cli.add_command(_characterize_cmd)
 
 
 def _log_to_stderr() -> None:

@@ -62,6 +62,12 @@ def plot_centroid_errors(result: Any, path: str | Path, detector: str = "opencv"
                         label=f"{axis}: bias +- std")
             ax.plot(x, _arr(sel, "perspective"), color=color, ls=":", lw=1,
                     label=f"{axis}: perspective bias")
+            roi = _sel(rows, sweep, "roi", axis) if detector != "roi" else []
+            if roi:  # the loop's ROI detector on the same images, where the reference fails
+                xr = _arr(roi, key) * scale
+                ax.errorbar(xr + 2 * off, _arr(roi, "bias"), yerr=_arr(roi, "std"),
+                            color=color, marker=marker, mfc="none", ms=4, capsize=2, lw=0.7,
+                            ls="none", alpha=0.7, label=f"{axis}: ROI detector")
         sel = _sel(rows, sweep, detector, "h")
         if any_rows:
             x = _arr(sel, key) * scale
@@ -75,13 +81,17 @@ def plot_centroid_errors(result: Any, path: str | Path, detector: str = "opencv"
                             ls="-.", lw=1, label="equiv. pixel_std, fixed flux")
             tw = ax.twinx()
             tw.plot(x, _arr(sel, "detection_rate"), color="tab:green", lw=1, alpha=0.6)
+            roi_h = _sel(rows, sweep, "roi", "h") if detector != "roi" else []
+            if roi_h:
+                tw.plot(_arr(roi_h, key) * scale, _arr(roi_h, "detection_rate"),
+                        color="tab:green", lw=2.5, alpha=0.25)
             if sweep == "exposure":
                 ff = _sel(rows, "exposure_fixed_flux", detector, "h")
                 if ff:
                     tw.plot(_arr(ff, key) * scale, _arr(ff, "detection_rate"),
                             color="tab:green", ls="-.", lw=1, alpha=0.6)
             tw.set_ylim(0.0, 1.05)
-            tw.set_ylabel("detection rate", color="tab:green")
+            tw.set_ylabel(f"detection rate ({detector} thin, ROI wide)", color="tab:green")
         ax.axhline(0.0, color="0.8", lw=0.8, zorder=0)
         ax.set_xlabel(label)
         ax.set_ylabel("centroid error [px]")

@@ -570,8 +570,9 @@ def _row(rows: list[dict[str, Any]], sweep: str, axis: str, detector: str = "ope
 
 
 def headline(rows: list[dict[str, Any]], cfg: CharacterizeConfig) -> dict[str, Any]:
-    """The numbers the README quotes (OpenCV detector): worst-case equivalent sigma over
-    the range sweep, and per sweep its extremes."""
+    """The numbers the README quotes (OpenCV detector): per sweep the extremes of the
+    equivalent sigma and the bias; and the largest bias difference between the two
+    detectors over the cells where both find (nearly) every dot."""
     out: dict[str, Any] = {}
     for sweep in SWEEPS:
         sel = [r for r in rows if r["sweep"] == sweep and r["detector"] == "opencv"]
@@ -591,7 +592,8 @@ def headline(rows: list[dict[str, Any]], cfg: CharacterizeConfig) -> dict[str, A
         if r["detector"] == "roi":
             o = _row(rows, r["sweep"], r["axis"], "opencv", range_m=r["range_m"],
                      rho_dot=r["rho_dot"], exposure_s=r["exposure_s"])
-            if o is not None and math.isfinite(o["bias"]) and math.isfinite(r["bias"]):
+            if o is not None and min(o["detection_rate"], r["detection_rate"]) >= 0.99 and \
+                    math.isfinite(o["bias"]) and math.isfinite(r["bias"]):
                 agree.append(abs(o["bias"] - r["bias"]))
     out["roi_vs_opencv_bias_diff_max"] = max(agree) if agree else None
     return out

@@ -241,6 +241,9 @@ cli.add_command(_study_cmd)
 from .sweep_cmd import sweep as _sweep_cmd  # noqa: E402
 
 cli.add_command(_sweep_cmd)
+from .detect_cmd import detect as _detect_cmd  # noqa: E402
+
+cli.add_command(_detect_cmd)
 
 
 def _log_to_stderr() -> None:

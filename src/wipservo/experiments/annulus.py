@@ -191,7 +191,8 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
     else:
         plant_obj = WIPPlant(robot)
     meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
-            "camera": camera.to_dict(), "controller_options": _jsonable(controller_options)}
+            "camera": camera.to_dict(), "robot": robot.to_dict(),
+            "controller_options": _jsonable(controller_options)}
     res = simulate(plant_obj, ctrl, start_state(task), reference=source, config=config,
                    meta=meta, engine=engine or default_engine())
     res.plant_kind = plant  # type: ignore[attr-defined]

@@ -6,7 +6,10 @@ top view: the whole path faintly, the path travelled so far, the robot's pose an
 the annulus task (``result.meta["task"]``), the landmark, the annulus and the goal. The
 right panel is the side view of the robot, forward to the right: wheel with a spoke
 (wheel angle), the body tilted by the pitch rho, the camera and its optical axis, on a
-ground with tick marks that scroll as the robot drives.
+ground with tick marks that scroll as the robot drives. Annulus (visual) runs get a third
+panel, the camera's view (:class:`CameraPanel`): the recorded image dots of the frame in
+the image rectangle with the goal image's dots, or, for the rendered camera, the frame's
+rendered image with the recorded detections on it.
 
 Frames are taken at ``t0 + k * speed / fps`` (``speed`` simulated seconds per second of
 video), each showing the last record at or before its time, so a run of length T gives
@@ -30,7 +33,7 @@ from matplotlib import animation
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle, Polygon
+from matplotlib.patches import Circle, Polygon, Rectangle
 
 from .._atomic import atomic_path
 from ..control.servo import MODE_NAMES
@@ -39,7 +42,7 @@ from ..sim.result import SimResult
 from .annulus_plots import PLANT_STYLE, draw_scene
 
 __all__ = ["animate_run", "animate_from_npz", "frame_times", "frame_indices",
-           "RobotSideView", "ffmpeg_available", "AUTO_VIDEO_SECONDS"]
+           "RobotSideView", "CameraPanel", "ffmpeg_available", "AUTO_VIDEO_SECONDS"]
 
 #: With ``speed=None`` a run longer than this plays in this many seconds of video.
 AUTO_VIDEO_SECONDS = 20.0
@@ -222,8 +225,158 @@ def _top_limits(xy: np.ndarray, task: Mapping[str, Any] | None) -> tuple[float, 
     return x0 - pad, x1 + pad, y0 - pad, y1 + pad
 
 
+_DOT_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple")
+
+
+def _has_camera_frames(result: SimResult) -> bool:
+    """An annulus (visual) run with the per-frame image coordinates h_i, n_i recorded."""
+    fr = result.frames
+    return (result.meta.get("task") is not None and "t" in fr
+            and all(f"h{i}" in fr and f"n{i}" in fr for i in range(5)))
+
+
+class CameraPanel:
+    """The camera's view in the animation: the image rectangle (width x height px, n
+    down) with the recorded dots of the frame shown, and the goal image's dots.
+
+    Points model: the dots are the recorded raw image coordinates h_i, n_i (filled) and
+    the goal image's (hollow), the landmark seen from the goal pose. Rendered camera
+    (``meta["task"]["image"]["model"] == "rendered"``): the frame's image is rendered
+    with :func:`wipservo.sim.imaging.render_view` at the record of the frame time (noise
+    on, seeded by the frame index; rendered once per camera frame shown and cached) and
+    the recorded detections are drawn on it (re-distorted with k1, k2). Older runs
+    without ``meta["robot"]`` use the Segway RMP200 preset (the default of
+    :func:`~wipservo.experiments.annulus.run_annulus`).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    result : SimResult
+        An annulus run (:func:`_has_camera_frames`).
+    animated : bool
+        Mark the moving artists as animated (blitting).
+    stride : int
+        Show every ``stride``-th pixel of a rendered image (display cost only).
+    """
+
+    def __init__(self, ax: Axes, result: SimResult, animated: bool = False,
+                 stride: int = 2) -> None:
+        from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
+
+        meta, fr = result.meta, result.frames
+        task = meta["task"]
+        self.ax, self.res = ax, result
+        self.robot = (WIPParams.from_dict(meta["robot"]) if meta.get("robot")
+                      else WIPParams.segway_rmp200())
+        cam_d = dict(meta.get("camera") or {})
+        self.camera = (CameraParams.from_dict(cam_d) if cam_d
+                       else CameraParams.for_robot(self.robot))
+        self.landmark = LandmarkParams.from_dict(task["landmark"])
+        img_d = task.get("image")
+        self.image = ImageParams.from_dict(img_d) if img_d else None
+        self.rendered = self.image is not None and self.image.rendered
+        self.stride = max(1, int(stride))
+        self.frame_t = np.asarray(fr["t"], dtype=float)
+        self.h = np.column_stack([np.asarray(fr[f"h{i}"], dtype=float) for i in range(5)])
+        self.n = np.column_stack([np.asarray(fr[f"n{i}"], dtype=float) for i in range(5)])
+        W, H = self.camera.width_px, self.camera.height_px
+        ax.set_xlim(0, W)
+        ax.set_ylim(H, 0)
+        ax.set_aspect("equal")
+        ax.set_xticks([0, W])
+        ax.set_yticks([0, H])
+        ax.tick_params(labelsize=7)
+        ax.set_title("camera image (rendered)" if self.rendered else "camera view (points)")
+        self.artists: list[Any] = []
+        self.im = None
+        self._shown = -2
+        if self.rendered:
+            self.im = ax.imshow(np.zeros((H // self.stride + 1, W // self.stride + 1)),
+                                cmap="gray", vmin=0, vmax=255, extent=(0, W, H, 0),
+                                interpolation="nearest", animated=animated, zorder=0)
+            self.artists.append(self.im)
+        # drawn over the (moving) image: animated too when the image is
+        frame = Rectangle((0, 0), W, H, fill=False, ec="k", lw=1.0, animated=self.rendered
+                          and animated)
+        ax.add_patch(frame)
+        (pp,) = ax.plot([self.camera.cx], [self.camera.cy], "+", color="0.5", ms=8,
+                        animated=self.rendered and animated)
+        if self.rendered:
+            self.artists += [frame, pp]
+        gh, gn = self._goal_image(task)
+        self.goal = ax.scatter(self._col(gh, gn)[0], self._col(gh, gn)[1], s=40,
+                               facecolors="none", edgecolors=list(_DOT_COLORS), lw=1.2,
+                               label="goal image", animated=animated, zorder=2)
+        self.dots = ax.scatter(np.full(5, np.nan), np.full(5, np.nan), s=22 if not
+                               self.rendered else 30, c=list(_DOT_COLORS),
+                               marker="o" if not self.rendered else "x", lw=1.5,
+                               label="detected" if self.rendered else "dots",
+                               animated=animated, zorder=3)
+        self.artists += [self.goal, self.dots]
+        legend = ax.legend(loc="lower left", fontsize=6, framealpha=0.6)
+        if self.rendered:
+            legend.set_animated(animated)
+            self.artists.append(legend)
+
+    def _goal_image(self, task: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Raw h, n of the dots seen from the goal pose (upright, at rest, facing it)."""
+        from ..vision import landmark_points, project_points
+
+        lm = self.landmark
+        r_star = float(task["servo"]["r_star"])
+        gx = lm.position_xy[0] + r_star * math.cos(lm.facing)
+        gy = lm.position_xy[1] + r_star * math.sin(lm.facing)
+        goal = np.array([gx, gy, lm.facing + math.pi, 0, 0, 0, 0, 0, 0], dtype=float)
+        proj = project_points(landmark_points(lm, self.camera, self.robot), goal,
+                              self.camera, self.robot)
+        return (np.asarray(proj.h, dtype=float).ravel(),
+                np.asarray(proj.n, dtype=float).ravel())
+
+    def _col(self, h: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous image coordinates (col, row) of (h, n); with the rendered camera the
+        undistorted measurements are distorted back onto the image (k1, k2)."""
+        lam, cam = self.camera.focal_px, self.camera
+        if self.rendered and (self.image.k1 != 0.0 or self.image.k2 != 0.0):  # type: ignore[union-attr]
+            x, y = h / lam, n / lam
+            r2 = x * x + y * y
+            f = 1.0 + self.image.k1 * r2 + self.image.k2 * r2 * r2  # type: ignore[union-attr]
+            h, n = lam * x * f, lam * y * f
+        return cam.cx + h, cam.cy + n
+
+    def frame_index(self, t: float) -> int:
+        """The camera frame shown at time ``t``: the last one at or before it (-1: none)."""
+        return int(np.searchsorted(self.frame_t, t + 1e-9, side="right")) - 1
+
+    def update(self, t: float) -> int:
+        """Show the camera frame of time ``t``; returns its index."""
+        j = self.frame_index(t)
+        if j < 0:
+            self.dots.set_offsets(np.full((5, 2), np.nan))
+            return j
+        col, row = self._col(self.h[j], self.n[j])
+        self.dots.set_offsets(np.column_stack([col, row]))
+        if self.im is not None and j != self._shown:
+            self.im.set_data(self.render(j)[:: self.stride, :: self.stride])
+            self._shown = j
+        return j
+
+    def render(self, j: int) -> np.ndarray:
+        """The rendered image of camera frame ``j`` (uint8, height x width)."""
+        from ..sim.imaging import render_view
+
+        k = int(np.searchsorted(self.res.t, self.frame_t[j] + 1e-9, side="right")) - 1
+        return render_view(self.res.states[max(k, 0)], robot=self.robot, camera=self.camera,
+                           landmark=self.landmark, image=self.image, seed=j, noise=True)
+
+    def draw_artists(self) -> None:
+        """Draw the moving artists on the current renderer (blitting)."""
+        for a in self.artists:
+            self.ax.draw_artist(a)
+
+
 class _RunFigure:
-    """The two-panel figure of :func:`animate_run`, updated frame by frame.
+    """The figure of :func:`animate_run` (two panels, three with the camera view of an
+    annulus run), updated frame by frame.
 
     With ``blit`` the static parts (axes, scene, full path) are rendered once and each
     frame redraws only the moving artists on a copy of that background.
@@ -240,7 +393,12 @@ class _RunFigure:
         self.R = geo["wheel_radius"]
         self.fig = Figure(figsize=figsize, dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
-        ax, bx = self.fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1.0]})
+        with_camera = _has_camera_frames(result)
+        if with_camera:
+            ax, bx, camx = self.fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.25, 0.8,
+                                                                                1.25]})
+        else:
+            ax, bx = self.fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1.0]})
         self.ax = ax
         if task is not None:
             draw_scene(ax, task, s[0])
@@ -275,7 +433,9 @@ class _RunFigure:
                                   fontsize=9, animated=blit)
         self.fig.suptitle(title or f"{result.meta.get('scenario', 'run')}: {label}",
                           fontsize=11)
-        self.fig.subplots_adjust(left=0.07, right=0.98, top=0.86, bottom=0.17, wspace=0.25)
+        self.camera = CameraPanel(camx, result, animated=blit) if with_camera else None
+        self.fig.subplots_adjust(left=0.07 if not with_camera else 0.05, right=0.98,
+                                 top=0.86, bottom=0.17, wspace=0.25)
         fr = result.frames
         self.frame_t = np.asarray(fr.get("t", []), dtype=float)
         self.frame_mode = np.asarray(fr["mode"], dtype=float) if "mode" in fr else None
@@ -290,6 +450,8 @@ class _RunFigure:
         self.side.update(float(self.travel[i]), float(s[S_RHO]),
                          0.5 * float(s[S_THL] + s[S_THR]))
         t = float(res.t[i])
+        if self.camera is not None:
+            self.camera.update(t)
         txt = f"t = {t:7.2f} s   rho = {s[S_RHO]:+.3f} rad   v = {s[S_V]:+.2f} m/s"
         if self.frame_mode is not None and len(self.frame_t):
             j = int(np.searchsorted(self.frame_t, t + 1e-9, side="right")) - 1
@@ -312,6 +474,8 @@ class _RunFigure:
             self.ax.draw_artist(self.path)
             self.ax.draw_artist(self.marker)
             self.side.draw_artists()
+            if self.camera is not None:
+                self.camera.draw_artists()
             self.fig.draw_artist(self.text)
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
 
@@ -324,7 +488,7 @@ def _write_gif(frames: list[Any], path: Path, fps: float) -> None:
 
 def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
                 speed: float | None = None, max_frames: int = 1000, dpi: float = 80,
-                figsize: tuple[float, float] = (10.0, 4.4), title: str | None = None) -> Path:
+                figsize: tuple[float, float] | None = None, title: str | None = None) -> Path:
     """Write an animation of a run (GIF, or MP4 when ffmpeg is available).
 
     Parameters
@@ -344,8 +508,8 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
         Refuse to render more frames than this (raise ``speed`` or lower ``fps``).
     dpi : float
         Resolution; a frame is ``figsize * dpi`` pixels.
-    figsize : (float, float)
-        Figure size [in].
+    figsize : (float, float), optional
+        Figure size [in]; default (10, 4.4), or (14, 4.4) with the camera panel.
     title : str, optional
         Figure title (default: scenario and plant from ``result.meta``).
 
@@ -379,6 +543,8 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
         raise ValueError(f"{len(idx)} frames at fps = {fps:g}, speed = {speed:g} exceed "
                          f"max_frames = {max_frames}: raise speed or lower fps")
     path.parent.mkdir(parents=True, exist_ok=True)
+    if figsize is None:
+        figsize = (14.0, 4.4) if _has_camera_frames(result) else (10.0, 4.4)
     last = len(idx) - 1
     if suffix == ".gif":
         rf = _RunFigure(result, figsize, dpi, title, blit=True)

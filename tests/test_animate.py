@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -9,7 +12,8 @@ from PIL import Image
 from wipservo import WIPParams
 from wipservo.control import PFLController
 from wipservo.dynamics.state import WIPState
-from wipservo.experiments.annulus import AnnulusTask, run_annulus
+from wipservo.experiments.annulus import AnnulusTask, goal_image, run_annulus
+from wipservo.params import CameraParams, ImageParams, LandmarkParams
 from wipservo.sim import SimConfig, WIPPlant, simulate
 from wipservo.viz import animate as anim
 
@@ -60,12 +64,81 @@ def test_gif_speed_decimates(balance_run, tmp_path):
         assert im.n_frames == 6
 
 
-def test_annulus_run_draws_scene(tmp_path):
-    res = run_annulus("kinematic", task=AnnulusTask(duration=4.0))
+@pytest.fixture(scope="module")
+def annulus_run():
+    return run_annulus("kinematic", task=AnnulusTask(duration=4.0))
+
+
+def test_annulus_run_draws_scene(annulus_run, tmp_path):
+    res = annulus_run
     assert res.status == "timeout" and "task" in res.meta
     path = anim.animate_run(res, tmp_path / "annulus.gif", fps=5, dpi=40)
     with Image.open(path) as im:
         assert im.n_frames == len(anim.frame_times(res.t[0], res.t[-1], 5, 1.0))
+        assert im.size == (14 * 40, 176)   # three panels: wider by default
+
+
+def test_camera_panel_shows_recorded_dots(annulus_run):
+    res = annulus_run
+    rf = anim._RunFigure(res, (14.0, 4.4), 40, None, blit=False)
+    assert len(rf.fig.axes) == 3 and rf.camera is not None and not rf.camera.rendered
+    cam = CameraParams.from_dict(res.meta["camera"])
+    for i in (0, len(res.t) // 2, len(res.t) - 1):
+        rf.update(i, last=False)
+        j = rf.camera.frame_index(float(res.t[i]))
+        assert res.frames["t"][j] <= res.t[i] < res.frames["t"][j] + 0.02 + 1e-9
+        h = [res.frames[f"h{k}"][j] for k in range(5)]
+        n = [res.frames[f"n{k}"][j] for k in range(5)]
+        np.testing.assert_allclose(rf.camera.dots.get_offsets(),
+                                   np.column_stack([cam.cx + np.array(h), cam.cy + np.array(n)]),
+                                   atol=1e-9)
+    task = AnnulusTask(duration=4.0)
+    h_goal, _ = goal_image(task, cam, WIPParams.segway_rmp200())
+    np.testing.assert_allclose(rf.camera.goal.get_offsets()[:, 0], cam.cx + h_goal, atol=1e-9)
+    ax = rf.camera.ax
+    assert ax.get_xlim() == (0.0, 800.0) and ax.get_ylim() == (600.0, 0.0)  # n down
+
+
+def test_no_camera_panel_for_balance(balance_run):
+    rf = anim._RunFigure(balance_run, (10.0, 4.4), 40, None, blit=False)
+    assert len(rf.fig.axes) == 2 and rf.camera is None
+
+
+def test_camera_panel_rendered_image(annulus_run, monkeypatch):
+    """A run with the rendered camera shows render_view's image of the frame (seeded by
+    the frame index), rendered once per camera frame, with the detections on it."""
+    from wipservo.sim import imaging
+
+    res = dataclasses.replace(annulus_run, meta=copy.deepcopy(annulus_run.meta))
+    res.meta["task"]["image"] = ImageParams(model="rendered").to_dict()
+    calls = []
+    real = imaging.render_view
+    monkeypatch.setattr(imaging, "render_view",
+                        lambda *a, **k: calls.append(k["seed"]) or real(*a, **k))
+    rf = anim._RunFigure(res, (14.0, 4.4), 40, None, blit=True)
+    assert len(rf.fig.axes) == 3 and rf.camera.rendered
+    i = len(res.t) // 2
+    rf.update(i, last=False)
+    rf.render()
+    j = rf.camera.frame_index(float(res.t[i]))
+    assert calls == [j]
+    k = int(np.searchsorted(res.t, res.frames["t"][j] + 1e-9, side="right")) - 1
+    img = real(res.states[k], camera=CameraParams.from_dict(res.meta["camera"]),
+               landmark=LandmarkParams.from_dict(res.meta["task"]["landmark"]), seed=j)
+    np.testing.assert_array_equal(rf.camera.im.get_array(), img[::2, ::2])
+    col, row = rf.camera.dots.get_offsets()[0]
+    assert img[int(row), int(col)] < 100           # the centre dot is dark there
+    rf.update(i, last=False)                        # same camera frame: not rendered again
+    assert calls == [j]
+
+
+def test_old_npz_without_robot_meta_animates(annulus_run, tmp_path):
+    res = dataclasses.replace(annulus_run, meta=copy.deepcopy(annulus_run.meta))
+    del res.meta["robot"]
+    npz = res.save(tmp_path / "old.npz")
+    out = anim.animate_from_npz(npz, fps=2, speed=2.0)
+    with Image.open(out) as im:
+        assert im.n_frames == 5
 
 
 def test_auto_speed_caps_long_runs():

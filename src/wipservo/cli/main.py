@@ -245,6 +245,9 @@ cli.add_command(_sweep_cmd)
 from .characterize_cmd import characterize as _characterize_cmd  # noqa: E402
 
 cli.add_command(_characterize_cmd)
+from .detect_cmd import detect as _detect_cmd  # noqa: E402
+
+cli.add_command(_detect_cmd)
 
 
 def _log_to_stderr() -> None:

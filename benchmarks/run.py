@@ -166,6 +166,69 @@ def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
          status=res.status)
 
 
+# --------------------------------------------------------------------------- (f)
+def bench_camera(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
+    """The rendered camera: per-frame render + detect (ROI compiled, OpenCV reference) and
+    the annulus task on rendered images against the point model (issue 13)."""
+    from wipservo.experiments.annulus import run_annulus
+    from wipservo.experiments.scenarios import ScenarioSpec, build_annulus
+    from wipservo.sim import _jit
+    from wipservo.sim import layout as lay
+    from wipservo.sim.episode import init_state
+    from wipservo.sim.visual import VisualServoSource
+    from wipservo.vision.detect import detect_dots
+
+    out: dict[str, Any] = {}
+    task_wall: dict[str, float] = {}
+    for model in ("points", "rendered"):
+        tables = {"camera.image": {"model": model}, "landmark": {"form": "spheres"}}
+        b = build_annulus(ScenarioSpec("annulus", "pfl", tables))
+        if quick:
+            b["task"] = b["task"].replace(duration=10.0)
+        res = run_annulus("pfl", **b)  # warm (compiles on a cold cache)
+        sec = _best(lambda b=b: run_annulus("pfl", **b), 1 if quick else 3)
+        task_wall[model] = sec
+        _row(rows, f"(f) annulus task PFL, {model} camera, run_annulus (recorded)", sec,
+             round(res.t_end / 1e-3), group="f", task="annulus_camera", camera=model,
+             status=res.status, frames=len(res.frames["t"]))
+    out["rendered_task_vs_points"] = task_wall["rendered"] / task_wall["points"]
+    # one frame at 2.5 m, moving (motion blur): ROI render + detect, and the full image
+    # rendered and detected by OpenCV
+    b = build_annulus(ScenarioSpec("annulus", "pfl", {"camera.image": {"model": "rendered"},
+                                                       "landmark": {"form": "spheres"}}))
+    src = VisualServoSource(SwitchedServoController(), b["camera"], b["task"].landmark,
+                            P, image=b["task"].image)
+    ep = pack_episode(WIPPlant(P), PFLController(P), src, SimConfig(duration=1.0))
+    s0 = np.array([0.0, -2.5, math.pi / 2, 0.05, 0.3, 0.2, 0.5, 0.0, 0.0])
+    X = init_state(ep.P, ep.I, s0, 3)
+    cam_fn = _jit.roi_camera_jit.dispatcher
+    n = 200 if quick else 1000
+    cam_fn(ep.P, ep.I, X, 0.0)
+
+    def roi() -> None:
+        for _ in range(n):
+            cam_fn(ep.P, ep.I, X, 0.0)
+
+    sec = _best(roi, 3)
+    assert X[lay.X_FVIS:lay.X_FVIS + 5].sum() == 5
+    out["roi_frame_us"] = 1e6 * sec / n
+    img = np.zeros((b["camera"].height_px, b["camera"].width_px))
+    m = 10 if quick else 30
+
+    def full() -> None:
+        for _ in range(m):
+            _jit.render_frame_kernel(ep.P, X, img, True)
+            detect_dots(np.clip(np.rint(img), 0, 255).astype(np.uint8), b["camera"],
+                        b["task"].landmark)
+
+    full()
+    out["opencv_frame_us"] = 1e6 * _best(full, 2) / m
+    print(f"  (f) camera frame: ROI render + detect {out['roi_frame_us']:.0f} us, full "
+          f"image + OpenCV {out['opencv_frame_us']:.0f} us; rendered task / points task "
+          f"{out['rendered_task_vs_points']:.1f}x", flush=True)
+    return {"camera": out}
+
+
 # --------------------------------------------------------------------------- (c)
 def bench_solve_ivp(rows: list[dict[str, Any]], quick: bool) -> None:
     from scipy.integrate import solve_ivp
@@ -359,7 +422,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     ap.add_argument("--json", default="benchmarks/results.json", help="output file")
     ap.add_argument("--no-compile-time", action="store_true")
+    ap.add_argument("--only", choices=("camera",), help="run one group only (camera: (f))")
     args = ap.parse_args(argv)
+    if args.only == "camera":
+        warmup()
+        rows0: list[dict[str, Any]] = []
+        extra = bench_camera(rows0, args.quick)
+        print(json.dumps(extra, indent=2))
+        return 0
     info: dict[str, Any] = {
         "python": platform.python_version(), "machine": platform.machine(),
         "cpu_count": os.cpu_count(), "numpy": np.__version__,
@@ -378,6 +448,7 @@ def main(argv: list[str] | None = None) -> int:
     info.update(bench_mujoco(rows, args.quick))
     bench_batch(rows, args.quick)
     info.update(bench_study(rows, args.quick))
+    info.update(bench_camera(rows, args.quick))
     info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     by = {r["name"]: r for r in rows}
     ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)

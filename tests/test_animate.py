@@ -111,6 +111,8 @@ def test_camera_panel_rendered_image(annulus_run, monkeypatch):
 
     res = dataclasses.replace(annulus_run, meta=copy.deepcopy(annulus_run.meta))
     res.meta["task"]["image"] = ImageParams(model="rendered").to_dict()
+    # the paper's start lies behind the landmark plane: balls are seen from every side
+    res.meta["task"]["landmark"]["form"] = "spheres"
     calls = []
     real = imaging.render_view
     monkeypatch.setattr(imaging, "render_view",

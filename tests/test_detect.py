@@ -121,3 +121,35 @@ def test_roi_detector_agrees_with_opencv_on_the_same_images():
         n_cmp += int(both.sum())
     assert worst < 0.02
     assert n_cmp > 500
+
+
+def test_labels_by_prediction_from_behind_the_landmark():
+    """Balls seen from behind mirror the layout: the layout labelling swaps the columns,
+    the labelling by predicted positions (the loop's) matches the true projections."""
+    from wipservo.params import LandmarkParams
+    from wipservo.sim.imaging import predicted_dots
+
+    lm = LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2, form="spheres")
+    P, I, cam, lm, robot = packed(IM, landmark=lm)
+    st = (0.3, 2.5, -math.pi / 2 - 0.1, 0.05, 0.0, 0.0, 0.0, 0, 0)  # behind: y > 0
+    img, X = frame(P, I, cam, st, 5)
+    tr = truth(P, cam, robot, st)
+    d = detect_dots(img, cam, lm, predicted=predicted_dots(P, X))
+    assert d["valid"].all()
+    assert np.max(np.hypot(d["h"] - tr[:, 0], d["n"] - tr[:, 1])) < 0.5
+    layout = detect_dots(img, cam, lm)
+    assert not np.allclose(layout["h"][layout["valid"]], tr[layout["valid"], 0], atol=1.0)
+
+
+def test_prediction_labelling_rejects_merged_balls():
+    """Near the edge-on view two balls image as one blob: neither dot is labelled."""
+    from wipservo.params import LandmarkParams
+    from wipservo.sim.imaging import predicted_dots
+
+    lm = LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2, form="spheres")
+    P, I, cam, lm, robot = packed(IM, landmark=lm)
+    # on the landmark plane's line (y = 0), looking along -x at it: columns overlap
+    st = (2.5, 0.0, math.pi, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    img, X = frame(P, I, cam, st, 5)
+    d = detect_dots(img, cam, lm, predicted=predicted_dots(P, X))
+    assert d["valid"][0] and not d["valid"][1:].any()

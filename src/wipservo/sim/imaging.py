@@ -59,8 +59,8 @@ from .layout import (
 )
 from .rng import rng_normal
 
-__all__ = ["sensor_dn", "roi_window", "roi_measure_dot", "roi_detect_image",
-           "render_detect_roi", "render_frame", "render_view", "DETECT_CODES"]
+__all__ = ["sensor_dn", "roi_window", "roi_windows", "roi_measure_dot", "roi_detect_image",
+           "render_detect_roi", "render_frame", "render_view", "predicted_dots", "DETECT_CODES"]
 
 _NAN = math.nan
 #: Detector result codes (:func:`roi_measure_dot`).
@@ -129,21 +129,30 @@ def roi_window(G: np.ndarray, px: float, py: float, pz: float, s: np.ndarray,
 def _detect_undistort(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float,
                       pr: float, lam: float) -> tuple[float, float, int]:
     """:func:`~wipservo.vision.render.detect_blob` on a region, undistorted to (h, n)."""
+    h, n, code, _c, _r, _a = _detect_blob_hn(G, img, i0, j0, pc, pr, lam)
+    return h, n, code
+
+
+def _detect_blob_hn(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float, pr: float,
+                    lam: float) -> tuple[float, float, int, float, float, float]:
+    """(h, n, code) of the region's blob and its distorted centroid (col, row) and area."""
     work = np.empty(img.shape[0] * img.shape[1], dtype=np.int64)
-    col, row, _area, code = detect_blob(img, i0, j0, int(G[IM_W]), int(G[IM_H]), pc, pr,
-                                        G[IM_THRESH], G[IM_MIN_AREA], work)
+    col, row, area, code = detect_blob(img, i0, j0, int(G[IM_W]), int(G[IM_H]), pc, pr,
+                                       G[IM_THRESH], G[IM_MIN_AREA], work)
     if code != 0:
-        return _NAN, _NAN, code
+        return _NAN, _NAN, code, col, row, area
     xu, yu = undistort_point((col - G[IM_CX]) / lam, (row - G[IM_CY]) / lam, G[IM_K1],
                              G[IM_K2])
-    return lam * xu, lam * yu, 0
+    return lam * xu, lam * yu, 0, col, row, area
 
 
 def roi_measure_dot(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, px: float,
                     py: float, pz: float, s: np.ndarray, axle_h: float, mount_h: float,
                     lam: float, X: np.ndarray, rng_off: int) -> tuple[float, float, int]:
     """Render the region around one dot (:func:`roi_window`), apply the sensor, detect the
-    dot there: undistorted (h, n) and a code (an index into :data:`DETECT_CODES`)."""
+    dot there: undistorted (h, n) and a code (an index into :data:`DETECT_CODES`).
+    (One dot on its own: no check for a neighbour merged into its blob; the loop uses
+    :func:`render_detect_roi`.)"""
     i0, i1, j0, j1, pc, pr, code = roi_window(G, px, py, pz, s, axle_h, mount_h, lam)
     if code != 0:
         return _NAN, _NAN, code
@@ -153,23 +162,59 @@ def roi_measure_dot(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, px: floa
     return _detect_undistort(G, patch, i0, j0, pc, pr, lam)
 
 
-def roi_detect_image(P: np.ndarray, X: np.ndarray, img: np.ndarray, out: np.ndarray) -> None:
-    """The ROI detector on a whole image ``img``: (h, n, code) of each dot into ``out``.
-
-    The same windows and detection as the loop's :func:`roi_measure_dot`, on given
-    pixels (the agreement check with the OpenCV detector on the same images).
-    """
+def roi_windows(P: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Every dot's :func:`roi_window` at the state in ``X``: rows (i0, i1, j0, j1, pc, pr,
+    code), shape (5, 7)."""
     G = P[P_IMG:P_IMG + N_IMG]
     s = X[X_S:X_S + 9]
+    win = np.empty((N_DOTS, 7))
     for i in range(N_DOTS):
         o = P_PTS + 3 * i
         i0, i1, j0, j1, pc, pr, code = roi_window(G, P[o], P[o + 1], P[o + 2], s, P[P_AXLE],
                                                   P[P_MOUNT], P[P_LAM])
+        win[i, 0], win[i, 1], win[i, 2], win[i, 3] = i0, i1, j0, j1
+        win[i, 4], win[i, 5], win[i, 6] = pc, pr, code
+    return win
+
+
+def _merged(win: np.ndarray, i: int, col: float, row: float, area: float) -> bool:
+    """True when another dot's predicted centre lies inside the blob found for dot ``i``
+    (two dots imaged as one: partly hidden behind each other near the edge-on view)."""
+    rad = math.sqrt(area / math.pi) + 1.0
+    for k in range(N_DOTS):
+        if k != i and win[k, 6] != 5.0 and win[k, 4] == win[k, 4]:
+            if (win[k, 4] - col) ** 2 + (win[k, 5] - row) ** 2 < rad * rad:
+                return True
+    return False
+
+
+def _detect_in_window(G: np.ndarray, img: np.ndarray, win: np.ndarray, i: int,
+                      lam: float) -> tuple[float, float, int]:
+    """Dot ``i``'s blob in its region ``img`` (rows/cols from ``win[i]``): (h, n, code);
+    a blob that holds another dot's prediction is rejected as merged (code 3)."""
+    i0, j0 = int(win[i, 0]), int(win[i, 2])
+    h, n, code, col, row, area = _detect_blob_hn(G, img, i0, j0, win[i, 4], win[i, 5], lam)
+    if code == 0 and _merged(win, i, col, row, area):
+        return _NAN, _NAN, 3
+    return h, n, code
+
+
+def roi_detect_image(P: np.ndarray, X: np.ndarray, img: np.ndarray, out: np.ndarray) -> None:
+    """The ROI detector on a whole image ``img``: (h, n, code) of each dot into ``out``.
+
+    The same windows and detection as the loop's :func:`render_detect_roi`, on given
+    pixels (the agreement check with the OpenCV detector on the same images).
+    """
+    G = P[P_IMG:P_IMG + N_IMG]
+    win = roi_windows(P, X)
+    for i in range(N_DOTS):
+        code = int(win[i, 6])
         if code != 0:
             out[i, 0] = out[i, 1] = _NAN
             out[i, 2] = code
             continue
-        h, n, c = _detect_undistort(G, img[i0:i1, j0:j1], i0, j0, pc, pr, P[P_LAM])
+        i0, i1, j0, j1 = int(win[i, 0]), int(win[i, 1]), int(win[i, 2]), int(win[i, 3])
+        h, n, c = _detect_in_window(G, img[i0:i1, j0:j1], win, i, P[P_LAM])
         out[i, 0], out[i, 1], out[i, 2] = h, n, c
 
 
@@ -181,18 +226,12 @@ def render_detect_roi(P: np.ndarray, X: np.ndarray) -> None:
     G = P[P_IMG:P_IMG + N_IMG]
     dots = P[P_IMG_DOTS:P_IMG_DOTS + 2 * N_DOTS].reshape((N_DOTS, 2))
     s = X[X_S:X_S + 9]
-    axle_h, mount_h, lam = P[P_AXLE], P[P_MOUNT], P[P_LAM]
-    poses = exposure_poses(G, s, axle_h, mount_h, P[P_PTS], P[P_PTS + 1], P[P_PTS + 2],
-                           P[P_FACING])
+    lam = P[P_LAM]
+    poses = exposure_poses(G, s, P[P_AXLE], P[P_MOUNT], P[P_PTS], P[P_PTS + 1],
+                           P[P_PTS + 2], P[P_FACING])
     # every dot's window first: a region renders only the dots whose windows meet it
     # (each window holds its dot's whole image over the exposure), not all five
-    win = np.empty((N_DOTS, 7))
-    for i in range(N_DOTS):
-        o = P_PTS + 3 * i
-        i0, i1, j0, j1, pc, pr, code = roi_window(G, P[o], P[o + 1], P[o + 2], s, axle_h,
-                                                  mount_h, lam)
-        win[i, 0], win[i, 1], win[i, 2], win[i, 3] = i0, i1, j0, j1
-        win[i, 4], win[i, 5], win[i, 6] = pc, pr, code
+    win = roi_windows(P, X)
     near = np.empty((N_DOTS, 2))
     for i in range(N_DOTS):
         h = n = _NAN
@@ -211,7 +250,7 @@ def render_detect_roi(P: np.ndarray, X: np.ndarray) -> None:
             patch = np.empty((i1 - i0, j1 - j0))
             render_patch(G, near[:m], poses, lam, patch, i0, j0)
             sensor_dn(patch, G, X, X_RNG_CAM)
-            h, n, code = _detect_undistort(G, patch, i0, j0, win[i, 4], win[i, 5], lam)
+            h, n, code = _detect_in_window(G, patch, win, i, lam)
         X[X_FH + i] = h
         X[X_FN + i] = n
         X[X_FVIS + i] = 1.0 if code == 0 else 0.0
@@ -246,6 +285,22 @@ def render_frame(P: np.ndarray, X: np.ndarray, img: np.ndarray, noise: bool) -> 
         for i in range(img.shape[0]):
             for j in range(img.shape[1]):
                 img[i, j] = img[i, j] / G[IM_GAIN]
+
+
+def predicted_dots(P: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The dots' predicted (distorted, continuous) image positions (5, 2) at the state in
+    ``X`` (nan behind the camera): the correspondence of the full-image detectors inside
+    the loop, as the ROI detector's regions."""
+    G = P[P_IMG:P_IMG + N_IMG]
+    s = X[X_S:X_S + 9]
+    out = np.full((N_DOTS, 2), _NAN)
+    for i in range(N_DOTS):
+        o = P_PTS + 3 * i
+        col, row, zc = predict_dot(G, P[o], P[o + 1], P[o + 2], s[0], s[1], s[2], s[3],
+                                   P[P_AXLE], P[P_MOUNT], P[P_LAM])
+        if zc > 0.0:
+            out[i, 0], out[i, 1] = col, row
+    return out
 
 
 def render_view(state: np.ndarray, *, robot: object = None, camera: object = None,

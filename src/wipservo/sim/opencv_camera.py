@@ -5,7 +5,9 @@ It replaces the compiled ROI detector of :func:`wipservo.sim.imaging.render_dete
 inside :func:`wipservo.sim.stages.measure_frame` when ``camera.image.detector =
 "opencv"``: the image comes from the same renderer and sensor model
 (:func:`wipservo.sim.imaging.render_frame`, drawing from the camera's generator stream),
-and the labelled, undistorted centroids go into ``X_FH``/``X_FN``/``X_FVIS`` for the
+labelled by the dots' predicted positions at the robot's state (as the ROI detector's
+regions are, so a view from behind does not mirror the labels), and the undistorted
+centroids go into ``X_FH``/``X_FN``/``X_FVIS`` for the
 loop's unchanged correction, bearing and estimation.
 """
 
@@ -42,7 +44,7 @@ class OpenCVCameraHook:
     def __call__(self, P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         from ..vision.detect import detect_dots
         from ..vision.render import IM_THRESH
-        from .imaging import render_frame
+        from .imaging import predicted_dots, render_frame
 
         img = self._img
         render_frame(P, X, img, True)
@@ -50,6 +52,7 @@ class OpenCVCameraHook:
         det = detect_dots(np.clip(np.rint(img), 0, 255).astype(np.uint8), self.camera,
                           self.landmark, k1=getattr(im, "k1", 0.0), k2=getattr(im, "k2", 0.0),
                           threshold=float(P[lay.P_IMG + IM_THRESH]),  # as the ROI detector
+                          predicted=predicted_dots(P, X),  # its correspondence too
                           min_area=getattr(im, "min_area", 3.0))
         self.last = det
         for i in range(lay.N_DOTS):

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Blob", "find_blobs", "label_dots", "undistort", "detect_dots"]
+__all__ = ["Blob", "find_blobs", "label_dots", "label_by_prediction", "undistort",
+           "detect_dots"]
 
 
 @dataclass(frozen=True)
@@ -132,6 +133,50 @@ def label_dots(blobs: list[Blob], width: int, height: int, size: float, dot_radi
     return pos, valid
 
 
+def label_by_prediction(blobs: list[Blob], predicted: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Correspond blobs to the five dots by their predicted image positions (a tracking
+    detector's correspondence, as the loop's ROI detector: robust to a view from behind,
+    where the layout is mirrored).
+
+    Each dot with a finite prediction (cols_rows, shape (5, 2)) takes the nearest uncut
+    blob within the gate, 0.45 times the distance to the nearest other predicted dot
+    (at least 2 px); a blob nearest to two dots, or holding another dot's prediction
+    within its equivalent radius sqrt(area / pi) + 1 px (merged), is rejected, as by
+    the ROI detector. Returns
+    (cols_rows (5, 2), valid (5,)).
+    """
+    pred = np.asarray(predicted, dtype=float).reshape(5, 2)
+    pos = np.full((5, 2), np.nan)
+    valid = np.zeros(5, dtype=bool)
+    good = [b for b in blobs if not b.cut]
+    if not good:
+        return pos, valid
+    bc = np.array([[b.col, b.row] for b in good])
+    owner: dict[int, list[int]] = {}
+    for i in range(5):
+        if not np.all(np.isfinite(pred[i])):
+            continue
+        others = [np.hypot(*(pred[i] - pred[k])) for k in range(5)
+                  if k != i and np.all(np.isfinite(pred[k]))]
+        gate = max(2.0, 0.45 * min(others)) if others else 20.0
+        d = np.hypot(bc[:, 0] - pred[i, 0], bc[:, 1] - pred[i, 1])
+        k = int(np.argmin(d))
+        if d[k] <= gate:
+            owner.setdefault(k, []).append(i)
+    for k, dots in owner.items():
+        if len(dots) != 1:
+            continue
+        # another dot predicted inside this blob: two dots imaged as one (merged)
+        rad = math.sqrt(good[k].area / math.pi) + 1.0
+        if any(np.hypot(*(pred[j] - bc[k])) < rad for j in range(5)
+               if j != dots[0] and np.all(np.isfinite(pred[j]))):
+            continue
+        pos[dots[0]] = bc[k]
+        valid[dots[0]] = True
+    return pos, valid
+
+
 def undistort(cols_rows: np.ndarray, camera: Any, k1: float = 0.0, k2: float = 0.0
               ) -> np.ndarray:
     """Continuous image coordinates -> undistorted (h, n) from the principal point."""
@@ -152,12 +197,20 @@ def undistort(cols_rows: np.ndarray, camera: Any, k1: float = 0.0, k2: float = 0
 
 
 def detect_dots(img: np.ndarray, camera: Any, landmark: Any, k1: float = 0.0,
-                k2: float = 0.0, threshold: float | None = None, min_area: float = 3.0
-                ) -> dict[str, Any]:
-    """The labelled dots of an image: h, n (5,), valid (5,), blobs, threshold."""
+                k2: float = 0.0, threshold: float | None = None, min_area: float = 3.0,
+                predicted: np.ndarray | None = None) -> dict[str, Any]:
+    """The labelled dots of an image: h, n (5,), valid (5,), blobs, threshold.
+
+    Labels come from the layout (:func:`label_dots`, a single image), or, with
+    ``predicted`` (the dots' predicted continuous image positions (5, 2), e.g. from the
+    robot's state inside the loop), from the prediction (:func:`label_by_prediction`).
+    """
     blobs, t = find_blobs(img, threshold, min_area)
-    pos, valid = label_dots(blobs, img.shape[1], img.shape[0], landmark.size,
-                            landmark.dot_radius)
+    if predicted is not None:
+        pos, valid = label_by_prediction(blobs, predicted)
+    else:
+        pos, valid = label_dots(blobs, img.shape[1], img.shape[0], landmark.size,
+                                landmark.dot_radius)
     hn = undistort(pos, camera, k1, k2)
     return {"h": hn[:, 0], "n": hn[:, 1], "valid": valid, "cols_rows": pos, "blobs": blobs,
             "threshold": t}

@@ -119,6 +119,29 @@ def test_lateral_push_rolls_the_body_and_a_sideways_fall_is_fell(force, status):
     np.testing.assert_allclose(R_cw @ R_cw.T, np.eye(3), atol=1e-9)
 
 
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_run_on_bumps_starts_on_the_height_field_not_in_it(seed):
+    """On a bump field each wheel starts just touching the ground (contact normals up,
+    penetration within the soft contact's microns), never buried in the height field's
+    prisms (a buried start jammed the wheels and every constant-velocity run over bumps
+    of 1 cm and more "fell"); the turn over 2 cm bumps then rides them for 4 s."""
+    p = WIPParams.segway_rmp200()
+    plant = MuJoCoPlant(p, ground=GroundSpec(bump_height=0.02, bump_seed=seed))
+    s = np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    plant._init_from(s)
+    d = plant.data
+    assert d.ncon >= 1  # a wheel may float microns above (bilinear vs MuJoCo's triangles)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        assert c.frame[2] > 0.9 and -1e-4 < c.dist <= 0.0, (c.frame[:3], c.dist)
+    plant = MuJoCoPlant(p, ground=GroundSpec(bump_height=0.02, bump_seed=seed))
+    res = simulate(plant, make_controller("lqr", p, {}), WIPState(), (0.5, 1.0),
+                   CFG.replace(duration=4.0))
+    assert res.status == "completed"
+    assert np.max(np.abs(res["v"][-500:] - 0.5)) < 0.1
+    assert plant.max_roll < 0.05
+
+
 def test_compiled_engine_names_the_plant():
     p = WIPParams.segway_rmp200()
     with pytest.raises(NotCompilableError, match="MuJoCoPlant"):

@@ -111,6 +111,10 @@ class GroundSpec:
         Half side of the height field [m] (the robot must stay inside it).
     solref_timeconst : float
         Contact time constant [s] (MuJoCo's solref[0], critically damped; > 0).
+    hfield_cell : float
+        Largest grid cell of the bump height field [m] (the cell is at most a quarter of
+        ``bump_spacing`` and the grid at most 1001 x 1001; a different grid is a different
+        random field of the same statistics).
     """
 
     friction: float = 1.0
@@ -123,6 +127,7 @@ class GroundSpec:
     bump_seed: int = 0
     extent: float = 12.0
     solref_timeconst: float = 0.002
+    hfield_cell: float = 0.05
 
     def __post_init__(self) -> None:
         o = "GroundSpec"
@@ -142,6 +147,8 @@ class GroundSpec:
         set_(self, "solref_timeconst", check_real(o, "solref_timeconst",
                                                   self.solref_timeconst, low=0.0,
                                                   high=1.0))
+        set_(self, "hfield_cell", check_real(o, "hfield_cell", self.hfield_cell, low=0.0,
+                                             high=1.0))
 
 
 @dataclass(frozen=True)
@@ -180,7 +187,8 @@ def _bump_field(g: GroundSpec, n: int) -> np.ndarray:
 
 
 def _hfield_n(g: GroundSpec) -> int:
-    return int(min(1001, max(64, math.ceil(2.0 * g.extent / min(0.05, g.bump_spacing / 4)))))
+    cell = min(g.hfield_cell, g.bump_spacing / 4)
+    return int(min(1001, max(64, math.ceil(2.0 * g.extent / cell))))
 
 
 def wheel_inertia_diameter(p: WIPParams) -> float:
@@ -449,8 +457,21 @@ class MuJoCoPlant:
         self.tipped = False
 
     def _rest_height(self) -> float:
-        """Axle height at which the soft contact carries the robot's weight at rest."""
-        mj, m, d = self.mujoco, self.model, self.data
+        """Axle height above flat ground at which the soft contact carries the robot's
+        weight at rest, minus the wheel radius (the sink, a few microns below zero).
+
+        Found on flat ground (a bump field's copy without the bumps): over a height field
+        the bisection at the origin would start the wheels buried in it.
+        """
+        mj = self.mujoco
+        m = self.model
+        if self.ground.bump_height > 0.0:
+            import dataclasses
+
+            flat = dataclasses.replace(self.ground, bump_height=0.0)
+            m = compile_model(wip_mjcf(self.params, integrator=self.integrator, ground=flat,
+                                       wheel_half_width=0.5 * self.wheel_width), flat)
+        d = mj.MjData(m)
         R = self.params.wheel_radius
         lo, hi = R - 0.02, R + 1e-4
         for _ in range(50):
@@ -463,6 +484,24 @@ class MuJoCoPlant:
             else:
                 hi = z
         return 0.5 * (lo + hi) - R
+
+    def wheel_touch_height(self, x: float, y: float, psi: float) -> float:
+        """Lowest height [m] of a wheel centre at world (x, y), rolling along ``psi``, that
+        keeps the wheel's circle out of the bump field, minus the radius (0 when flat).
+
+        The circle of radius R in the vertical plane along the heading touches the ground
+        where ``ground_height(x + a cos psi, y + a sin psi) + sqrt(R^2 - a^2)`` is largest
+        (sampled every 2 mm of ``a`` in [-R, R]).
+        """
+        if self.ground.bump_height <= 0.0:
+            return 0.0
+        R = self.params.wheel_radius
+        c, s_ = math.cos(psi), math.sin(psi)
+        best = -math.inf
+        for a in np.linspace(-R, R, int(2 * R / 0.002) + 1):
+            zc = self.ground_height(x + a * c, y + a * s_) + math.sqrt(max(R * R - a * a, 0.0))
+            best = max(best, zc)
+        return best - R
 
     def ground_height(self, x: float, y: float) -> float:
         """Height of the bump field at world (x, y) [m] (0 on flat ground)."""
@@ -486,10 +525,14 @@ class MuJoCoPlant:
         x, y, psi, rho, v, om, rhod, thl, thr = (float(a) for a in s)
         mj.mj_resetData(m, d)
         W, R = p.track_width, p.wheel_radius
-        zg = max(self.ground_height(x - 0.5 * W * math.sin(psi), y + 0.5 * W * math.cos(psi)),
-                 self.ground_height(x + 0.5 * W * math.sin(psi), y - 0.5 * W * math.cos(psi)))
-        d.qpos[0:3] = (x, y, R + self._z_rest + zg)
-        d.qpos[3:7] = _quat_yaw_pitch_roll(psi, rho)
+        # on bumps: each wheel just touching the height field, the body rolled to match
+        zl = self.wheel_touch_height(x - 0.5 * W * math.sin(psi), y + 0.5 * W * math.cos(psi),
+                                     psi)
+        zr = self.wheel_touch_height(x + 0.5 * W * math.sin(psi), y - 0.5 * W * math.cos(psi),
+                                     psi)
+        phi = math.atan2(zl - zr, W)
+        d.qpos[0:3] = (x, y, R + self._z_rest + 0.5 * (zl + zr))
+        d.qpos[3:7] = _quat_yaw_pitch_roll(psi, rho, phi)
         d.qpos[7], d.qpos[8] = thl - rho, thr - rho
         d.qvel[0:3] = (v * math.cos(psi), v * math.sin(psi), 0.0)
         d.qvel[3:6] = (-om * math.sin(rho), rhod, om * math.cos(rho))

@@ -246,3 +246,44 @@ def test_rendered_landmark_dots_sit_at_the_pinhole_projection(roll):
     for ui, vi in zip(u, v, strict=True):
         d = np.hypot(blobs[:, 1] - ui, blobs[:, 0] - vi)
         assert d.min() <= 1.0, (ui, vi, blobs)
+
+
+def test_sweep_over_plant_friction_records_the_mujoco_diagnostics(tmp_path):
+    """``wipservo sweep`` with ``--set plant.model=mujoco`` and a ``plant.friction`` axis:
+    each row (store, runs.csv, DataFrame) carries max slip, the slip flag, max |roll| and
+    tipped; friction 0.02 spins the wheels (slip flag) and ends ``fell``. An analytic
+    sweep's rows have no such columns."""
+    import csv
+    import sqlite3
+
+    out = tmp_path / "mj"
+    r = CliRunner().invoke(cli, ["sweep", "balance", "--plant", "lqr", "--grid",
+                                 "plant.friction=0.02:1:2", "--set", "plant.model=mujoco",
+                                 "--set", "options.duration=1.5", "--out", str(out),
+                                 "--no-progress"])
+    assert r.exit_code == 0, r.output
+    header, *lines = (out / "runs.csv").read_text().splitlines()
+    cols = header.split(",")
+    for k in ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped"):
+        assert k in cols
+    rows = list(csv.DictReader([header, *lines]))
+    low, high = sorted(rows, key=lambda row: float(row["plant.friction"]))
+    assert low["status"] == "fell" and low["slipped"] == "True"
+    assert float(low["max_slip_m_s"]) > 0.05
+    assert high["status"] == "completed" and high["slipped"] == "False"
+    assert high["tipped"] == "False" and float(high["max_abs_roll_rad"]) < 1e-6
+    con = sqlite3.connect(str(out / "runs.sqlite"))
+    stored = [json.loads(x[0]) for x in con.execute("SELECT row_json FROM runs")]
+    con.close()
+    assert all("max_slip_m_s" in row and "tipped" in row for row in stored)
+    pts = json.loads((out / "sweep.json").read_text())["points"]
+    assert [p["tipped"] for p in pts] == [0, 0]
+
+    out2 = tmp_path / "an"
+    r = CliRunner().invoke(cli, ["sweep", "balance", "--plant", "lqr", "--grid",
+                                 "options.rho0=0.05:0.1:2", "--set", "options.duration=0.5",
+                                 "--engine", "python",
+                                 "--out", str(out2), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    header2 = (out2 / "runs.csv").read_text().splitlines()[0].split(",")
+    assert not {"max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped"} & set(header2)

@@ -7,7 +7,9 @@ run_batch_packed`, lanes = runs) where every component compiles, and through the
 interpreted loop (:class:`wipservo.sim.Simulator`) otherwise. Each run's row comes from
 its final episode state ``X`` only (the running statistics of
 :mod:`wipservo.sim.layout`), the same in both modes, so neither the chunking nor the
-scheduler changes a bit of any row.
+scheduler changes a bit of any row. A run on the MuJoCo plant (interpreted only) adds
+its plant's diagnostics (:func:`wipservo.experiments.physics.plant_row`: max wheel
+slip, slip flag, max |roll|, tipped) to its row.
 
 Schedulers
 ----------
@@ -65,6 +67,7 @@ def run_chunk(ctx: Mapping[str, Any], jobs: Sequence[Mapping[str, Any]]) -> list
     from ..sim.compiled import run_batch_packed
     from ..sim.pack import NotCompilableError, build_episode
     from ..sim.result import STATUSES
+    from .physics import plant_row
     from .study import _build, state_row
 
     scenario, plant, engine = ctx["scenario"], ctx["plant"], ctx["engine"]
@@ -82,7 +85,9 @@ def run_chunk(ctx: Mapping[str, Any], jobs: Sequence[Mapping[str, Any]]) -> list
             if engine == "compiled":
                 raise NotCompilableError(reason)
         status, message, X = _interpreted(b)
-        out[i] = state_row(scenario, job, status, message, X, b, ctx["theta_tol"], "python")
+        row = state_row(scenario, job, status, message, X, b, ctx["theta_tol"], "python")
+        row.update(plant_row(b["plant"]))  # MuJoCo: slip, roll, tipped; analytic: nothing
+        out[i] = row
     for group in lanes.values():
         eps = [g[1] for g in group]
         S0 = np.array([g[2]["state0"] for g in group], dtype=float)

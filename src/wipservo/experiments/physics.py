@@ -35,7 +35,8 @@ from typing import Any
 
 from ..params import WIPParams
 
-__all__ = ["PLANT_MODELS", "MUJOCO_ONLY", "plant_model", "make_plant", "describe_plant"]
+__all__ = ["PLANT_MODELS", "MUJOCO_ONLY", "ROW_COLUMNS", "plant_model", "make_plant",
+           "describe_plant", "plant_row"]
 
 PLANT_MODELS = ("analytic", "mujoco")
 #: keys of ``[plant]`` that only the MuJoCo plant models
@@ -115,6 +116,23 @@ def make_plant(robot: WIPParams, table: Mapping[str, Any] | None = None, *,
                        substeps=int(t.get("substeps", 2)),
                        wheel_width=float(t.get("wheel_width", 2e-4)), landmark=landmark,
                        camera=camera)
+
+
+#: Columns a study or sweep row gets from a MuJoCo plant (:func:`plant_row`).
+ROW_COLUMNS = ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped")
+
+
+def plant_row(plant: Any) -> dict[str, Any]:
+    """The MuJoCo diagnostics of a finished run as row columns (:data:`ROW_COLUMNS`):
+    the largest wheel slip speed [m/s], whether it passed the slip flag's tolerance, the
+    largest |roll| [rad] and whether the body tipped over sideways (which ends the run
+    as ``fell``). Empty for the analytic plants, which have no contact to slip and no
+    roll: their rows leave the columns out (blank in ``runs.csv``, NaN / NA in the
+    DataFrame when the table mixes both)."""
+    if getattr(plant, "name", "") != "mujoco":
+        return {}
+    d = describe_plant(plant)
+    return {k: d[k] for k in ROW_COLUMNS}
 
 
 def describe_plant(plant: Any) -> dict[str, Any]:

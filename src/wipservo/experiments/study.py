@@ -708,7 +708,9 @@ class StudyResult:
         Per-run rows: ``index``, ``seed`` (simulation seed), ``status``, ``outcome``,
         ``success``, ``t_end``, ``completion_time``, ``max_abs_beta``, ``max_abs_rho``,
         ``rms_rho``, ``switches``, ``final_e_r``, ``final_e_theta``, ``engine``,
-        ``message`` and ``values`` (the concrete perturbation values of the run).
+        ``message`` and ``values`` (the concrete perturbation values of the run); on the
+        MuJoCo plant also ``max_slip_m_s``, ``slipped``, ``max_abs_roll_rad``, ``tipped``
+        (:func:`wipservo.experiments.physics.plant_row`).
     worst : list of int
         Indices of the worst runs (failures first, then the longest completions or the
         largest max |rho|).
@@ -784,8 +786,10 @@ class StudyResult:
         Columns: ``index`` (int64), ``seed`` (uint64), ``status`` and ``outcome``
         (category), ``success`` (bool), the float metrics (float64, NaN where a run has
         none), ``switches`` and ``min_dots_in_image`` (nullable Int64), ``fov_kept``
-        (nullable boolean), ``engine`` and ``message`` (string) and one column per
-        sampled value. Needs the ``data`` extra (``pip install 'wipservo[data]'``).
+        (nullable boolean), on the MuJoCo plant ``max_slip_m_s``, ``max_abs_roll_rad``
+        (float64) and ``slipped``, ``tipped`` (nullable boolean; absent when no run is on
+        MuJoCo), ``engine`` and ``message`` (string) and one column per sampled value.
+        Needs the ``data`` extra (``pip install 'wipservo[data]'``).
         """
         return runs_dataframe(self.runs)
 
@@ -897,6 +901,13 @@ def runs_dataframe(runs: Sequence[Mapping[str, Any]]) -> Any:
             cols[k] = pd.array(vals, dtype="boolean")
         else:
             cols[k] = np.array([np.nan if v is None else float(v) for v in vals])
+    from .physics import ROW_COLUMNS
+
+    for k in ROW_COLUMNS:  # MuJoCo runs only; NaN / NA in the rows of analytic runs
+        if any(k in r for r in runs):
+            vals = [r.get(k) for r in runs]
+            cols[k] = (pd.array(vals, dtype="boolean") if k in ("slipped", "tipped") else
+                       np.array([np.nan if v is None else float(v) for v in vals]))
     cols["engine"] = pd.array([r.get("engine") for r in runs], dtype="string")
     cols["message"] = pd.array([r.get("message") for r in runs], dtype="string")
     keys = sorted({k for r in runs for k in r.get("values", {})})
@@ -932,7 +943,10 @@ def _short(v: Any) -> str:
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    first = ["index", "seed", "status", "outcome", "success", *_ROW_METRICS, "engine"]
+    from .physics import ROW_COLUMNS
+
+    phys = [k for k in ROW_COLUMNS if any(k in r for r in rows)]  # MuJoCo runs only
+    first = ["index", "seed", "status", "outcome", "success", *_ROW_METRICS, *phys, "engine"]
     extra = sorted({k for r in rows for k in r} - set(first) - {"message"})
     cols = first + extra + ["message"]
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:

@@ -9,6 +9,13 @@ the runs go through the same chunked execution and the same run store
 (:mod:`wipservo.experiments.store`), so a sweep resumes, scales out and chunks like a
 study. Each run row's ``values`` holds its grid values by ``TABLE.KEY``.
 
+The ``[plant]`` table (``--set plant.model=mujoco``, a scenario file's table, or grid
+axes such as ``plant.friction=0.05:1:4`` and ``plant.bump_height=0:0.08:5``) reaches
+every run through the study's one path (``study._build`` -> ``physics.make_plant``);
+runs on MuJoCo add the columns ``max_slip_m_s``, ``slipped``, ``max_abs_roll_rad`` and
+``tipped`` (:func:`wipservo.experiments.physics.plant_row`), analytic runs leave them
+out.
+
 Axes are scenario values (``task.r0``, ``task.theta0``, ``options.rho0``, ...,
 checked by the one schema) and ``start.rhodot0``, the initial pitch rate [rad/s] of the
 balance scenarios. The figure (``sweep.png``) is the one a researcher wants:
@@ -110,7 +117,8 @@ class SweepResult:
     wall_time_s: float = 0.0
 
     def points(self) -> list[dict[str, Any]]:
-        """Per grid point: its values, runs, successes, success rate, median completion."""
+        """Per grid point: its values, runs, successes, success rate, median completion
+        (on the MuJoCo plant also the largest slip and |roll| and the tipped-run count)."""
         out = []
         axes = list(self.grid)
         k = self.runs_per_point
@@ -118,9 +126,15 @@ class SweepResult:
             rs = self.runs[p * k:(p + 1) * k]
             ok = [r for r in rs if r["success"]]
             ct = [r["completion_time"] for r in ok if r.get("completion_time") is not None]
-            out.append({**{a: rs[0]["values"][a] for a in axes}, "runs": k,
-                        "successes": len(ok), "success_rate": len(ok) / k,
-                        "median_completion_time": float(np.median(ct)) if ct else None})
+            pt = {**{a: rs[0]["values"][a] for a in axes}, "runs": k,
+                  "successes": len(ok), "success_rate": len(ok) / k,
+                  "median_completion_time": float(np.median(ct)) if ct else None}
+            if any("max_slip_m_s" in r for r in rs):  # the MuJoCo plant's diagnostics
+                pt["max_slip_m_s"] = max(float(r.get("max_slip_m_s") or 0.0) for r in rs)
+                pt["max_abs_roll_rad"] = max(float(r.get("max_abs_roll_rad") or 0.0)
+                                             for r in rs)
+                pt["tipped"] = sum(1 for r in rs if r.get("tipped"))
+            out.append(pt)
         return out
 
     def to_dataframe(self) -> Any:

@@ -287,3 +287,38 @@ def test_sweep_over_plant_friction_records_the_mujoco_diagnostics(tmp_path):
     assert r.exit_code == 0, r.output
     header2 = (out2 / "runs.csv").read_text().splitlines()[0].split(",")
     assert not {"max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped"} & set(header2)
+
+
+def test_mujoco_camera_images_drive_the_annulus_servo():
+    """``camera.image.model = "mujoco"``: each frame is MuJoCo's image of its plant at the
+    full 3-D pose, detected by OpenCV. A 1.5 s annulus run (interpreted) with the plate
+    facing the start: every frame has all 5 dots, within 1.5 px of the point model's
+    projection at the recorded state (measured: 0.14 px at most over 3 s; about 64 ms a
+    frame at 800 x 600 on 2 cores, EGL: for single runs and figures, not studies)."""
+    _gl_or_skip()
+    from wipservo.experiments.annulus import AnnulusTask, run_annulus
+    from wipservo.params import CameraParams, ImageParams
+    from wipservo.vision.camera import project_points
+    from wipservo.vision.landmark import landmark_points
+
+    p = WIPParams.segway_rmp200()
+    cam = CameraParams.for_robot(p)
+    t0 = AnnulusTask()
+    lm = t0.landmark.replace(facing=t0.theta0)  # the start in front of the plate
+    task = t0.replace(duration=1.5, landmark=lm, image=ImageParams(model="mujoco"))
+    res = run_annulus("pfl", task=task, physics={"model": "mujoco"}, engine="python")
+    fr = res.frames
+    assert len(fr["t"]) >= 70
+    assert np.all(fr["n_visible"] == 5)
+    idx = np.searchsorted(res.t, fr["t"] - 1e-9)
+    proj = project_points(landmark_points(lm, cam, p), res.states[idx], cam, p)
+    for i in range(5):
+        assert np.max(np.abs(fr[f"h{i}"] - proj.h[:, i])) < 1.5
+        assert np.max(np.abs(fr[f"n{i}"] - proj.n[:, i])) < 1.5
+
+
+def test_mujoco_camera_needs_the_mujoco_plant():
+    r = CliRunner().invoke(cli, ["run", "--scenario", "annulus", "--set",
+                                 "camera.image.model=mujoco", "--set", "task.duration=0.1"])
+    assert r.exit_code == 2, r.output
+    assert "plant.model = 'mujoco'" in r.output and len(r.output.strip().splitlines()) == 1

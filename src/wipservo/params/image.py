@@ -10,7 +10,7 @@ from ._validate import check_int, check_real, check_unknown_keys
 
 __all__ = ["ImageParams", "CAMERA_MODELS", "DETECTORS"]
 
-CAMERA_MODELS = ("points", "rendered")
+CAMERA_MODELS = ("points", "rendered", "mujoco")
 DETECTORS = ("roi", "opencv")
 
 
@@ -20,10 +20,14 @@ class ImageParams:
 
     Parameters
     ----------
-    model : {"points", "rendered"}
+    model : {"points", "rendered", "mujoco"}
         ``"points"`` (default, the paper's model): the dot centres are projected and the
         Gaussian pixel noise of ``VisionNoise`` added; ``"rendered"``: an image is
-        rendered and the dots detected on it (``pixel_std`` is then not used).
+        rendered and the dots detected on it (``pixel_std`` is then not used);
+        ``"mujoco"``: MuJoCo's offscreen image of its plant at its full 3-D pose, detected
+        by the OpenCV detector (needs ``plant.model = "mujoco"`` and EGL or OSMesa;
+        interpreted only; tens of ms a frame: for single runs and figures, not studies;
+        :mod:`wipservo.sim.mujoco_camera`).
     detector : {"roi", "opencv"}
         ``"roi"``: render and detect only regions around the predicted dots (compiles);
         ``"opencv"``: render the whole image and run the OpenCV reference detector
@@ -103,8 +107,8 @@ class ImageParams:
 
     @property
     def rendered(self) -> bool:
-        """True for the rendered camera."""
-        return self.model == "rendered"
+        """True for an image camera (``"rendered"`` or ``"mujoco"``)."""
+        return self.model in ("rendered", "mujoco")
 
     def plate_e(self) -> float:
         """Mean electrons of a plate pixel over the exposure (1 ms if the exposure is 0)."""

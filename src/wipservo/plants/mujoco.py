@@ -303,7 +303,9 @@ def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
 
 
 def _landmark_mjcf(landmark: Any, camera: Any, p: WIPParams) -> str:
-    """The landmark: a white plate facing ``facing`` with five black discs."""
+    """The landmark: a white plate facing ``facing`` with five black discs of
+    ``dot_radius`` printed on its front (``form = "plate"``; from behind, its blank back),
+    or five black balls of ``dot_radius`` (``form = "spheres"``, seen from every side)."""
     from ..vision.landmark import landmark_dots
 
     hz = landmark.resolved_height(camera, p)
@@ -311,10 +313,16 @@ def _landmark_mjcf(landmark: Any, camera: Any, p: WIPParams) -> str:
     f = landmark.facing
     b = landmark.size
     dots = landmark_dots((cx, cy, hz), f, b)
-    rdot = b / 12.0
+    rdot = float(getattr(landmark, "dot_radius", b / 12.0))
     nx, ny = math.cos(f), math.sin(f)
+    if getattr(landmark, "form", "plate") == "spheres":
+        return "".join(
+            f'<geom name="dot{i}" type="sphere" size="{rdot!r}" '
+            f'pos="{float(d[0])!r} {float(d[1])!r} {float(d[2])!r}" rgba="0 0 0 1" '
+            f'contype="0" conaffinity="0"/>' for i, d in enumerate(dots))
+    half = 0.5 * float(getattr(landmark, "resolved_plate_size", 1.6 * b))
     # plate frame: x = normal (facing), z up; a thin box behind the dots
-    plate = (f'<geom name="plate" type="box" size="0.002 {0.8 * b!r} {0.8 * b!r}" '
+    plate = (f'<geom name="plate" type="box" size="0.002 {half!r} {half!r}" '
              f'pos="{cx - 0.003 * nx!r} {cy - 0.003 * ny!r} {hz!r}" '
              f'euler="0 0 {math.degrees(f)!r}" rgba="1 1 1 1" contype="0" conaffinity="0"/>')
     discs = []

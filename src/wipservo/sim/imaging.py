@@ -265,7 +265,7 @@ def render_view(state: np.ndarray, *, robot: object = None, camera: object = Non
     landmark = (landmark if landmark is not None
                 else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
     image = image if image is not None else ImageParams(model="rendered")
-    if not image.rendered:
+    if image.model != "rendered":
         image = image.replace(model="rendered")
     s = np.asarray(state, dtype=float).reshape(-1)
     if s.shape != (9,) or not np.all(np.isfinite(s)):

@@ -458,7 +458,13 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
         rk(src, P, I, ctx)
         if type(src) is VisualServoSource:
             frame_kind = "visual"
-            if src.image.rendered and src.image.detector == "opencv":
+            if src.image.model == "mujoco":
+                from .mujoco_camera import MuJoCoCameraHook
+
+                camera_hook = MuJoCoCameraHook(src, plant)
+                python_only.append("camera: MuJoCo's renderer (camera.image.model = "
+                                   "'mujoco') runs interpreted only")
+            elif src.image.rendered and src.image.detector == "opencv":
                 from .opencv_camera import OpenCVCameraHook
 
                 camera_hook = OpenCVCameraHook(src)

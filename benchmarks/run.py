@@ -264,6 +264,12 @@ def bench_mujoco(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
         _row(rows, f"(d) MuJoCo plant in the one tick (RK4, {sub} substep"
              f"{'s' if sub > 1 else ''}) + LQR (balance)", sec, n, group="d",
              task="balance", controller="LQR")
+    # side by side: the same loop and controller on the analytic plant, interpreted
+    # (the compiled analytic loop is row (a) "compiled balance LQR")
+    sec = _best(lambda: simulate(WIPPlant(P), LQRController(P), WIPState(rho=0.05),
+                                 config=cfg, engine="python"), 2)
+    _row(rows, "(d) analytic plant in the one tick, interpreted + LQR (balance)", sec, n,
+         group="d", task="balance", controller="LQR")
     # (e) mujoco.rollout, open loop, all cores
     from mujoco import rollout
 

@@ -119,6 +119,29 @@ def test_lateral_push_rolls_the_body_and_a_sideways_fall_is_fell(force, status):
     np.testing.assert_allclose(R_cw @ R_cw.T, np.eye(3), atol=1e-9)
 
 
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_run_on_bumps_starts_on_the_height_field_not_in_it(seed):
+    """On a bump field each wheel starts just touching the ground (contact normals up,
+    penetration within the soft contact's microns), never buried in the height field's
+    prisms (a buried start jammed the wheels and every constant-velocity run over bumps
+    of 1 cm and more "fell"); the turn over 2 cm bumps then rides them for 4 s."""
+    p = WIPParams.segway_rmp200()
+    plant = MuJoCoPlant(p, ground=GroundSpec(bump_height=0.02, bump_seed=seed))
+    s = np.array([0.3, -0.2, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    plant._init_from(s)
+    d = plant.data
+    assert d.ncon >= 1  # a wheel may float microns above (bilinear vs MuJoCo's triangles)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        assert c.frame[2] > 0.9 and -1e-4 < c.dist <= 0.0, (c.frame[:3], c.dist)
+    plant = MuJoCoPlant(p, ground=GroundSpec(bump_height=0.02, bump_seed=seed))
+    res = simulate(plant, make_controller("lqr", p, {}), WIPState(), (0.5, 1.0),
+                   CFG.replace(duration=4.0))
+    assert res.status == "completed"
+    assert np.max(np.abs(res["v"][-500:] - 0.5)) < 0.1
+    assert plant.max_roll < 0.05
+
+
 def test_compiled_engine_names_the_plant():
     p = WIPParams.segway_rmp200()
     with pytest.raises(NotCompilableError, match="MuJoCoPlant"):
@@ -223,3 +246,79 @@ def test_rendered_landmark_dots_sit_at_the_pinhole_projection(roll):
     for ui, vi in zip(u, v, strict=True):
         d = np.hypot(blobs[:, 1] - ui, blobs[:, 0] - vi)
         assert d.min() <= 1.0, (ui, vi, blobs)
+
+
+def test_sweep_over_plant_friction_records_the_mujoco_diagnostics(tmp_path):
+    """``wipservo sweep`` with ``--set plant.model=mujoco`` and a ``plant.friction`` axis:
+    each row (store, runs.csv, DataFrame) carries max slip, the slip flag, max |roll| and
+    tipped; friction 0.02 spins the wheels (slip flag) and ends ``fell``. An analytic
+    sweep's rows have no such columns."""
+    import csv
+    import sqlite3
+
+    out = tmp_path / "mj"
+    r = CliRunner().invoke(cli, ["sweep", "balance", "--plant", "lqr", "--grid",
+                                 "plant.friction=0.02:1:2", "--set", "plant.model=mujoco",
+                                 "--set", "options.duration=1.5", "--out", str(out),
+                                 "--no-progress"])
+    assert r.exit_code == 0, r.output
+    header, *lines = (out / "runs.csv").read_text().splitlines()
+    cols = header.split(",")
+    for k in ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped"):
+        assert k in cols
+    rows = list(csv.DictReader([header, *lines]))
+    low, high = sorted(rows, key=lambda row: float(row["plant.friction"]))
+    assert low["status"] == "fell" and low["slipped"] == "True"
+    assert float(low["max_slip_m_s"]) > 0.05
+    assert high["status"] == "completed" and high["slipped"] == "False"
+    assert high["tipped"] == "False" and float(high["max_abs_roll_rad"]) < 1e-6
+    con = sqlite3.connect(str(out / "runs.sqlite"))
+    stored = [json.loads(x[0]) for x in con.execute("SELECT row_json FROM runs")]
+    con.close()
+    assert all("max_slip_m_s" in row and "tipped" in row for row in stored)
+    pts = json.loads((out / "sweep.json").read_text())["points"]
+    assert [p["tipped"] for p in pts] == [0, 0]
+
+    out2 = tmp_path / "an"
+    r = CliRunner().invoke(cli, ["sweep", "balance", "--plant", "lqr", "--grid",
+                                 "options.rho0=0.05:0.1:2", "--set", "options.duration=0.5",
+                                 "--engine", "python",
+                                 "--out", str(out2), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    header2 = (out2 / "runs.csv").read_text().splitlines()[0].split(",")
+    assert not {"max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped"} & set(header2)
+
+
+def test_mujoco_camera_images_drive_the_annulus_servo():
+    """``camera.image.model = "mujoco"``: each frame is MuJoCo's image of its plant at the
+    full 3-D pose, detected by OpenCV. A 1.5 s annulus run (interpreted) with the plate
+    facing the start: every frame has all 5 dots, within 1.5 px of the point model's
+    projection at the recorded state (measured: 0.14 px at most over 3 s; about 64 ms a
+    frame at 800 x 600 on 2 cores, EGL: for single runs and figures, not studies)."""
+    _gl_or_skip()
+    from wipservo.experiments.annulus import AnnulusTask, run_annulus
+    from wipservo.params import CameraParams, ImageParams
+    from wipservo.vision.camera import project_points
+    from wipservo.vision.landmark import landmark_points
+
+    p = WIPParams.segway_rmp200()
+    cam = CameraParams.for_robot(p)
+    t0 = AnnulusTask()
+    lm = t0.landmark.replace(facing=t0.theta0)  # the start in front of the plate
+    task = t0.replace(duration=1.5, landmark=lm, image=ImageParams(model="mujoco"))
+    res = run_annulus("pfl", task=task, physics={"model": "mujoco"}, engine="python")
+    fr = res.frames
+    assert len(fr["t"]) >= 70
+    assert np.all(fr["n_visible"] == 5)
+    idx = np.searchsorted(res.t, fr["t"] - 1e-9)
+    proj = project_points(landmark_points(lm, cam, p), res.states[idx], cam, p)
+    for i in range(5):
+        assert np.max(np.abs(fr[f"h{i}"] - proj.h[:, i])) < 1.5
+        assert np.max(np.abs(fr[f"n{i}"] - proj.n[:, i])) < 1.5
+
+
+def test_mujoco_camera_needs_the_mujoco_plant():
+    r = CliRunner().invoke(cli, ["run", "--scenario", "annulus", "--set",
+                                 "camera.image.model=mujoco", "--set", "task.duration=0.1"])
+    assert r.exit_code == 2, r.output
+    assert "plant.model = 'mujoco'" in r.output and len(r.output.strip().splitlines()) == 1

@@ -126,6 +126,7 @@ class MuJoCoCameraHook:
     def __call__(self, P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         from ..plants.mujoco import render_gray
         from ..vision.detect import detect_dots
+        from .imaging import predicted_dots
 
         t0 = time.perf_counter()
         self._pose_view(X)
@@ -134,7 +135,8 @@ class MuJoCoCameraHook:
         im = self.image
         det = detect_dots(np.clip(np.rint(255.0 * img), 0, 255).astype(np.uint8),
                           self.camera, self.landmark, threshold=getattr(im, "threshold", None),
-                          min_area=getattr(im, "min_area", 3.0))
+                          min_area=getattr(im, "min_area", 3.0),
+                          predicted=predicted_dots(P, X))  # the loop's correspondence
         self.render_s += t1 - t0
         self.detect_s += time.perf_counter() - t1
         self.frames += 1

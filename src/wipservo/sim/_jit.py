@@ -68,7 +68,7 @@ JITABLE_FUNCTIONS = (
     _rng.mrg32k3a_next, _rng.rng_uniform, _rng.rng_normal,
     _render.distort_point, _render.undistort_point, _render.pose_basis, _render._sphere_miss,
     _render._level,
-    _render._mixed, _render.render_patch, _render.detect_blob, _render.predict_dot,
+    _render._mixed, _render._pose, _render.render_patch, _render.detect_blob, _render.predict_dot,
     _render.exposure_poses, _render.plane_dots,
     _imaging.sensor_dn, _imaging.roi_window, _imaging._detect_blob_hn,
     _imaging._detect_undistort, _imaging.roi_windows, _imaging._merged,

@@ -71,18 +71,20 @@ DETECT_CODES = ("found", "no dark pixel", "cut by the image border", "merged / t
 def sensor_dn(out: np.ndarray, G: np.ndarray, X: np.ndarray, rng_off: int) -> None:
     """Electrons -> 8-bit DN in place: shot noise, read noise, gain, rounding, saturation.
 
-    Two normal deviates per pixel at most (shot, then read noise), in row-major order,
-    from the stream at ``X[rng_off:]``.
+    Shot noise (Gaussian approximation of the Poisson count: variance = mean electrons)
+    and read noise (variance ``read_noise**2``) are independent Gaussians, so their sum
+    is one Gaussian of variance mean + read_noise**2: one normal deviate per pixel, in
+    row-major order, from the stream at ``X[rng_off:]``.
     """
     gain, read_e = G[IM_GAIN], G[IM_READ_E]
     shot = G[IM_SHOT] != 0.0
+    var_read = read_e * read_e
     for i in range(out.shape[0]):
         for j in range(out.shape[1]):
             e = out[i, j]
-            if shot and e > 0.0:
-                e += math.sqrt(e) * rng_normal(X, rng_off)
-            if read_e != 0.0:
-                e += read_e * rng_normal(X, rng_off)
+            var = var_read + (e if shot and e > 0.0 else 0.0)
+            if var > 0.0:
+                e += math.sqrt(var) * rng_normal(X, rng_off)
             dn = math.floor(e / gain + 0.5)
             out[i, j] = 0.0 if dn < 0.0 else (255.0 if dn > 255.0 else dn)
 

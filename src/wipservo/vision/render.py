@@ -16,12 +16,15 @@ Image formation, per pixel:
   balls of radius ``dot_radius`` on a thin frame (no plate), seen from every side: a
   ray that passes within the radius of a ball's centre sees ``dot_e``, others the
   background;
-* area coverage: a pixel whose centre lies within about one pixel footprint of a disk's or
-  the plate's outline is supersampled on an S x S grid (others take the centre's level);
+* area coverage: a pixel whose centre lies within one pixel footprint of a disk's or
+  the plate's outline (at any sub-instant of the exposure) is supersampled on an S x S
+  grid (others take the centre's level);
 * radial distortion (OpenCV's k1, k2 model, x_d = x_u (1 + k1 r^2 + k2 r^4)): each
   sample's distorted image position is undistorted by fixed-point iteration;
 * motion blur: the mean over ``blur_samples`` sub-instants of the exposure, centred on
-  the frame time, of the pose moved with the body's (v, omega, rho_dot);
+  the frame time, of the pose moved with the body's (v, omega, rho_dot); a supersampled
+  pixel takes each sub-pixel sample at one sub-instant (a Latin square of space and
+  time, S^2 evaluations, not S^2 times the sub-instants);
 * then the sensor (:func:`wipservo.sim.imaging.sensor_dn`): photon shot noise
   (Gaussian approximation of the Poisson count, variance = mean electrons) and read
   noise [e-], gain [e-/DN], rounding to 8 bits and saturation at 255, its normal
@@ -56,6 +59,9 @@ __all__ = ["IM_CX", "IM_CY", "IM_W", "IM_H", "IM_K1", "IM_K2", "IM_EXPOSURE", "I
  IM_READ_E, IM_GAIN, IM_SHOT, IM_THRESH, IM_DOT_R, IM_PLATE_HW, IM_PLATE_HH, IM_MARGIN,
  IM_MIN_AREA, IM_SS, IM_BLUR_N, IM_FORM) = range(22)
 N_IMG = 22
+#: Half-width of the band around an outline, in pixel footprints, inside which a pixel
+#: is supersampled (an outline farther than the half diagonal, 0.71, cannot cross it).
+_BAND = 1.0
 #: ``G[IM_FORM]``: the landmark's physical form (``LandmarkParams.form``).
 FORM_PLATE, FORM_SPHERES = 0.0, 1.0
 _NAN = float("nan")
@@ -159,8 +165,9 @@ def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
         d2 = xn * xn + yn * yn + 1.0
         for i in range(dots.shape[0]):
             miss, s = _sphere_miss(b, xn, yn, dots[i, 0], dots[i, 1])
-            # one pixel spans about s |d|^2 / lambda metres at the ball (with margin)
-            fp = 2.0 * s * d2 / lam * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
+            # one pixel spans about s |d|^2 / lambda metres at the ball; an outline within
+            # its half diagonal (0.71) may cross it (the margin covers the distortion)
+            fp = _BAND * s * d2 / lam * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
             if abs(miss - G[IM_DOT_R]) < fp:
                 return True
         return False
@@ -172,7 +179,7 @@ def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
         return False
     d2 = xn * xn + yn * yn + 1.0
     # plane extent of one pixel (grazing rays stretch it by |d| / |d . n|), with margin
-    fp = 2.0 * s * d2 / (lam * abs(dn)) * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
+    fp = _BAND * s * d2 / (lam * abs(dn)) * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
     u = b[10] + s * (b[3] * xn + b[4] * yn + b[5])
     v = b[11] + s * (b[6] * xn + b[7] * yn + b[8])
     if abs(abs(u) - G[IM_PLATE_HW]) < fp or abs(abs(v) - G[IM_PLATE_HH]) < fp:
@@ -216,25 +223,36 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
     inv_ss = 1.0 / ss
     for i in range(out.shape[0]):
         for j in range(out.shape[1]):
+            xc, yc = undistort_point((c0 + j + 0.5 - cx) / lam, (r0 + i + 0.5 - cy) / lam,
+                                     k1, k2)
+            mixed = False
+            if ss > 1:
+                for p in range(m):
+                    if _mixed(_pose(poses, p), xc, yc, G, dots, lam):
+                        mixed = True
+                        break
             acc = 0.0
-            for p in range(m):
-                b = (poses[p, 0], poses[p, 1], poses[p, 2], poses[p, 3], poses[p, 4],
-                     poses[p, 5], poses[p, 6], poses[p, 7], poses[p, 8], poses[p, 9],
-                     poses[p, 10], poses[p, 11])
-                xc, yc = undistort_point((c0 + j + 0.5 - cx) / lam, (r0 + i + 0.5 - cy) / lam,
-                                         k1, k2)
-                if ss <= 1 or not _mixed(b, xc, yc, G, dots, lam):
-                    acc += _level(b, xc, yc, G, dots)
-                else:
-                    sub = 0.0
-                    for a in range(ss):
-                        for q in range(ss):
-                            xs, ys = undistort_point(
-                                (c0 + j + (q + 0.5) * inv_ss - cx) / lam,
-                                (r0 + i + (a + 0.5) * inv_ss - cy) / lam, k1, k2)
-                            sub += _level(b, xs, ys, G, dots)
-                    acc += sub * inv_ss * inv_ss
-            out[i, j] = acc / m
+            if not mixed:
+                for p in range(m):
+                    acc += _level(_pose(poses, p), xc, yc, G, dots)
+                out[i, j] = acc / m
+                continue
+            # space-time samples: the S x S sub-pixel grid, each sample at one sub-instant
+            # of the exposure in a Latin-square order ((a + q) mod m), S^2 evaluations
+            # instead of S^2 m
+            for a in range(ss):
+                for q in range(ss):
+                    xs, ys = undistort_point(
+                        (c0 + j + (q + 0.5) * inv_ss - cx) / lam,
+                        (r0 + i + (a + 0.5) * inv_ss - cy) / lam, k1, k2)
+                    acc += _level(_pose(poses, (a + q) % m), xs, ys, G, dots)
+            out[i, j] = acc * inv_ss * inv_ss
+
+
+def _pose(poses: np.ndarray, p: int) -> tuple[float, ...]:
+    """Row ``p`` of the exposure's pose table as a tuple (:func:`pose_basis`)."""
+    return (poses[p, 0], poses[p, 1], poses[p, 2], poses[p, 3], poses[p, 4], poses[p, 5],
+            poses[p, 6], poses[p, 7], poses[p, 8], poses[p, 9], poses[p, 10], poses[p, 11])
 
 
 def detect_blob(img: np.ndarray, r0: int, c0: int, width: int, height: int,

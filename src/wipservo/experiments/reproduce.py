@@ -90,12 +90,17 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         results[plant].save(out / f"annulus_{plant}.npz")
     save_figure(plot_annulus_overlay(results), out / "fig_annulus_overlay.png", dpi=110)
     timings["annulus"] = time.perf_counter() - t
-    mj_section = None
+    mj_section = rendered_section = None
     if extended:
         say("the paper scenarios on the MuJoCo plant (--extended)")
         t = time.perf_counter()
         mj_section, mj_results = mujoco_extension(results, out)
         timings["mujoco"] = time.perf_counter() - t
+        say("the annulus task on rendered camera images, the camera characterized "
+            "(--extended)")
+        t = time.perf_counter()
+        rendered_section = rendered_extension(out, quick)
+        timings["rendered"] = time.perf_counter() - t
 
     claims.sort(key=lambda c: int(c["id"][1:]))
     for c in claims:
@@ -110,12 +115,14 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
                          **({f"{k} (mujoco)": r.meta["metrics"]
                              for k, r in mj_results.items()} if extended else {})},
         "mujoco": mj_section,
+        "rendered_camera": rendered_section,
         "lqr_sensitivity": sensitivity,
         "region_of_attraction": roa,
         "timings_s": timings,
         "wall_time_s": time.perf_counter() - t0,
         "figures": [f for f in FIGURES if (out / f).exists()]
-        + (["fig7_mujoco.png", "fig8_mujoco.png"] if extended else []),
+        + (["fig7_mujoco.png", "fig8_mujoco.png", "fig_rendered_overlay.png",
+            "characterize/characterize.png"] if extended else []),
     }
     metrics = jsonable(metrics)
     write_json(out / "metrics.json", metrics)
@@ -167,6 +174,30 @@ def mujoco_extension(results: Mapping[str, Any], out: Path) -> tuple[dict[str, A
     return section, mj
 
 
+def rendered_extension(out: Path, quick: bool = False) -> dict[str, Any]:
+    """The annulus task on rendered camera images on every plant beside the point model
+    (:func:`~wipservo.experiments.rendered.rendered_task`; overlay
+    ``fig_rendered_overlay.png``), and the camera's centroid error characterized
+    (:func:`~wipservo.experiments.characterize.characterize`, 40 images a cell, 8 with
+    ``quick``; into ``characterize/``). Returns the ``rendered_camera`` section of
+    metrics.json."""
+    from ..viz.annulus_plots import plot_annulus_overlay
+    from .characterize import CharacterizeConfig, characterize, headline
+    from .rendered import rendered_task
+
+    rt = rendered_task()
+    res = rt["results"]
+    save_figure(plot_annulus_overlay({f"{p} ({c})": r for (p, c), r in res.items()
+                                      if p == "pfl" and c in ("points", "rendered")}),
+                out / "fig_rendered_overlay.png", dpi=110)
+    cfg = CharacterizeConfig(samples=8 if quick else 40)
+    ch = characterize(cfg)
+    files = ch.write(out / "characterize")
+    return {"task": rt["rows"], "characterize": headline(ch.rows, cfg),
+            "characterize_files": [f"characterize/{f}" for f in files.values()],
+            "characterize_samples": cfg.samples}
+
+
 def mujoco_table(section: Mapping[str, Any]) -> str:
     """Markdown table of the analytic-vs-MuJoCo agreement (``reproduce --extended``)."""
     lines = ["| scenario | controller | analytic | MuJoCo | agreement |", "|---|---|---|---|---|"]
@@ -183,6 +214,28 @@ def mujoco_table(section: Mapping[str, Any]) -> str:
                          f"{r['max_abs_delta_rho']:.2e} rad, delta psi "
                          f"{r['max_abs_delta_psi']:.2e} rad |")
     return "\n".join(lines)
+
+
+def _rendered_md(section: Mapping[str, Any]) -> list[str]:
+    from .rendered import rendered_table
+
+    ch = section["characterize"]
+    lines = ["", "## The annulus task on rendered camera images (--extended)", "",
+             "The landmark is five dark balls (landmark.form = 'spheres'): the start lies "
+             "behind the landmark plane, where a printed plate shows its blank back (last "
+             "row). Rendered: 4 ms exposure, 4 blur samples, 4 x 4 supersampling, shot "
+             "and read noise, the compiled ROI detector. The range r comes from the range "
+             "sensor (noise-free here) in both.", "", rendered_table(section["task"]), "",
+             f"Centroid error of the detector ({section['characterize_samples']} images a "
+             "cell, `wipservo characterize` for the full table): equivalent pixel_std "]
+    parts = []
+    for sweep, label in (("range", "over range 1-5 m"), ("pitch_rate", "over pitch rate"),
+                         ("exposure", "over exposure")):
+        if sweep in ch and ch[sweep]["pixel_std_equiv_min"] is not None:
+            parts.append(f"{ch[sweep]['pixel_std_equiv_min']:.3f}-"
+                         f"{ch[sweep]['pixel_std_equiv_max']:.3f} px {label}")
+    lines[-1] += "; ".join(parts) + "."
+    return lines
 
 
 def provenance() -> dict[str, Any]:
@@ -340,6 +393,8 @@ def render_report(metrics: Mapping[str, Any]) -> str:
            "Friction 1 on flat ground, RK4 at 0.5 ms (2 substeps of the 1 ms plant step); "
            "the kinematic unicycle (Fig. 6) has no physics to swap.", "",
            mujoco_table(metrics["mujoco"])] if metrics.get("mujoco") else []),
+        *(_rendered_md(metrics["rendered_camera"]) if metrics.get("rendered_camera")
+          else []),
     ]
     lines += ["", "LQR sensitivity on the task (claims C11, C13):", "",
               "| configuration | status | completion time [s] | ratio to kinematic | "

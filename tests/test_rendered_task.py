@@ -17,7 +17,7 @@ def test_estimate_errors_against_hand_computed_values():
               "n_visible": np.array([5, 4, 5])}
     e = estimate_errors(frames)
     assert abs(e["rms_beta_error"] - np.sqrt(0.1**2 / 2)) < 1e-15
-    assert e["max_abs_beta_error"] == 0.1
+    assert abs(e["max_abs_beta_error"] - 0.1) < 1e-15
     assert e["max_abs_r_error"] == 0.5
     assert abs(e["max_abs_theta_error"] - 0.02) < 1e-12  # across the +-pi wrap
     assert e["frames"] == 3 and e["frames_dots_missing"] == 1

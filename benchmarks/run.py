@@ -188,8 +188,8 @@ def bench_camera(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
         res = run_annulus("pfl", **b)  # warm (compiles on a cold cache)
         sec = _best(lambda b=b: run_annulus("pfl", **b), 1 if quick else 3)
         task_wall[model] = sec
-        _row(rows, f"(f) annulus task PFL, {model} camera, run_annulus (recorded)", sec,
-             round(res.t_end / 1e-3), group="f", task="annulus_camera", camera=model,
+        _row(rows, f"(g) annulus task PFL, {model} camera, run_annulus (recorded)", sec,
+             round(res.t_end / 1e-3), group="g", task="annulus_camera", camera=model,
              status=res.status, frames=len(res.frames["t"]))
     out["rendered_task_vs_points"] = task_wall["rendered"] / task_wall["points"]
     # one frame at 2.5 m, moving (motion blur): ROI render + detect, and the full image
@@ -223,7 +223,7 @@ def bench_camera(rows: list[dict[str, Any]], quick: bool) -> dict[str, Any]:
 
     full()
     out["opencv_frame_us"] = 1e6 * _best(full, 2) / m
-    print(f"  (f) camera frame: ROI render + detect {out['roi_frame_us']:.0f} us, full "
+    print(f"  (g) camera frame: ROI render + detect {out['roi_frame_us']:.0f} us, full "
           f"image + OpenCV {out['opencv_frame_us']:.0f} us; rendered task / points task "
           f"{out['rendered_task_vs_points']:.1f}x", flush=True)
     return {"camera": out}
@@ -428,7 +428,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     ap.add_argument("--json", default="benchmarks/results.json", help="output file")
     ap.add_argument("--no-compile-time", action="store_true")
-    ap.add_argument("--only", choices=("camera",), help="run one group only (camera: (f))")
+    ap.add_argument("--only", choices=("camera",), help="run one group only (camera: (g))")
     args = ap.parse_args(argv)
     if args.only == "camera":
         warmup()

@@ -208,3 +208,31 @@ def test_plate_from_behind_shows_its_blank_back():
     assert front.min() < 0.5 * bg  # the dots, darker than anything else
     assert back.min() >= bg - 1e-9  # nothing darker than the background
     assert back.max() == pytest.approx(plate)  # the plate's back is there
+
+
+@pytest.mark.parametrize("blur,ss", [(4, 4), (8, 4), (8, 2)])
+def test_blurred_dot_centroid_is_the_mean_of_its_sub_instant_images(blur, ss):
+    """A dot smeared by the pitch rate over the exposure: the darkness centroid of the
+    image is the mean of the dot's projected centres over the sub-instants (pinhole
+    projection, independent of the renderer), whatever blur_samples and supersample."""
+    from wipservo.vision import render as rd
+    from wipservo.vision._kernels import project_point
+
+    im = ImageParams(model="rendered", exposure=0.008, blur_samples=blur, supersample=ss,
+                     shot_noise=False, read_noise=0.0)
+    P, I, cam, lm, robot = packed(im)
+    rd_rate, dist = 1.5, 2.5
+    state = (0.0, -dist, math.pi / 2, 0.0, 0.0, 0.0, rd_rate, 0, 0)
+    img, X = render(P, I, cam, state)
+    G = P[lay.P_IMG:]
+    plate, dot = G[rd.IM_PLATE_E] / G[rd.IM_GAIN], G[rd.IM_DOT_E] / G[rd.IM_GAIN]
+    c0, r0, half = int(cam.cx) - 25, int(cam.cy) - 25, 25
+    win = img[r0:r0 + 2 * half, c0:c0 + 2 * half]
+    cover = (plate - win) / (plate - dot)
+    rows, cols = np.mgrid[0:2 * half, 0:2 * half]
+    cv = (cover * (rows + 0.5)).sum() / cover.sum() + r0
+    taus = ((np.arange(blur) + 0.5) / blur - 0.5) * 0.008
+    pz = lm.resolved_height(cam, robot)
+    n = [project_point(0.0, 0.0, pz, 0.0, -dist, math.pi / 2, rd_rate * tau,
+                       robot.wheel_radius, cam.mount_height, cam.focal_px)[1] for tau in taus]
+    assert cv == pytest.approx(cam.cy + np.mean(n), abs=0.03)

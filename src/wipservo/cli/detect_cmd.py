@@ -37,8 +37,6 @@ __all__ = ["detect", "read_image", "camera_from_toml", "analyse", "draw_overlay"
 #: Labelled dots needed (the centre among them) to call the landmark found.
 MIN_DOTS = 3
 _DETECTOR_KEYS = ("k1", "k2", "threshold", "min_area")
-#: [landmark] keys the detector reads that the scenario schema does not list (yet).
-_LANDMARK_EXTRA = ("dot_radius", "plate_size", "dot_reflectance")
 #: Overlay labels.
 _SHORT = {"centre": "C", "top_plus": "T+", "top_minus": "T-", "bottom_minus": "B-",
           "bottom_plus": "B+"}
@@ -103,7 +101,6 @@ def camera_from_toml(path: str | Path, width: int, height: int,
     img_t = cam.pop("image", {})
     if not isinstance(img_t, dict):
         raise ValueError(f"{src}: camera.image = {img_t!r}: expected a table [camera.image]")
-    lm_extra = {k: lm.pop(k) for k in _LANDMARK_EXTRA if k in lm}
     check_tables({"camera": cam, "landmark": lm}, source=src,
                  allowed_tables=("camera", "landmark"))
     for key, size in (("width_px", width), ("height_px", height)):
@@ -115,8 +112,7 @@ def camera_from_toml(path: str | Path, width: int, height: int,
     if focal_px is not None:
         cam["focal_px"] = focal_px
     camera = CameraParams.from_dict(cam)
-    landmark = LandmarkParams.from_dict({**_angle_fields(lm, "landmark", ("facing",)),
-                                         **lm_extra})
+    landmark = LandmarkParams.from_dict(_angle_fields(lm, "landmark", ("facing",)))
     image = ImageParams.from_dict(img_t)
     return camera, landmark, image
 
@@ -332,12 +328,18 @@ def detect(image_path: str, camera_file: str | None, focal_px: float | None, pit
     res = {"image": str(image_path), "width": W, "height": H, "camera": camera.to_dict(),
            "landmark": {"size": landmark.size, "dot_radius": landmark.dot_radius},
            "detector": {k: getattr(image, k) for k in _DETECTOR_KEYS}, **res}
+    if landmark.form == "spheres":
+        # one image cannot tell the front of five balls from their back
+        res["note"] = ("landmark.form = 'spheres': five balls look the same from behind "
+                       "(mirrored); the labels and theta candidates assume the front view")
     if out_dir is not None:
         out = Path(out_dir)
         _write_png(out / "overlay.png", draw_overlay(read_image(image_path, color=True),
                                                      res, camera))
         write_json(out / "detect.json", res)
     click.echo(json.dumps(res, indent=2) if as_json else _text(res))
+    if "note" in res and not as_json:
+        click.echo(f"  note: {res['note']}")
     if out_dir is not None and not as_json:
         click.echo(f"  files in {out_dir}/: overlay.png, detect.json")
     sys.stdout.flush()

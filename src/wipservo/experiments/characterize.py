@@ -126,7 +126,7 @@ class CharacterizeConfig:
         if len(self.jitter) != 4 or not all(math.isfinite(j) and j >= 0 for j in self.jitter):
             raise ValueError(f"jitter = {self.jitter!r}: expected four values >= 0")
         image = self.image if self.image is not None else ImageParams(model="rendered")
-        if not image.rendered:
+        if image.model != "rendered":  # the package's renderer is what is measured
             image = image.replace(model="rendered")
         set_(self, "image", image)
 
@@ -405,7 +405,7 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
     landmark = (landmark if landmark is not None
                 else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
     image = image if image is not None else ImageParams(model="rendered")
-    if not image.rendered:
+    if image.model != "rendered":
         image = image.replace(model="rendered")
     P, I = _packed(image, camera, landmark, robot)
     pts = P[lay.P_PTS:lay.P_PTS + 15].reshape(5, 3).copy()

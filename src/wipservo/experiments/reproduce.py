@@ -220,12 +220,15 @@ def _rendered_md(section: Mapping[str, Any]) -> list[str]:
     from .rendered import rendered_table
 
     ch = section["characterize"]
+    plate = [r for r in section["task"] if r["camera"].endswith("plate")]
+    plate_txt = "".join(f" The printed plate ({r['plant']}) ended {r['status']}: "
+                        f"{r['message']}." for r in plate)
     lines = ["", "## The annulus task on rendered camera images (--extended)", "",
-             "The landmark is five dark balls (landmark.form = 'spheres'): the start lies "
-             "behind the landmark plane, where a printed plate shows its blank back (last "
-             "row). Rendered: 4 ms exposure, 4 blur samples, 4 x 4 supersampling, shot "
-             "and read noise, the compiled ROI detector. The range r comes from the range "
-             "sensor (noise-free here) in both.", "", rendered_table(section["task"]), "",
+             "The landmark is five dark balls (landmark.form = 'spheres'), seen from every "
+             "side; the start lies behind the landmark plane." + plate_txt + " Rendered "
+             "with the default camera.image settings, the compiled ROI detector. The "
+             "range r comes from the range sensor (noise-free here) in both.", "",
+             rendered_table(section["task"]), "",
              f"Centroid error of the detector ({section['characterize_samples']} images a "
              "cell, `wipservo characterize` for the full table): equivalent pixel_std "]
     parts = []

@@ -192,10 +192,11 @@ _PLANT = {"model": Field("str", choices=("analytic", "mujoco")),
 _IMAGE = {"model": Field("str", choices=CAMERA_MODELS),
           "detector": Field("str", choices=DETECTORS),
           "exposure": _r(0.0, 1.0), "blur_samples": Field("int", 1, 64),
-          "supersample": Field("int", 1, 32), "k1": _r(-1.0, 1.0), "k2": _r(-1.0, 1.0),
+          "supersample": Field("int", 1, 32), "k1": _r(-1.0, 1.0, True),
+          "k2": _r(-1.0, 1.0, True),
           "plate_flux": _r(0.0, 1e12, True), "background_level": _r(0.0, 10.0),
           "read_noise": _r(0.0, 1e6), "gain": _r(0.0, 1e6, True),
-          "shot_noise": Field("bool"), "threshold": _r(0.0, 255.0),
+          "shot_noise": Field("bool"), "threshold": _r(0.0, 255.0, True),
           "margin": _r(0.0, 100.0), "min_area": _r(0.0, 1e6),
           "centroid_std": _r(0.0, 100.0, True)}
 
@@ -242,7 +243,10 @@ def flatten_tables(data: Mapping[str, Any]) -> dict[str, Any]:
         if isinstance(t, dict) and child in t:
             t = dict(t)
             out[sub] = t.pop(child)
-            out[parent] = t
+            if t:
+                out[parent] = t
+            else:  # a file with [camera.image] only: no empty [camera] to name wrongly
+                del out[parent]
     return out
 
 
@@ -390,6 +394,10 @@ def check_tables(tables: Mapping[str, Any], *, source: str = "<flags>",
         for key, value in values.items():
             wk = _where(source, table, key)
             if key not in fields:
+                if f"{table}.{key}" in SUBTABLES:
+                    raise ValueError(f"{wk}{table}.{key} = {value!r}: a table "
+                                     f"[{table}.{key}] belongs here; set its keys as "
+                                     f"{table}.{key}.KEY")
                 if table == "robot" and key in ("mass", "M_b"):
                     hint = " (body_mass?)"
                 else:

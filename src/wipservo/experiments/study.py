@@ -1143,6 +1143,12 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     base = {k: dict(v) for k, v in (base or {}).items()}
     dists = parse_perturbations(perturbations)
     _check_applicable(scenario, plant, list(dists))
+    model = base.get("camera.image", {}).get("model", "points")
+    if scenario == "annulus" and model != "points" and "pixel_std" in dists:
+        raise ValueError(f"perturbations.pixel_std: does not apply to camera.image.model = "
+                         f"{model!r} (its pixel noise is in the image: camera.image."
+                         "read_noise, plate_flux, exposure; the estimator's assumption is "
+                         "camera.image.centroid_std)")
     children = np.random.SeedSequence(seed).spawn(n_runs)
     jobs = []
     for i, child in enumerate(children):

@@ -82,7 +82,7 @@ def parse_grid(items: Sequence[str] | Mapping[str, str]) -> dict[str, list[float
     grid: dict[str, list[float]] = {}
     for k, v in pairs:
         t, name = split_key(k)
-        if not t or not name or t not in TABLES:
+        if k not in PSEUDO_AXES and (not t or not name or t not in TABLES):
             raise ValueError(f"--grid {k!r}: expected TABLE.KEY, e.g. task.r0")
         if k in grid:
             raise ValueError(f"--grid {k!r}: given twice")
@@ -100,6 +100,9 @@ def _point_base(base: Mapping[str, Any], point: Mapping[str, float]) -> dict[str
         if key in PSEUDO_AXES:
             continue
         t, k = split_key(key)
+        f = TABLES.get(t, {}).get(k)
+        if f is not None and f.kind == "int" and float(val).is_integer():
+            val = int(val)  # grid values are floats; an integer field takes 2.0 as 2
         tables.setdefault(t, {})[k] = val
     return tables
 

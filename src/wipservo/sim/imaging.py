@@ -36,6 +36,7 @@ from ..vision.render import (
     IM_THRESH,
     IM_W,
     N_IMG,
+    blob_holds_other_dot,
     detect_blob,
     exposure_poses,
     predict_dot,
@@ -180,14 +181,9 @@ def roi_windows(P: np.ndarray, X: np.ndarray) -> np.ndarray:
 
 
 def _merged(win: np.ndarray, i: int, col: float, row: float, area: float) -> bool:
-    """True when another dot's predicted centre lies inside the blob found for dot ``i``
-    (two dots imaged as one: partly hidden behind each other near the edge-on view)."""
-    rad = math.sqrt(area / math.pi) + 1.0
-    for k in range(N_DOTS):
-        if k != i and win[k, 6] != 5.0 and win[k, 4] == win[k, 4]:
-            if (win[k, 4] - col) ** 2 + (win[k, 5] - row) ** 2 < rad * rad:
-                return True
-    return False
+    """:func:`~wipservo.vision.render.blob_holds_other_dot` with the windows' predictions
+    (nan behind the camera)."""
+    return blob_holds_other_dot(win[:, 4], win[:, 5], i, col, row, area)
 
 
 def _detect_in_window(G: np.ndarray, img: np.ndarray, win: np.ndarray, i: int,

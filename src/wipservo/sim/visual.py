@@ -228,6 +228,18 @@ class VisualServoSource:
                                        low=0.0, low_inclusive=True)
         self.theta_tracking = theta_tracking or ThetaTracking()
         self.image = image or ImageParams()
+        if self.image.rendered and self.noise.pixel_std > 0.0:
+            raise ValueError(f"noise.pixel_std = {self.noise.pixel_std:g}: does not apply to "
+                             f"camera.image.model = {self.image.model!r} (its pixel noise "
+                             "is in the image: camera.image.read_noise, plate_flux, "
+                             "exposure); allowed 0")
+        if (self.image.rendered and landmark.form == "spheres"
+                and self.image.background_level <= landmark.dot_reflectance):
+            raise ValueError(f"camera.image.background_level = {self.image.background_level:g}"
+                             f": the balls (landmark.dot_reflectance = "
+                             f"{landmark.dot_reflectance:g}) must be darker than the "
+                             "background they are seen against; allowed above "
+                             f"{landmark.dot_reflectance:g}")
         self.points = landmark_points(landmark, camera, robot)
         self.h_lim, self.n_lim = camera.h_limits, camera.n_limits
 

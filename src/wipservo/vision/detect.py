@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from .render import blob_holds_other_dot
+
 __all__ = ["Blob", "find_blobs", "label_dots", "label_by_prediction", "undistort",
            "detect_dots"]
 
@@ -168,9 +170,9 @@ def label_by_prediction(blobs: list[Blob], predicted: np.ndarray
         if len(dots) != 1:
             continue
         # another dot predicted inside this blob: two dots imaged as one (merged)
-        rad = math.sqrt(good[k].area / math.pi) + 1.0
-        if any(np.hypot(*(pred[j] - bc[k])) < rad for j in range(5)
-               if j != dots[0] and np.all(np.isfinite(pred[j]))):
+        if blob_holds_other_dot(np.ascontiguousarray(pred[:, 0]),
+                                np.ascontiguousarray(pred[:, 1]), dots[0], bc[k, 0],
+                                bc[k, 1], float(good[k].area)):
             continue
         pos[dots[0]] = bc[k]
         valid[dots[0]] = True

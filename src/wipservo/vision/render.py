@@ -22,9 +22,11 @@ Image formation, per pixel:
 * radial distortion (OpenCV's k1, k2 model, x_d = x_u (1 + k1 r^2 + k2 r^4)): each
   sample's distorted image position is undistorted by fixed-point iteration;
 * motion blur: the mean over ``blur_samples`` sub-instants of the exposure, centred on
-  the frame time, of the pose moved with the body's (v, omega, rho_dot); a supersampled
-  pixel takes each sub-pixel sample at one sub-instant (a Latin square of space and
-  time, S^2 evaluations, not S^2 times the sub-instants);
+  the frame time, of the pose moved with the body's (v, omega, rho_dot); when
+  ``blur_samples`` equals the supersampling S (the default, 4), a supersampled pixel
+  takes each sub-pixel sample at one sub-instant (a Latin square of space and time: S^2
+  evaluations, not S^2 times the sub-instants; it differs from the full S^2 x m sampling
+  by 0.01-0.03 px in a dot's centroid), otherwise every sample at every sub-instant;
 * then the sensor (:func:`wipservo.sim.imaging.sensor_dn`): photon shot noise
   (Gaussian approximation of the Poisson count, variance = mean electrons) and read
   noise [e-], gain [e-/DN], rounding to 8 bits and saturation at 255, its normal
@@ -52,7 +54,8 @@ __all__ = ["IM_CX", "IM_CY", "IM_W", "IM_H", "IM_K1", "IM_K2", "IM_EXPOSURE", "I
            "IM_DOT_R", "IM_PLATE_HW", "IM_PLATE_HH", "IM_MARGIN", "IM_MIN_AREA", "IM_SS",
            "IM_BLUR_N", "IM_FORM", "FORM_PLATE", "FORM_SPHERES", "N_IMG", "distort_point",
            "undistort_point", "pose_basis",
-           "render_patch", "detect_blob", "predict_dot", "exposure_poses", "plane_dots"]
+           "render_patch", "detect_blob", "blob_holds_other_dot", "predict_dot",
+           "exposure_poses", "plane_dots"]
 
 # indices into the packed image block (layout P_IMG)
 (IM_CX, IM_CY, IM_W, IM_H, IM_K1, IM_K2, IM_EXPOSURE, IM_PLATE_E, IM_DOT_E, IM_BG_E,
@@ -237,16 +240,21 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
                     acc += _level(_pose(poses, p), xc, yc, G, dots)
                 out[i, j] = acc / m
                 continue
-            # space-time samples: the S x S sub-pixel grid, each sample at one sub-instant
-            # of the exposure in a Latin-square order ((a + q) mod m), S^2 evaluations
-            # instead of S^2 m
+            latin = m == ss  # else every sub-instant at every sub-pixel sample
             for a in range(ss):
                 for q in range(ss):
                     xs, ys = undistort_point(
                         (c0 + j + (q + 0.5) * inv_ss - cx) / lam,
                         (r0 + i + (a + 0.5) * inv_ss - cy) / lam, k1, k2)
-                    acc += _level(_pose(poses, (a + q) % m), xs, ys, G, dots)
-            out[i, j] = acc * inv_ss * inv_ss
+                    if latin:
+                        # space-time samples: each sub-pixel sample at one sub-instant,
+                        # a Latin square (every row and column of the grid sees every
+                        # sub-instant once): S^2 evaluations instead of S^2 m
+                        acc += m * _level(_pose(poses, (a + q) % m), xs, ys, G, dots)
+                    else:
+                        for p in range(m):
+                            acc += _level(_pose(poses, p), xs, ys, G, dots)
+            out[i, j] = acc * inv_ss * inv_ss / m
 
 
 def _pose(poses: np.ndarray, p: int) -> tuple[float, ...]:
@@ -338,6 +346,21 @@ def detect_blob(img: np.ndarray, r0: int, c0: int, width: int, height: int,
     if area < min_area:
         return _NAN, _NAN, float(area), 4
     return swx / sw, swy / sw, float(area), 0
+
+
+def blob_holds_other_dot(pred_col: np.ndarray, pred_row: np.ndarray, i: int, col: float,
+                         row: float, area: float) -> bool:
+    """True when a dot other than ``i`` is predicted (continuous image coordinates, nan:
+    no prediction) inside the blob found for dot ``i``: within its equivalent radius
+    sqrt(area / pi) + 1 px of its centroid. Two dots imaged as one (merged, e.g. balls
+    partly hidden behind each other near the edge-on view): the blob is rejected. The
+    one rule of both detectors (ROI and OpenCV) inside the loop."""
+    rad = math.sqrt(area / math.pi) + 1.0
+    for k in range(pred_col.shape[0]):
+        if k != i and pred_col[k] == pred_col[k] and pred_row[k] == pred_row[k]:
+            if (pred_col[k] - col) ** 2 + (pred_row[k] - row) ** 2 < rad * rad:
+                return True
+    return False
 
 
 def predict_dot(G: np.ndarray, px: float, py: float, pz: float, x: float, y: float,

@@ -274,7 +274,8 @@ class CameraPanel:
         self.landmark = LandmarkParams.from_dict(task["landmark"])
         img_d = task.get("image")
         self.image = ImageParams.from_dict(img_d) if img_d else None
-        self.rendered = self.image is not None and self.image.rendered
+        # the package's renderer (model "rendered"); MuJoCo images are not re-rendered here
+        self.rendered = self.image is not None and self.image.model == "rendered"
         self.stride = max(1, int(stride))
         self.frame_t = np.asarray(fr["t"], dtype=float)
         self.h = np.column_stack([np.asarray(fr[f"h{i}"], dtype=float) for i in range(5)])

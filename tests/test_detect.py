@@ -153,3 +153,25 @@ def test_prediction_labelling_rejects_merged_balls():
     img, X = frame(P, I, cam, st, 5)
     d = detect_dots(img, cam, lm, predicted=predicted_dots(P, X))
     assert d["valid"][0] and not d["valid"][1:].any()
+
+
+def test_labels_with_one_dot_cut_by_the_border():
+    """Seen obliquely (0.6 rad off the normal, 1 m, the near column taller), turned and
+    pitched so that exactly one corner dot sits on the image edge (found by a search over
+    poses; here fixed): the four others keep their labels, the cut one is rejected."""
+    from wipservo.params import CameraParams
+
+    P, I, cam, lm, robot = packed(IM, camera=CameraParams(width_px=320, height_px=240,
+                                                           mount_height=0.45))
+    st = front_state(1.0, 0.6, -0.03, -0.12)
+    tr = truth(P, cam, robot, st)
+    lim = np.array([cam.cx, cam.cy])
+    # the dots' image radius is about 12 px at 1 m: cut within 8 px of the edge, clear
+    # beyond 18 px
+    out = np.any(np.abs(tr) > lim - 8.0, axis=1)
+    assert out.sum() == 1 and np.all(out | np.all(np.abs(tr) < lim - 18.0, axis=1))
+    img, X = frame(P, I, cam, st, 3)
+    d = detect_dots(img, cam, lm)
+    np.testing.assert_array_equal(d["valid"], ~out)
+    err = np.hypot(d["h"] - tr[:, 0], d["n"] - tr[:, 1])[d["valid"]]
+    assert np.all(err < 1.0)

@@ -340,18 +340,6 @@ def _crop_camera(camera: Any, truth: np.ndarray, landmark: Any, image: Any, rang
                           cy=camera.cy - r0)
 
 
-def _packed(image: Any, camera: Any, landmark: Any, robot: Any) -> tuple[np.ndarray, np.ndarray]:
-    from ..sim import layout as lay
-    from ..sim import pack as pk
-    from ..sim.visual import VisualServoSource
-
-    src = VisualServoSource(lambda m: None, camera, landmark, robot, image=image)
-    P = np.zeros(lay.p_size(0))
-    I = np.zeros(lay.N_I, dtype=np.int64)
-    pk._pack_visual(src, P, I, pk._Ctx())
-    return P, I
-
-
 def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
                 samples: int = 40, seed: int | Sequence[int] = 0,
                 jitter: Sequence[float] = (0.03, 0.03, 0.01, 0.01), pitch: float = 0.0,
@@ -388,10 +376,10 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
     perspective : bool
         Compute the perspective offset of each dot (:func:`perspective_offset`).
     """
-    from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
     from ..sim import _jit
     from ..sim import layout as lay
     from ..sim.episode import init_state
+    from ..sim.imaging import pack_view
     from ..vision import render as rd
     from ..vision._kernels import project_point
 
@@ -400,14 +388,7 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
             raise ValueError(f"detector {d!r}: allowed {', '.join(DETECTORS)}")
     if "opencv" in detectors:
         from ..vision.detect import detect_dots
-    robot = robot if robot is not None else WIPParams.segway_rmp200()
-    camera = camera if camera is not None else CameraParams.for_robot(robot)
-    landmark = (landmark if landmark is not None
-                else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
-    image = image if image is not None else ImageParams(model="rendered")
-    if image.model != "rendered":
-        image = image.replace(model="rendered")
-    P, I = _packed(image, camera, landmark, robot)
+    robot, camera, landmark, image, P, I = pack_view(robot, camera, landmark, image)
     pts = P[lay.P_PTS:lay.P_PTS + 15].reshape(5, 3).copy()
     ah, mh, lam = robot.wheel_radius, camera.mount_height, camera.focal_px
     lx, ly = landmark.position_xy
@@ -430,7 +411,7 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
     cam = camera
     if crop:
         cam = _crop_camera(camera, nominal, landmark, image, range_m, rho_dot, jitter)
-        P, I = _packed(image, cam, landmark, robot)
+        *_, P, I = pack_view(robot, cam, landmark, image)
     G = P[lay.P_IMG:lay.P_IMG + rd.N_IMG]
     rng = np.random.default_rng(seed)
     img = np.zeros((cam.height_px, cam.width_px))

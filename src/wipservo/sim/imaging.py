@@ -17,6 +17,7 @@ input, the animation's camera panel). All of it is plain Python that numba compi
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +62,8 @@ from .layout import (
 from .rng import rng_normal
 
 __all__ = ["sensor_dn", "roi_window", "roi_windows", "roi_measure_dot", "roi_detect_image",
-           "render_detect_roi", "render_frame", "render_view", "predicted_dots", "DETECT_CODES"]
+           "render_detect_roi", "render_frame", "render_view", "pack_view", "predicted_dots",
+           "DETECT_CODES"]
 
 _NAN = math.nan
 #: Detector result codes (:func:`roi_measure_dot`).
@@ -301,6 +303,30 @@ def predicted_dots(P: np.ndarray, X: np.ndarray) -> np.ndarray:
     return out
 
 
+def pack_view(robot: Any = None, camera: Any = None, landmark: Any = None,
+              image: Any = None) -> tuple[Any, Any, Any, Any, np.ndarray, np.ndarray]:
+    """The packed parameters ``P``, ``I`` of the rendered camera alone (no episode), with
+    the defaults of :func:`render_view` filled in; returns (robot, camera, landmark,
+    image, P, I). The package's renderer is packed whatever ``image.model`` says."""
+    from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
+    from . import layout as lay
+    from . import pack as pk
+    from .visual import VisualServoSource
+
+    robot = robot if robot is not None else WIPParams.segway_rmp200()
+    camera = camera if camera is not None else CameraParams.for_robot(robot)
+    landmark = (landmark if landmark is not None
+                else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
+    image = image if image is not None else ImageParams(model="rendered")
+    if image.model != "rendered":
+        image = image.replace(model="rendered")
+    src = VisualServoSource(lambda m: None, camera, landmark, robot, image=image)
+    P = np.zeros(lay.p_size(0))
+    I = np.zeros(lay.N_I, dtype=np.int64)
+    pk._pack_visual(src, P, I, pk._Ctx())
+    return robot, camera, landmark, image, P, I
+
+
 def render_view(state: np.ndarray, *, robot: object = None, camera: object = None,
                 landmark: object = None, image: object = None, seed: int = 0,
                 noise: bool = True) -> np.ndarray:
@@ -330,28 +356,14 @@ def render_view(state: np.ndarray, *, robot: object = None, camera: object = Non
     -------
     ndarray, shape (height_px, width_px)
     """
-    from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
     from . import _jit
-    from . import layout as lay
-    from . import pack as pk
     from .episode import init_state
-    from .visual import VisualServoSource
 
-    robot = robot if robot is not None else WIPParams.segway_rmp200()
-    camera = camera if camera is not None else CameraParams.for_robot(robot)
-    landmark = (landmark if landmark is not None
-                else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
-    image = image if image is not None else ImageParams(model="rendered")
-    if image.model != "rendered":
-        image = image.replace(model="rendered")
     s = np.asarray(state, dtype=float).reshape(-1)
     if s.shape != (9,) or not np.all(np.isfinite(s)):
         raise ValueError(f"state = {state!r}: expected 9 finite numbers "
                          "(x, y, psi, rho, v, omega, rho_dot, phi_r, phi_l)")
-    src = VisualServoSource(lambda m: None, camera, landmark, robot, image=image)
-    P = np.zeros(lay.p_size(0))
-    I = np.zeros(lay.N_I, dtype=np.int64)
-    pk._pack_visual(src, P, I, pk._Ctx())
+    robot, camera, landmark, image, P, I = pack_view(robot, camera, landmark, image)
     X = init_state(P, I, s, int(seed))
     img = np.zeros((int(camera.height_px), int(camera.width_px)))
     _jit.render_frame_kernel(P, X, img, bool(noise))

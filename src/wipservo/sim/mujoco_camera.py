@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from . import layout as lay
+from .opencv_camera import write_detection
 
 __all__ = ["MuJoCoCameraHook"]
 
@@ -141,8 +142,4 @@ class MuJoCoCameraHook:
         self.detect_s += time.perf_counter() - t1
         self.frames += 1
         self.last = det
-        for i in range(lay.N_DOTS):
-            ok = bool(det["valid"][i])
-            X[lay.X_FH + i] = det["h"][i] if ok else np.nan
-            X[lay.X_FN + i] = det["n"][i] if ok else np.nan
-            X[lay.X_FVIS + i] = 1.0 if ok else 0.0
+        write_detection(X, det)

@@ -19,7 +19,18 @@ import numpy as np
 
 from . import layout as lay
 
-__all__ = ["OpenCVCameraHook"]
+__all__ = ["OpenCVCameraHook", "write_detection"]
+
+
+def write_detection(X: np.ndarray, det: dict[str, Any]) -> None:
+    """A full-image detection (:func:`wipservo.vision.detect.detect_dots`) into the
+    frame's ``X_FH``/``X_FN``/``X_FVIS`` (an undetected dot: nan, visibility 0), as the
+    ROI detector writes them."""
+    for i in range(lay.N_DOTS):
+        ok = bool(det["valid"][i])
+        X[lay.X_FH + i] = det["h"][i] if ok else np.nan
+        X[lay.X_FN + i] = det["n"][i] if ok else np.nan
+        X[lay.X_FVIS + i] = 1.0 if ok else 0.0
 
 
 class OpenCVCameraHook:
@@ -55,8 +66,4 @@ class OpenCVCameraHook:
                           predicted=predicted_dots(P, X),  # its correspondence too
                           min_area=getattr(im, "min_area", 3.0))
         self.last = det
-        for i in range(lay.N_DOTS):
-            ok = bool(det["valid"][i])
-            X[lay.X_FH + i] = det["h"][i] if ok else np.nan
-            X[lay.X_FN + i] = det["n"][i] if ok else np.nan
-            X[lay.X_FVIS + i] = 1.0 if ok else 0.0
+        write_detection(X, det)

@@ -134,8 +134,14 @@ class MuJoCoCameraHook:
         img = render_gray(self.view, self.camera, self.renderer)
         t1 = time.perf_counter()
         im = self.image
-        det = detect_dots(np.clip(np.rint(255.0 * img), 0, 255).astype(np.uint8),
-                          self.camera, self.landmark, threshold=getattr(im, "threshold", None),
+        u8 = np.clip(np.rint(255.0 * img), 0, 255).astype(np.uint8)
+        thr = getattr(im, "threshold", None)
+        if thr is None:
+            # half the level of the darkest large region (the floor, under the horizon):
+            # the black dots cover far under 5 % of the frame; Otsu's threshold would split
+            # floor from sky and merge the lower dots into the floor
+            thr = 0.5 * float(np.percentile(u8, 5.0))
+        det = detect_dots(u8, self.camera, self.landmark, threshold=thr,
                           min_area=getattr(im, "min_area", 3.0),
                           predicted=predicted_dots(P, X))  # the loop's correspondence
         self.render_s += t1 - t0

@@ -109,7 +109,7 @@ def test_killed_study_resumes_to_the_identical_result(tmp_path: Path, sig: int,
     while time.time() < deadline and not (out / STORE_NAME).exists():
         time.sleep(0.05)
     committed = 0
-    target = rng.randint(4, 40)
+    target = rng.randint(4, 20)  # well before the end (60 runs), even on a busy machine
     while time.time() < deadline and p.poll() is None and committed < target:
         try:
             committed = len(read_store(out / STORE_NAME)[1])
@@ -118,6 +118,8 @@ def test_killed_study_resumes_to_the_identical_result(tmp_path: Path, sig: int,
         time.sleep(0.02)
     workers = _children(p.pid)
     assert workers, "the study runs worker processes"
+    assert p.poll() is None, (f"the study ended (rc {p.returncode}) before the signal, "
+                              f"with {committed} runs read from the store")
     p.send_signal(sig)
     rc = p.wait(30)
     assert rc == (130 if sig == signal.SIGINT else -signal.SIGKILL)

@@ -101,27 +101,37 @@ def reference_rows(tmp_path_factory: pytest.TempPathFactory) -> list[dict]:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_killed_study_resumes_to_the_identical_result(tmp_path: Path, sig: int,
                                                       reference_rows: list[dict]) -> None:
-    out = tmp_path / "study"
     rng = random.Random(sig)
-    p = subprocess.Popen([*CLI, *STUDY_ARGS, "--jobs", "2", "--out", str(out)],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 60
-    while time.time() < deadline and not (out / STORE_NAME).exists():
-        time.sleep(0.05)
-    committed = 0
-    target = rng.randint(4, 20)  # well before the end (60 runs), even on a busy machine
-    while time.time() < deadline and p.poll() is None and committed < target:
-        try:
-            committed = len(read_store(out / STORE_NAME)[1])
-        except (sqlite3.Error, FileNotFoundError):
-            pass
-        time.sleep(0.02)
-    workers = _children(p.pid)
+    for attempt in range(3):
+        out = tmp_path / f"study{attempt}"
+        p = subprocess.Popen([*CLI, *STUDY_ARGS, "--jobs", "2", "--out", str(out)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        deadline = time.time() + 60
+        while time.time() < deadline and not (out / STORE_NAME).exists():
+            time.sleep(0.05)
+        committed = 0
+        target = rng.randint(4, 20)  # well before the end (60 runs)
+        while time.time() < deadline and p.poll() is None and committed < target:
+            try:
+                committed = len(read_store(out / STORE_NAME)[1])
+            except (sqlite3.Error, FileNotFoundError):
+                pass
+            time.sleep(0.02)
+        workers = _children(p.pid)
+        t_signal = time.time()
+        p.send_signal(sig)
+        rc = p.wait(30)
+        if rc == 0:
+            # the whole study (about a second) ended before the signal (this process was
+            # descheduled on a busy machine): its results were written before the signal,
+            # not after it (a signal that was ignored)
+            assert (out / "study.json").stat().st_mtime <= t_signal, "Ctrl-C was ignored"
+            assert json.loads((out / "study.json").read_text())["runs"] == reference_rows
+            continue
+        break
+    else:
+        pytest.fail("the study ended before the signal in 3 attempts")
     assert workers, "the study runs worker processes"
-    assert p.poll() is None, (f"the study ended (rc {p.returncode}) before the signal, "
-                              f"with {committed} runs read from the store")
-    p.send_signal(sig)
-    rc = p.wait(30)
     assert rc == (130 if sig == signal.SIGINT else -signal.SIGKILL)
     t0 = time.time()
     while any(_alive(w) for w in workers) and time.time() - t0 < 10:

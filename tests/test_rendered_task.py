@@ -83,3 +83,13 @@ def test_sweep_grid_takes_the_start_pseudo_axis_and_integer_fields():
     t = _point_base({}, {"camera.image.supersample": 4.0})
     assert t["camera.image"]["supersample"] == 4 and isinstance(
         t["camera.image"]["supersample"], int)
+
+
+def test_timeout_says_when_theta_is_unknown():
+    """The tracker is still acquiring after one frame (image noise assumed): the servo
+    waits at rest, and the timeout says that theta was unknown, not only 'not reached'."""
+    out = rendered_task(("kinematic",), plate_plant=None, tables={"task": {"duration": 0.01}})
+    by = {r["camera"]: r for r in out["rows"]}
+    assert by["rendered"]["status"] == "timeout"
+    assert "theta unknown" in by["rendered"]["message"]
+    assert "theta unknown" not in by["points"]["message"]  # noise-free: locked at once

@@ -311,7 +311,12 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
     if status == ST_COMPLETED:
         return f"ran {duration:g} s"
     if status == ST_TIMEOUT:
-        return f"goal not reached in {duration:g} s"
+        msg = f"goal not reached in {duration:g} s"
+        if I[I_HAS_GOAL] and X[X_FRAME_J] > 0 and X[X_FMEAS + 4] != X[X_FMEAS + 4]:
+            # the servo waits at rest while theta_tilde is unknown: say so
+            msg += (f"; no angular-position estimate at the end (theta unknown; "
+                    f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots in the last frame)")
+        return msg
     if status == ST_DONE:
         return f"goal reached at t = {t:.2f} s"
     if status == ST_LOST:

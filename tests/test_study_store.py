@@ -65,6 +65,10 @@ def test_chunking_and_schedulers_do_not_change_a_bit() -> None:
                         **kw).runs == serial
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for p in Path("/proc").iterdir():
@@ -104,8 +108,11 @@ def test_killed_study_resumes_to_the_identical_result(tmp_path: Path, sig: int,
     rng = random.Random(sig)
     for attempt in range(3):
         out = tmp_path / f"study{attempt}"
+        # Ctrl-C as from a terminal: a test run started in the background (``cmd &``)
+        # ignores SIGINT, and a child would inherit that and ignore the signal
         p = subprocess.Popen([*CLI, *STUDY_ARGS, "--jobs", "2", "--out", str(out)],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             preexec_fn=_default_sigint)
         deadline = time.time() + 60
         while time.time() < deadline and not (out / STORE_NAME).exists():
             time.sleep(0.05)

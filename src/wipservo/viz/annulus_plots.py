@@ -125,12 +125,15 @@ def plot_annulus_overlay(results: Mapping[str, SimResult]) -> Figure:
     FigureCanvasAgg(fig)
     ax, bx, cx = fig.subplots(1, 3)
     draw_scene(ax, task, first.states[0])
-    for kind, res in results.items():
-        color, label = PLANT_STYLE.get(kind, ("k", kind))
-        ax.plot(res["x"], res["y"], color=color, lw=1.2, label=f"{label} ({res.status})")
+    others = iter(("k", "tab:orange", "tab:green", "tab:purple", "tab:brown"))
+    for n, (kind, res) in enumerate(results.items()):
+        color, label = PLANT_STYLE.get(kind) or (next(others, "k"), kind)
+        ls = "--" if n % 2 else "-"  # curves that nearly coincide stay visible
+        ax.plot(res["x"], res["y"], color=color, ls=ls, lw=1.2,
+                label=f"{label} ({res.status})")
         t, er, eth = _errors(res, task)
-        bx.plot(t, er, color=color, label=label)
-        cx.plot(t, eth, color=color, label=label)
+        bx.plot(t, er, color=color, ls=ls, label=label)
+        cx.plot(t, eth, color=color, ls=ls, label=label)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

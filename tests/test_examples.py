@@ -18,6 +18,7 @@ CASES = {
     "04_custom_robot_and_camera.py": ["my_robot.toml", "custom_robot_annulus.png"],
     "05_gym_env.py": ["gym_balance_episode.png", "gym_balance_frame.png", "gym_servo.gif"],
     "06_jitted_controller.py": ["jitted_controller.png"],
+    "07_rendered_camera.py": ["landmark_view.png"],
 }
 
 

@@ -236,3 +236,35 @@ def test_blurred_dot_centroid_is_the_mean_of_its_sub_instant_images(blur, ss):
     n = [project_point(0.0, 0.0, pz, 0.0, -dist, math.pi / 2, rd_rate * tau,
                        robot.wheel_radius, cam.mount_height, cam.focal_px)[1] for tau in taus]
     assert cv == pytest.approx(cam.cy + np.mean(n), abs=0.03)
+
+
+@pytest.mark.parametrize("blur,ss,k1", [(1, 4, 0.0), (4, 4, 0.05), (3, 3, 0.0)])
+def test_ball_fast_path_equals_the_full_evaluation(blur, ss, k1, monkeypatch):
+    """Pixels whose ball outlines stay clear over the whole exposure take one level
+    (``_far_level``); the same patch evaluated in full at every sub-instant and sample
+    (the fast path switched off) is identical, and most pixels took the fast path."""
+    from wipservo.vision import render as rd
+
+    im = ImageParams(model="rendered", exposure=0.01, blur_samples=blur, supersample=ss,
+                     k1=k1)
+    lm = LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2, form="spheres",
+                        dot_radius=0.03)
+    P, I, cam, lm, robot = packed(im, landmark=lm)
+    st = np.array([0.4, -1.8, math.pi / 2 + 0.1, 0.1, 0.6, -1.0, 1.5, 0, 0])
+    G = P[lay.P_IMG:lay.P_IMG + rd.N_IMG]
+    dots = P[lay.P_IMG_DOTS:lay.P_IMG_DOTS + 10].reshape(5, 2)
+    poses = rd.exposure_poses(G, st, P[lay.P_AXLE], P[lay.P_MOUNT], *P[lay.P_PTS:lay.P_PTS + 3],
+                              P[lay.P_FACING])
+    col, row, _ = rd.predict_dot(G, *P[lay.P_PTS:lay.P_PTS + 3], *st[:4], P[lay.P_AXLE],
+                                 P[lay.P_MOUNT], P[lay.P_LAM])
+    r0, c0 = int(row) - 20, int(col) - 20
+    fast, full = np.zeros((40, 40)), np.zeros((40, 40))
+    real = rd._far_level
+    taken = []
+    monkeypatch.setattr(rd, "_far_level", lambda *a: taken.append(real(*a)) or taken[-1])
+    rd.render_patch(G, dots, poses, P[lay.P_LAM], fast, r0, c0)  # the Python source
+    monkeypatch.setattr(rd, "_far_level", lambda *a: -1.0)
+    rd.render_patch(G, dots, poses, P[lay.P_LAM], full, r0, c0)
+    np.testing.assert_array_equal(fast, full)
+    assert np.mean(np.asarray(taken) >= 0.0) > 0.3
+    assert fast.min() < 0.5 * G[rd.IM_BG_E]  # a ball is in the patch

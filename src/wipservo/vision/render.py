@@ -224,10 +224,19 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
     ss = int(G[IM_SS])
     m = poses.shape[0]
     inv_ss = 1.0 / ss
+    balls = G[IM_FORM] == FORM_SPHERES
+    ref = m // 2
+    sweep = _ball_sweeps(poses, dots, ref) if balls else np.zeros(0)
+    dist_k = 1.0 + 4.0 * (abs(k1) + abs(k2))
     for i in range(out.shape[0]):
         for j in range(out.shape[1]):
             xc, yc = undistort_point((c0 + j + 0.5 - cx) / lam, (r0 + i + 0.5 - cy) / lam,
                                      k1, k2)
+            if balls:
+                lev = _far_level(_pose(poses, ref), xc, yc, G, dots, lam, sweep, dist_k)
+                if lev >= 0.0:  # no ball outline near this pixel at any sub-instant
+                    out[i, j] = lev
+                    continue
             mixed = False
             if ss > 1:
                 for p in range(m):
@@ -255,6 +264,55 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
                         for p in range(m):
                             acc += _level(_pose(poses, p), xs, ys, G, dots)
             out[i, j] = acc * inv_ss * inv_ss / m
+
+
+def _ball_sweeps(poses: np.ndarray, dots: np.ndarray, ref: int) -> np.ndarray:
+    """Per ball, the largest distance [m] its centre moves in the camera frame between
+    sub-instant ``ref`` and any other of the exposure (a bound on how far the ray of a
+    fixed pixel passes it differently)."""
+    out = np.zeros(dots.shape[0])
+    for k in range(dots.shape[0]):
+        vr = _ball_in_camera(_pose(poses, ref), dots[k, 0], dots[k, 1])
+        for p in range(poses.shape[0]):
+            v = _ball_in_camera(_pose(poses, p), dots[k, 0], dots[k, 1])
+            d = math.sqrt((v[0] - vr[0]) ** 2 + (v[1] - vr[1]) ** 2 + (v[2] - vr[2]) ** 2)
+            out[k] = max(out[k], d)
+    return out
+
+
+def _ball_in_camera(b: tuple[float, ...], du: float, dv: float
+                    ) -> tuple[float, float, float]:
+    """The ball centre (0, du, dv) (landmark normal, tangent, up) in the camera frame of
+    pose ``b`` (x right, y down, z optical axis) [m]: the transpose of the pose's
+    rotation applied to the centre's offset from the camera."""
+    w0, w1, w2 = -b[9], du - b[10], dv - b[11]
+    return (b[0] * w0 + b[3] * w1 + b[6] * w2, b[1] * w0 + b[4] * w1 + b[7] * w2,
+            b[2] * w0 + b[5] * w1 + b[8] * w2)
+
+
+def _far_level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray,
+               lam: float, sweep: np.ndarray, dist_k: float) -> float:
+    """The pixel's level when every ball's outline stays clear of it over the whole
+    exposure, else -1 (render it in full).
+
+    The ray of the pixel passes ball k at ``miss`` from its centre at sub-instant ``b``;
+    at any other sub-instant the centre has moved by at most ``sweep[k]`` (the distance to
+    a fixed line is 1-Lipschitz), so when |miss - R| exceeds the supersampling band plus
+    the sweep, no sub-instant sees an outline within the pixel and all of them see the
+    same inside / outside: the mean over the exposure is that one level, exactly."""
+    d2 = xn * xn + yn * yn + 1.0
+    R = G[IM_DOT_R]
+    inside = False
+    for k in range(dots.shape[0]):
+        miss, s = _sphere_miss(b, xn, yn, dots[k, 0], dots[k, 1])
+        if not s > 0.0:
+            return -1.0
+        fp = 1.1 * _BAND * s * d2 / lam * dist_k
+        if abs(miss - R) <= fp + sweep[k]:
+            return -1.0
+        if miss < R:
+            inside = True
+    return G[IM_DOT_E] if inside else G[IM_BG_E]
 
 
 def _pose(poses: np.ndarray, p: int) -> tuple[float, ...]:

@@ -49,8 +49,6 @@ __all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario", "r
 
 SCENARIO_NAMES = ("balance", "constant_velocity", "pitch_correction", "feature_errors",
                   "annulus")
-_TABLES = {"scenario", "plant", "robot", "camera", "camera.image", "landmark", "task", "servo",
-           "noise", "sim", "controller", "options", "description", "study"}
 _BALANCE_PLANTS = ("lqr", "pfl", "both")
 
 

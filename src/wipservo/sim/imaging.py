@@ -61,12 +61,12 @@ from .layout import (
 )
 from .rng import rng_normal
 
-__all__ = ["sensor_dn", "roi_window", "roi_windows", "roi_measure_dot", "roi_detect_image",
+__all__ = ["sensor_dn", "roi_window", "roi_windows", "roi_detect_image",
            "render_detect_roi", "render_frame", "render_view", "pack_view", "predicted_dots",
            "DETECT_CODES"]
 
 _NAN = math.nan
-#: Detector result codes (:func:`roi_measure_dot`).
+#: Detector result codes (:func:`roi_window`, :func:`~wipservo.vision.render.detect_blob`).
 DETECT_CODES = ("found", "no dark pixel", "cut by the image border", "merged / too large",
                 "too small", "behind the camera", "outside the image")
 
@@ -131,13 +131,6 @@ def roi_window(G: np.ndarray, px: float, py: float, pz: float, s: np.ndarray,
     return i0, i1, j0, j1, pc, pr, 0
 
 
-def _detect_undistort(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float,
-                      pr: float, lam: float) -> tuple[float, float, int]:
-    """:func:`~wipservo.vision.render.detect_blob` on a region, undistorted to (h, n)."""
-    h, n, code, _c, _r, _a = _detect_blob_hn(G, img, i0, j0, pc, pr, lam)
-    return h, n, code
-
-
 def _detect_blob_hn(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float, pr: float,
                     lam: float) -> tuple[float, float, int, float, float, float]:
     """(h, n, code) of the region's blob and its distorted centroid (col, row) and area."""
@@ -149,22 +142,6 @@ def _detect_blob_hn(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float,
     xu, yu = undistort_point((col - G[IM_CX]) / lam, (row - G[IM_CY]) / lam, G[IM_K1],
                              G[IM_K2])
     return lam * xu, lam * yu, 0, col, row, area
-
-
-def roi_measure_dot(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, px: float,
-                    py: float, pz: float, s: np.ndarray, axle_h: float, mount_h: float,
-                    lam: float, X: np.ndarray, rng_off: int) -> tuple[float, float, int]:
-    """Render the region around one dot (:func:`roi_window`), apply the sensor, detect the
-    dot there: undistorted (h, n) and a code (an index into :data:`DETECT_CODES`).
-    (One dot on its own: no check for a neighbour merged into its blob; the loop uses
-    :func:`render_detect_roi`.)"""
-    i0, i1, j0, j1, pc, pr, code = roi_window(G, px, py, pz, s, axle_h, mount_h, lam)
-    if code != 0:
-        return _NAN, _NAN, code
-    patch = np.empty((i1 - i0, j1 - j0))
-    render_patch(G, dots, poses, lam, patch, i0, j0)
-    sensor_dn(patch, G, X, rng_off)
-    return _detect_undistort(G, patch, i0, j0, pc, pr, lam)
 
 
 def roi_windows(P: np.ndarray, X: np.ndarray) -> np.ndarray:

@@ -168,9 +168,7 @@ def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
         d2 = xn * xn + yn * yn + 1.0
         for i in range(dots.shape[0]):
             miss, s = _sphere_miss(b, xn, yn, dots[i, 0], dots[i, 1])
-            # one pixel spans about s |d|^2 / lambda metres at the ball; an outline within
-            # its half diagonal (0.71) may cross it (the margin covers the distortion)
-            fp = _BAND * s * d2 / lam * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
+            fp = _ball_footprint(s, d2, lam, G)
             if abs(miss - G[IM_DOT_R]) < fp:
                 return True
         return False
@@ -227,13 +225,12 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
     balls = G[IM_FORM] == FORM_SPHERES
     ref = m // 2
     sweep = _ball_sweeps(poses, dots, ref) if balls else np.zeros(0)
-    dist_k = 1.0 + 4.0 * (abs(k1) + abs(k2))
     for i in range(out.shape[0]):
         for j in range(out.shape[1]):
             xc, yc = undistort_point((c0 + j + 0.5 - cx) / lam, (r0 + i + 0.5 - cy) / lam,
                                      k1, k2)
             if balls:
-                lev = _far_level(_pose(poses, ref), xc, yc, G, dots, lam, sweep, dist_k)
+                lev = _far_level(_pose(poses, ref), xc, yc, G, dots, lam, sweep)
                 if lev >= 0.0:  # no ball outline near this pixel at any sub-instant
                     out[i, j] = lev
                     continue
@@ -266,6 +263,14 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
             out[i, j] = acc * inv_ss * inv_ss / m
 
 
+def _ball_footprint(s: float, d2: float, lam: float, G: np.ndarray) -> float:
+    """Half-width [m] of the supersampling band about a ball's outline for the ray
+    parameter ``s`` and |(x_n, y_n, 1)|^2 = ``d2``: one pixel spans about s d2 / lambda
+    metres at the ball; an outline within its half diagonal (0.71) may cross it (the
+    margin covers the distortion)."""
+    return _BAND * s * d2 / lam * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
+
+
 def _ball_sweeps(poses: np.ndarray, dots: np.ndarray, ref: int) -> np.ndarray:
     """Per ball, the largest distance [m] its centre moves in the camera frame between
     sub-instant ``ref`` and any other of the exposure (a bound on how far the ray of a
@@ -291,7 +296,7 @@ def _ball_in_camera(b: tuple[float, ...], du: float, dv: float
 
 
 def _far_level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray,
-               lam: float, sweep: np.ndarray, dist_k: float) -> float:
+               lam: float, sweep: np.ndarray) -> float:
     """The pixel's level when every ball's outline stays clear of it over the whole
     exposure, else -1 (render it in full).
 
@@ -307,7 +312,7 @@ def _far_level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: 
         miss, s = _sphere_miss(b, xn, yn, dots[k, 0], dots[k, 1])
         if not s > 0.0:
             return -1.0
-        fp = 1.1 * _BAND * s * d2 / lam * dist_k
+        fp = 1.1 * _ball_footprint(s, d2, lam, G)
         if abs(miss - R) <= fp + sweep[k]:
             return -1.0
         if miss < R:

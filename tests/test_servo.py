@@ -10,6 +10,7 @@ import pytest
 from wipservo.control.servo import (
     DONE,
     FINAL,
+    M_T_GOAL,
     N_MEM,
     ROT,
     SPIRAL,
@@ -82,20 +83,95 @@ def test_servo_law_modes_and_signs():
     sp = ServoParams()
     g, m = sp.gains(), np.zeros(N_MEM)
     # theta error negative -> travel CCW (sigma = +1); r above mid -> forward spiral
-    v, w = servo_law(g, m, 0.0, 0.0, 4.0, -1.0, 0.0)
+    v, w = servo_law(g, m, 0.0, 0.0, 4.0, -1.0, 0.0, 0.0)
     assert int(m[0]) == ROT and v == 0.0
     assert m[1] == pytest.approx(sp.beta_s)
     assert w == pytest.approx(-sp.k_beta * sp.beta_s)   # rotate so that beta grows
-    v, w = servo_law(g, m, 0.02, sp.beta_s, 4.0, -1.0, 0.0)
+    v, w = servo_law(g, m, 0.02, sp.beta_s, 4.0, -1.0, 0.0, 0.0)
     assert int(m[0]) == SPIRAL and v == sp.v0
-    v, w = servo_law(g, m, 0.04, sp.beta_s, 4.0, 0.001, 0.4)      # theta reached
+    v, w = servo_law(g, m, 0.04, sp.beta_s, 4.0, 0.001, 0.4, 0.0)      # theta reached
     assert int(m[0]) == ROT and m[1] == 0.0
-    servo_law(g, m, 0.06, 0.0, 4.0, 0.001, 0.0)
+    servo_law(g, m, 0.06, 0.0, 4.0, 0.001, 0.0, 0.0)
     assert int(m[0]) == FINAL
-    v, w = servo_law(g, m, 0.08, 0.0, 4.0, 0.001, 0.0)
+    v, w = servo_law(g, m, 0.08, 0.0, 4.0, 0.001, 0.0, 0.0)
     assert v == pytest.approx(min(sp.k_r * (4.0 - sp.r_star), sp.v0))
-    servo_law(g, m, 0.1, 0.0, sp.r_star + 0.001, 0.0, 0.0)
+    servo_law(g, m, 0.1, 0.0, sp.r_star + 0.001, 0.0, 0.0, 0.0)
+    assert int(m[0]) == FINAL      # in the tolerances, but not yet at rest for settle_time
+    n = round(sp.settle_time / 0.02)
+    for k in range(1, n):
+        servo_law(g, m, 0.1 + 0.02 * k, 0.0, sp.r_star + 0.001, 0.0, 0.0, 0.0)
+        assert int(m[0]) == FINAL
+    servo_law(g, m, 0.1 + 0.02 * n, 0.0, sp.r_star + 0.001, 0.0, 0.0, 0.0)
     assert int(m[0]) == DONE
+
+
+def _final(sp):
+    g, m = sp.gains(), np.zeros(N_MEM)
+    servo_law(g, m, 0.0, 0.0, sp.r_star, 0.0, 0.0, 0.0)   # |theta| <= eps_theta: FINAL next
+    servo_law(g, m, 0.02, 0.0, sp.r_star + 0.5, 0.0, 0.0, 0.0)
+    assert int(m[0]) == FINAL
+    return g, m
+
+
+@pytest.mark.parametrize("v, w", [(0.05, 0.0), (0.0, 0.05), (-0.02, 0.0), (0.0, -0.03)])
+def test_done_needs_rest(v, w):
+    """In the goal tolerances while still moving (measured |v| >= v_rest or |omega| >=
+    omega_rest): never DONE, however long."""
+    sp = ServoParams()
+    g, m = _final(sp)
+    for k in range(200):
+        servo_law(g, m, 0.04 + 0.02 * k, 0.0, sp.r_star + 0.001, 0.0, v, w)
+        assert int(m[0]) == FINAL
+    assert m[M_T_GOAL] == pytest.approx(0.04)   # the paper's instant is kept
+    # rest resets the settle timer: settle_time after the robot stopped, not before
+    t0 = 0.04 + 0.02 * 200
+    k = 0
+    while int(m[0]) != DONE:
+        servo_law(g, m, t0 + 0.02 * k, 0.0, sp.r_star + 0.001, 0.0, 0.0, 0.0)
+        k += 1
+    assert 0.02 * (k - 1) == pytest.approx(sp.settle_time)
+
+
+def test_leaving_the_tolerance_restarts_the_settle_time():
+    sp = ServoParams()
+    g, m = _final(sp)
+    servo_law(g, m, 1.0, 0.0, sp.r_star, 0.0, 0.0, 0.0)
+    servo_law(g, m, 1.3, 0.0, sp.r_star + 2 * sp.eps_r, 0.0, 0.0, 0.0)   # out of range
+    servo_law(g, m, 1.4, 0.0, sp.r_star, 0.0, 0.0, 0.0)
+    servo_law(g, m, 1.6, 0.0, sp.r_star, 0.0, 0.0, 0.0)
+    assert int(m[0]) == FINAL              # 0.2 s at rest since re-entering, not 0.6
+    servo_law(g, m, 1.9, 0.0, sp.r_star, 0.0, 0.0, 0.0)
+    assert int(m[0]) == DONE
+
+
+@pytest.mark.parametrize("final", ["A", "B"])
+def test_final_on_the_wrong_side_replans_in_both_variants(final):
+    """Converged in r and beta with theta_tilde outside eps_theta_done: a re-plan, never
+    DONE (FINAL B used to have its own done test)."""
+    from wipservo.control.servo import final_b_update
+
+    sp = ServoParams(final=final)
+    g, m = _final(sp)
+    for k in range(60):
+        v, w = servo_law(g, m, 0.04 + 0.02 * k, 0.0, sp.r_star, 0.3, 0.0, 0.0)
+        if final == "B" and int(m[0]) == FINAL:
+            v, w = final_b_update(g, m, 0.0, 0.1, 0.0)
+        assert int(m[0]) != DONE
+    assert int(m[0]) in (ROT, SPIRAL)
+
+
+def test_predictive_rot_hands_over_only_at_rest():
+    """Predictive guard: ROT at its target bearing but the measured speed above v_stop
+    stays in ROT (a looser stop test fails here)."""
+    sp = ServoParams(guard="predictive", stop_time=1.0, stop_pad=0.05, yaw_lag=0.0)
+    g, m = sp.gains(), np.zeros(N_MEM)
+    servo_law(g, m, 0.0, 0.0, 4.0, -1.0, 0.0, 0.0)
+    beta_t = m[1]
+    for k in range(1, 30):
+        servo_law(g, m, 0.02 * k, beta_t, 4.0, -1.0, 1.5 * sp.v_stop, 0.0)
+        assert int(m[0]) == ROT
+    servo_law(g, m, 0.7, beta_t, 4.0, -1.0, 0.5 * sp.v_stop, 0.0)
+    assert int(m[0]) == SPIRAL
 
 
 def test_one_controller_object_drives_all_three_plants():
@@ -160,7 +236,9 @@ def test_measurement_protocol_user_controller():
             return ServoOutput(0.0, 0.0, "DONE" if self.calls > 3 else "ROT", {})
 
     res = run_annulus("kinematic", servo=Spin(), config=KIN_CFG)
-    assert res.status == "done" and res.t_end == pytest.approx(3 * 0.02)
+    # it claims DONE at the start: the end rule judges the true state, 1.5 m off the goal
+    assert res.status == "off_goal" and res.t_end == pytest.approx(3 * 0.02)
+    assert "|e_r| = 1.5 m > 0.02" in res.message
 
 
 @pytest.mark.parametrize(("field", "value"), [("beta_s", 2.0), ("r_star", 9.0), ("v0", -1.0),

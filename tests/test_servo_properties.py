@@ -110,7 +110,7 @@ def test_opposite_start_is_not_a_false_done():
 
 
 def _law(g, m, t, beta, r, th, v=0.0):
-    return servo_law(g, m, t, beta, r, th, v)
+    return servo_law(g, m, t, beta, r, th, v, 0.0)
 
 
 def test_progress_guard_ignores_a_crossing_of_pi():

@@ -26,7 +26,10 @@ __all__ = ["ServoParams", "SwitchedServoController", "ServoMeasurement", "ServoO
            "N_GAINS", "N_MEM"]
 
 ROT, SPIRAL, FINAL, DONE = 0, 1, 2, 3
-MODE_NAMES = ("ROT", "SPIRAL", "FINAL", "DONE")
+#: ACQUIRE is not a mode of the automaton: the loop turns toward the landmark centre while
+#: the angular position is unknown (:func:`acquire_law`), before the servo's first call.
+ACQUIRE = 4
+MODE_NAMES = ("ROT", "SPIRAL", "FINAL", "DONE", "ACQUIRE")
 
 GUARDS = ("paper", "predictive")
 GUARD_PAPER, GUARD_PREDICTIVE = 0, 1
@@ -38,13 +41,17 @@ G_EPS_B, G_EPS_R, G_EPS_TH, G_DWELL = range(8, 12)
 # [s] (stopping distance per unit speed), fixed radial pad [m] and the speed below which
 # the robot counts as stopped [m/s], yaw lag of the balance controller's closed loop [s]
 G_EPS_TH_DONE, G_GUARD, G_T_STOP, G_R_PAD, G_V_STOP, G_T_YAW = range(12, 18)
-N_GAINS = 18
+# rest bounds of DONE on the measured speed [m/s] and yaw rate [rad/s], settle time [s]
+G_V_REST, G_W_REST, G_SETTLE = range(18, 21)
+N_GAINS = 21
 # mode-memory layout: current mode, target bearing, direction d, mode after ROT,
 # travel direction sigma, time the mode was entered, number of switches, initialised flag,
-# unwrapped theta_tilde (continuous across +-pi), bearing and time of the previous frame
+# unwrapped theta_tilde (continuous across +-pi), bearing and time of the previous frame,
+# start of the current stay at rest at the goal (-1: none), first instant inside the goal
+# tolerances (the paper's DONE instant; -1: not yet)
 (M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT, M_TH_UNW,
- M_BETA_PREV, M_T_PREV) = range(11)
-N_MEM = 11
+ M_BETA_PREV, M_T_PREV, M_T_SETTLE, M_T_GOAL) = range(13)
+N_MEM = 13
 
 
 @dataclass(frozen=True)
@@ -81,8 +88,15 @@ class ServoParams:
         annulus (the optional remedy of equations.md 6.6; 0 = the paper's controller).
     eps_theta_done : float
         DONE tolerance on the angular position error |theta_tilde| [rad]: DONE needs
-        |e_r| < eps_r, |e_beta| < eps_beta *and* |e_theta| < eps_theta_done. A FINAL that
+        |e_r| < eps_r, |e_beta| < eps_beta *and* |e_theta| < eps_theta_done, and the robot
+        at rest there (``v_rest``, ``omega_rest``, ``settle_time``). A FINAL that
         converges in r and beta away from theta* re-plans (ROT -> SPIRAL) instead.
+    v_rest, omega_rest : float
+        DONE needs the measured speed |v| < v_rest [m/s] and yaw rate |omega| <
+        omega_rest [rad/s] (odometry) inside the goal tolerances ...
+    settle_time : float
+        ... continuously for this long [s]: the robot has stopped at the goal (the
+        FINAL law keeps acting meanwhile, so a stop that overshoots is brought back).
     guard : {"paper", "predictive"}
         ``"paper"``: the kinematic switching rules of equations.md 6.4 (the faithful
         controller). ``"predictive"`` (beyond the paper): the spirals end, and the goal
@@ -126,15 +140,18 @@ class ServoParams:
     stop_pad: float = 0.0
     v_stop: float = 0.02
     yaw_lag: float = 0.0
+    v_rest: float = 0.01
+    omega_rest: float = 0.02
+    settle_time: float = 0.5
 
     def __post_init__(self) -> None:
         o = "ServoParams"
         if self.guard not in GUARDS:
             raise ValueError(f"ServoParams.guard = {self.guard!r}: allowed "
                              + " or ".join(repr(k) for k in GUARDS))
-        for name in ("eps_theta_done", "v_stop"):
+        for name in ("eps_theta_done", "v_stop", "v_rest", "omega_rest"):
             object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
-        for name in ("stop_time", "stop_pad", "yaw_lag"):
+        for name in ("stop_time", "stop_pad", "yaw_lag", "settle_time"):
             object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0,
                                                       low_inclusive=True))
         for name in ("v0", "omega_max", "k_beta", "k_r", "eps_beta", "eps_r", "eps_theta",
@@ -180,7 +197,8 @@ class ServoParams:
                 self.omega_max,
                 self.k_beta, self.k_r, self.eps_beta, self.eps_r, self.eps_theta, self.dwell,
                 self.eps_theta_done, float(GUARDS.index(self.guard)), self.stop_time,
-                self.stop_pad, self.v_stop, self.yaw_lag]
+                self.stop_pad, self.v_stop, self.yaw_lag, self.v_rest, self.omega_rest,
+                self.settle_time]
         return g
 
     @property
@@ -233,8 +251,42 @@ def _plan(m: np.ndarray, g: np.ndarray, t: float, r: float, theta_err: float) ->
     _enter(m, ROT, t)
 
 
+def _goal_rule(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
+               theta_err: float, v_meas: float, omega_meas: float) -> int:
+    """The FINAL -> DONE rule (equations.md 6.4, with rest): 0 go on, 1 DONE, 2 re-plan.
+
+    In the goal tolerances (|r - r*| < eps_r, |beta| < eps_beta) with |theta_tilde| <
+    eps_theta_done, the first such instant is kept (``M_T_GOAL``: the paper's DONE
+    instant); DONE needs, besides, the measured |v| < v_rest and |omega| < omega_rest,
+    held for settle_time. With theta_tilde outside its tolerance there, the approach
+    ended on the wrong side: re-plan.
+    """
+    if abs(r - g[G_RSTAR]) < g[G_EPS_R] and abs(beta) < g[G_EPS_B]:
+        if not abs(theta_err) < g[G_EPS_TH_DONE]:
+            m[M_T_SETTLE] = -1.0
+            return 2
+        if m[M_T_GOAL] < 0.0:
+            m[M_T_GOAL] = t
+        if abs(v_meas) < g[G_V_REST] and abs(omega_meas) < g[G_W_REST]:
+            if m[M_T_SETTLE] < 0.0:
+                m[M_T_SETTLE] = t
+            if t - m[M_T_SETTLE] >= g[G_SETTLE] - 1e-12:
+                return 1
+            return 0
+    m[M_T_SETTLE] = -1.0
+    return 0
+
+
+def acquire_law(g: np.ndarray, beta: float) -> tuple[float, float]:
+    """While the angular position is unknown (the tracker has no lock: corner dots outside
+    the image), turn in place toward the landmark centre: v = 0, omega = sat(k_beta beta,
+    omega_max) (equations.md 6.4, ACQUIRE). Bounded by omega_max, it ends once beta ~ 0,
+    where the whole landmark is in the image and the tracker can lock."""
+    return 0.0, _sat(g[G_KB] * beta, g[G_WMAX])
+
+
 def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
-              theta_err: float, v_meas: float) -> tuple[float, float]:
+              theta_err: float, v_meas: float, omega_meas: float) -> tuple[float, float]:
     """One frame of the switched controller: update the mode memory ``m``, return (v, omega).
 
     Modes and laws are those of equations.md 6.3; the switching logic is 6.4 with two
@@ -245,8 +297,11 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
       +-pi (the start opposite the goal, where a small backward motion flips the sign)
       never reads as "theta* reached";
     * FINAL -> DONE needs |r - r*| < eps_r, |beta| < eps_beta and
-      |theta_tilde| < eps_theta_done; a FINAL converged in r and beta with theta_tilde
-      outside the tolerance re-plans (ROT -> SPIRAL) instead of ending.
+      |theta_tilde| < eps_theta_done, *and the robot at rest*: measured |v| < v_rest and
+      |omega| < omega_rest held for settle_time (:func:`_goal_rule`; the FINAL law acts
+      meanwhile, so a stop that carries the robot out of tolerance is corrected); a FINAL
+      converged in r and beta with theta_tilde outside the tolerance re-plans (ROT ->
+      SPIRAL) instead of ending.
 
     With ``guard = "predictive"`` (beyond the paper) the balancing robot's stopping
     distance after a stop command, D = T_stop |v_meas| + r_pad (T_stop identified from
@@ -279,7 +334,9 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
     theta_err : float
         Angular position error wrap(theta - theta*) around the landmark [rad].
     v_meas : float
-        Measured forward speed [m/s] (odometry).
+        Measured forward speed [m/s] (wheel odometry).
+    omega_meas : float
+        Measured yaw rate [rad/s] (wheel odometry); DONE's rest test.
 
     Returns
     -------
@@ -290,6 +347,7 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
     if m[M_INIT] == 0.0:
         m[M_SWITCHES] = -1.0
         m[M_BETA_PREV], m[M_T_PREV] = beta, t
+        m[M_T_SETTLE], m[M_T_GOAL] = -1.0, -1.0
         _plan(m, g, t, r, theta_err)
     else:
         m[M_TH_UNW] += _wrap(theta_err - m[M_TH_UNW])
@@ -321,10 +379,11 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
                 d = -d
                 m[M_D], m[M_BETA_T], m[M_NEXT] = d, d * sigma * beta_s, SPIRAL
                 _enter(m, ROT, t)
-        elif mode == FINAL and abs(r - g[G_RSTAR]) < g[G_EPS_R] and abs(beta) < g[G_EPS_B]:
-            if abs(theta_err) < g[G_EPS_TH_DONE]:
+        elif mode == FINAL:
+            rule = _goal_rule(g, m, t, beta, r, theta_err, v_meas, omega_meas)
+            if rule == 1:
                 _enter(m, DONE, t)
-            else:
+            elif rule == 2:
                 _plan(m, g, t, r, theta_err)
     mode = int(m[M_MODE])
     if mode == ROT:
@@ -340,21 +399,20 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
 
 #: The numba-compilable functions of this module, in dependency order (the compiled engine
 #: registers them with ``register_jitable``).
-def final_b_update(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
-                   theta_err: float, v_ibvs: float, omega_ibvs: float) -> tuple[float, float]:
-    """FINAL variant B after :func:`servo_law`: the h-only IBVS command (5.5) until the
-    goal range and bearing are reached; there DONE if |e_theta| is within
-    ``eps_theta_done``, else a re-plan (the approach ended on the wrong side)."""
-    if abs(r - g[G_RSTAR]) < g[G_EPS_R] and abs(beta) < g[G_EPS_B]:
-        if abs(theta_err) < g[G_EPS_TH_DONE]:
-            _enter(m, DONE, t)
-            return 0.0, 0.0
-        _plan(m, g, t, r, theta_err)
+def final_b_update(g: np.ndarray, m: np.ndarray, beta: float, v_ibvs: float,
+                   omega_ibvs: float) -> tuple[float, float]:
+    """FINAL variant B after :func:`servo_law`: the h-only IBVS command (5.5); DONE by the
+    same goal-and-rest rule as variant A (:func:`_goal_rule`), a re-plan where the
+    approach ended on the wrong side."""
+    if int(m[M_MODE]) == DONE:
+        return 0.0, 0.0
+    if int(m[M_MODE]) != FINAL:  # servo_law re-planned this frame
         return 0.0, _sat(g[G_KB] * (beta - m[M_BETA_T]), g[G_WMAX])
     return v_ibvs, omega_ibvs
 
 
-JITABLE_FUNCTIONS = (_sat, _wrap, _enter, _plan, servo_law, final_b_update)
+JITABLE_FUNCTIONS = (_sat, _wrap, _enter, _plan, _goal_rule, acquire_law, servo_law,
+                     final_b_update)
 
 
 class ServoMeasurement(NamedTuple):
@@ -371,11 +429,14 @@ class ServoMeasurement(NamedTuple):
     r : float
         Range measurement [m].
     v_meas : float
-        Odometry forward speed [m/s].
+        Odometry forward speed [m/s] (the wheel encoders, not the plant's true speed).
     theta_err : float
         wrap(theta - theta*) [rad], from image triangulation (5.2) or the simulator.
     beta : float
         Bearing of the landmark centre [rad], -atan(h_centre / lambda).
+    omega_meas : float
+        Odometry yaw rate [rad/s]; DONE needs it below ``ServoParams.omega_rest`` (the
+        default nan never counts as at rest).
     """
 
     t: float
@@ -386,6 +447,7 @@ class ServoMeasurement(NamedTuple):
     v_meas: float
     theta_err: float
     beta: float
+    omega_meas: float = math.nan
 
 
 class ServoOutput(NamedTuple):
@@ -447,12 +509,12 @@ class SwitchedServoController:
 
     def __call__(self, meas: ServoMeasurement) -> ServoOutput:
         """Velocity command for one frame."""
-        v, w = servo_law(self.g, self.m, meas.t, meas.beta, meas.r, meas.theta_err, meas.v_meas)
+        v, w = servo_law(self.g, self.m, meas.t, meas.beta, meas.r, meas.theta_err, meas.v_meas,
+                         meas.omega_meas)
         mode = int(self.m[M_MODE])
         if mode == FINAL and self.params.final == "B":
             v, w = self._ibvs(meas)
-            v, w = final_b_update(self.g, self.m, meas.t, meas.beta, meas.r, meas.theta_err,
-                                  v, w)
+            v, w = final_b_update(self.g, self.m, meas.beta, v, w)
         return ServoOutput(v, w, MODE_NAMES[int(self.m[M_MODE])],
                            {"mode": float(self.m[M_MODE]), "beta_t": float(self.m[M_BETA_T]),
                             "d": float(self.m[M_D])})

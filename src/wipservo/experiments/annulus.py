@@ -20,6 +20,7 @@ from ..params import CameraParams, ImageParams, WIPParams
 from ..params._validate import check_real, check_unknown_keys
 from ..params.landmark import LandmarkParams
 from ..sim import (
+    GoalTolerance,
     SimConfig,
     SimResult,
     ThetaTracking,
@@ -35,7 +36,7 @@ from .controllers import make_controller
 from .physics import describe_plant, make_plant, plant_model
 
 __all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
-           "guard_model",
+           "guard_model", "with_guard_model",
            "annulus_metrics", "start_state", "goal_image", "default_servo"]
 
 PLANTS = ("kinematic", "lqr", "pfl")
@@ -74,6 +75,11 @@ class AnnulusTask:
         raw per-frame triangulation, which pixel noise can flip to the mirror solution.
     image : ImageParams
         The camera model (``[camera.image]``): projected points (default) or rendered.
+    goal_tol_r, goal_tol_theta, goal_tol_beta : float
+        What ``done`` means, judged on the true state when the servo declares DONE:
+        |r - r*| [m], |theta - theta*| [rad], |beta| [rad] (else ``off_goal``).
+    rest_tol_v, rest_tol_omega : float
+        ... and the true |v| [m/s], |omega| [rad/s] at rest.
     """
 
     landmark: LandmarkParams = field(default_factory=LandmarkParams)
@@ -88,6 +94,11 @@ class AnnulusTask:
     lost_timeout: float = 0.0
     theta_tracking: bool = True
     image: ImageParams = field(default_factory=ImageParams)
+    goal_tol_r: float = 0.02
+    goal_tol_theta: float = 0.1
+    goal_tol_beta: float = 0.02
+    rest_tol_v: float = 0.02
+    rest_tol_omega: float = 0.04
 
     def __post_init__(self) -> None:
         o = "AnnulusTask"
@@ -100,6 +111,10 @@ class AnnulusTask:
                                                      high=math.pi))
         object.__setattr__(self, "duration", check_real(o, "duration", self.duration,
                                                         low=0.0))
+        for name in ("goal_tol_r", "goal_tol_theta", "goal_tol_beta", "rest_tol_v",
+                     "rest_tol_omega"):
+            object.__setattr__(self, name, check_real(o, name, getattr(self, name),
+                                                      low=0.0))
 
     @property
     def goal_xy(self) -> tuple[float, float]:
@@ -113,7 +128,14 @@ class AnnulusTask:
         return {"method": self.method, "theta_source": self.theta_source, "noise": self.noise,
                 "lost_timeout": self.lost_timeout,
                 "theta_tracking": ThetaTracking(enabled=self.theta_tracking),
-                "image": self.image}
+                "image": self.image, "goal": self.goal_tolerance}
+
+    @property
+    def goal_tolerance(self) -> GoalTolerance:
+        """The end rule's judge of a DONE (:class:`~wipservo.sim.visual.GoalTolerance`)."""
+        return GoalTolerance(r_star=self.servo.r_star, r=self.goal_tol_r,
+                             theta=self.goal_tol_theta, beta=self.goal_tol_beta,
+                             v=self.rest_tol_v, omega=self.rest_tol_omega)
 
     def replace(self, **changes: Any) -> AnnulusTask:
         """A validated copy with some fields changed."""
@@ -126,7 +148,9 @@ class AnnulusTask:
                 "beta0": self.beta0, "servo": self.servo.to_dict(), "duration": self.duration,
                 "method": self.method, "theta_source": self.theta_source,
                 "noise": self.noise.to_dict(), "lost_timeout": self.lost_timeout,
-                "theta_tracking": self.theta_tracking, **(
+                "theta_tracking": self.theta_tracking, "goal_tol_r": self.goal_tol_r,
+                "goal_tol_theta": self.goal_tol_theta, "goal_tol_beta": self.goal_tol_beta,
+                "rest_tol_v": self.rest_tol_v, "rest_tol_omega": self.rest_tol_omega, **(
                     {"image": self.image.to_dict()} if self.image.rendered else {})}
 
 
@@ -173,11 +197,8 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
         raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
                          f"camera's half field of view {camera.half_fov_h:.4f} rad")
     config = (config or SimConfig()).replace(duration=task.duration)
-    if task.servo.guard == "predictive" and servo is None:
-        gm = guard_model(plant, robot, controller_options, config, task.servo.v0)
-        task = task.replace(servo=task.servo.replace(stop_time=gm["stop_time"],
-                                                     stop_pad=gm["stop_pad"],
-                                                     yaw_lag=gm["yaw_lag"]))
+    if servo is None:
+        task = with_guard_model(task, plant, robot, controller_options, config)
     ctrl = make_controller(plant, robot, controller_options, config.control_dt)
     servo = servo or default_servo(task, camera, robot)
     source = VisualServoSource(servo, camera, task.landmark, robot, **task.source_options())
@@ -202,6 +223,22 @@ def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,
 
 
 GUARD_PAD_M = 0.02   # safety pad of the predictive guard's radial reach [m]
+
+
+def with_guard_model(task: AnnulusTask, plant: str, robot: WIPParams,
+                     controller_options: dict[str, Any] | None, config: SimConfig
+                     ) -> AnnulusTask:
+    """The task with the predictive guard's stopping model identified for this plant and
+    balance controller (:func:`guard_model`), where ``servo.guard = "predictive"`` and
+    the file left stop_time, stop_pad and yaw_lag at 0; the task itself otherwise. Every
+    entry point that builds an annulus run (``run_annulus``, studies, sweeps) goes
+    through here, so they run the same servo."""
+    sp = task.servo
+    if sp.guard != "predictive" or (sp.stop_time, sp.stop_pad, sp.yaw_lag) != (0, 0, 0):
+        return task
+    gm = guard_model(plant, robot, controller_options, config, sp.v0)
+    return task.replace(servo=sp.replace(stop_time=gm["stop_time"], stop_pad=gm["stop_pad"],
+                                         yaw_lag=gm["yaw_lag"]))
 
 
 def guard_model(plant: str, robot: WIPParams, controller_options: dict[str, Any] | None,
@@ -313,12 +350,21 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
     if len(t) == 0:
         return out
     mode = fr.get("mode", np.full(len(t), np.nan))
-    valid = np.isfinite(mode)
+    # the servo's modes (ACQUIRE frames come before its first call)
+    valid = np.isfinite(mode) & (mode < len(MODE_NAMES) - 1)
     m = mode[valid].astype(int)
     out["switches"] = int(np.count_nonzero(np.diff(m))) if len(m) else 0
     dt_frame = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    out["time_in_mode"] = {MODE_NAMES[k]: round(float(np.count_nonzero(m == k) * dt_frame), 6)
-                           for k in range(len(MODE_NAMES))}
+    out["time_in_mode"] = {MODE_NAMES[k]: round(float(np.count_nonzero(mode == k) * dt_frame),
+                                                6) for k in range(len(MODE_NAMES))}
+    # the paper's instant (first inside the goal tolerances, before the stop) beside the
+    # completion time (stopped there), and the speed when each was reached
+    in_goal = valid & (np.abs(fr["r"] - sp.r_star) < sp.eps_r) & \
+        (np.abs(fr["beta"]) < sp.eps_beta) & (np.abs(fr["theta_err"]) < sp.eps_theta_done)
+    idx = np.flatnonzero(in_goal & (mode == 2)) if "mode" in fr else np.zeros(0, int)
+    out["goal_time"] = float(t[idx[0]]) if len(idx) else None
+    out["v_at_goal_time"] = float(fr["v_true"][idx[0]]) if len(idx) else None
+    out["v_at_done"] = float(res["v"][-1]) if res.status == "done" else None
     # legs: entries into SPIRAL
     out["spiral_legs"] = int(np.count_nonzero((m[1:] == 1) & (m[:-1] != 1)) + (m[:1] == 1).sum())
     out["rotations"] = int(np.count_nonzero((m[1:] == 0) & (m[:-1] != 0)) + (m[:1] == 0).sum())

@@ -436,17 +436,29 @@ def criterion_c5(lqr: Mapping[str, float], pfl: Mapping[str, float],
 C6_V_TOL = 1e-3  # m/s: the PFL tracks "better" only by more than this
 
 
-def criterion_c6(abs_v_error: Mapping[str, float]) -> tuple[str, dict[str, bool]]:
+def criterion_c6(abs_v_error: Mapping[str, float]) -> tuple[str, dict[str, bool], str]:
     """C6: the PFL's speed error |v_d - mean v| (last 5 s at v_d = 0.5 m/s) is smaller, by
-    more than 1e-3 m/s, than that of each LQR variant that does track speed: references
-    (A) integrated and (B) velocity-only, frictionless and with friction b_g = 2 known to
-    the models. All four comparisons: reproduced; some: partial; none: not reproduced.
-    (The literal references (C) are not a tracking controller; reported only.)"""
+    more than 1e-3 m/s, than the LQR's. Two comparisons: against the paper's LQR (its
+    literal references (C), eqs. (7)/(9), open loop in velocity), frictionless and with
+    friction b_g = 2 known to the models; and against the LQR variants that do track
+    speed, references (A) integrated and (B) velocity-only, in both conditions.
+    Reproduced if the PFL beats every variant; partial if it beats the paper's LQR in both
+    conditions but not every tracking variant (or only some comparisons hold); else not
+    reproduced. The third return value says which comparison holds."""
     e = abs_v_error
-    keys = ("lqr_A", "lqr_B", "lqr_A_friction", "lqr_B_friction")
-    checks = {f"pfl_below_{k}": bool(e[pfl_key] + C6_V_TOL < e[k]) for k, pfl_key in
-              zip(keys, ("pfl", "pfl", "pfl_friction", "pfl_friction"), strict=True)}
-    return status_all_any(list(checks.values())), checks
+    pairs = (("lqr_C", "pfl"), ("lqr_C_friction", "pfl_friction"), ("lqr_A", "pfl"),
+             ("lqr_B", "pfl"), ("lqr_A_friction", "pfl_friction"),
+             ("lqr_B_friction", "pfl_friction"))
+    checks = {f"pfl_below_{k}": bool(e[p] + C6_V_TOL < e[k]) for k, p in pairs}
+    paper = checks["pfl_below_lqr_C"] and checks["pfl_below_lqr_C_friction"]
+    tracking = [v for k, v in checks.items() if not k.startswith("pfl_below_lqr_C")]
+    if paper and all(tracking):
+        return "reproduced", checks, "the paper's LQR (C) and the tracking LQRs (A, B)"
+    if paper:
+        return "partial", checks, "the paper's LQR (C) only, not the tracking LQRs (A, B)"
+    if any(checks.values()):
+        return "partial", checks, "some comparisons only (see checks)"
+    return "not_reproduced", checks, "none"
 
 
 def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
@@ -664,11 +676,11 @@ def balance_claims(quick: bool = False, *, out_dir: str | Path | None = None
          "lqr_B_friction": abs(m_lqr_b_f["v_error_last5"]),
          "lqr_C": abs(m_lqr_c["v_error_last5"]),
          "lqr_C_friction": abs(m_lqr_c_f["v_error_last5"])}
-    st6, c6 = criterion_c6(e)
+    st6, c6, holds6 = criterion_c6(e)
     claims.append(Claim(
         "C6", "PFL gives closed-loop velocity control; LQR is effectively open-loop",
         " ".join(criterion_c6.__doc__.split()),
-        {"abs_v_error": e,
+        {"abs_v_error": e, "holds_against": holds6,
          "pfl_friction": _pick(mcf["pfl"], *k), "lqr_A_friction": _pick(mcf["lqr"], *k),
          "lqr_B_friction": _pick(m_lqr_b_f, *k), "lqr_C_friction": _pick(m_lqr_c_f, *k),
          "frictionless": {"pfl": _pick(mc["pfl"], *k), "lqr_A": _pick(mc["lqr"], *k),

@@ -157,7 +157,9 @@ def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
     task_d = _angle_fields(t.get("task", {}), "task", ("theta0", "beta0"))
     task_d.pop("allow_outside_annulus", None)  # checked by schema.check_physics
     check_unknown_keys("task", task_d, {"r0", "theta0", "beta0", "duration", "method",
-                                        "theta_source", "lost_timeout", "theta_tracking"})
+                                        "theta_source", "lost_timeout", "theta_tracking",
+                                        "goal_tol_r", "goal_tol_theta", "goal_tol_beta",
+                                        "rest_tol_v", "rest_tol_omega"})
     servo = ServoParams.from_dict(t.get("servo", {}))
     noise = VisionNoise.from_dict(t.get("noise", {}))
     image = ImageParams.from_dict(t.get("camera.image", {}))

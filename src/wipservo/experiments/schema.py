@@ -134,14 +134,20 @@ _TASK = {"r0": _r(0.0, 1e4, True), "theta0": _ANGLE, "theta0_deg": _r(-1e5, 1e5)
          "method": Field("str", choices=("exact", "first_order", "raw", "h_only")),
          "theta_source": Field("str", choices=("image", "true")),
          "lost_timeout": _r(0.0, 1e6), "theta_tracking": Field("bool"),
-         "allow_outside_annulus": Field("bool")}
+         "allow_outside_annulus": Field("bool"), "goal_tol_r": _r(0.0, 100.0, True),
+         "goal_tol_theta": _r(0.0, math.pi, True), "goal_tol_beta": _r(0.0, math.pi, True),
+         "rest_tol_v": _r(0.0, 100.0, True), "rest_tol_omega": _r(0.0, 100.0, True)}
 _SERVO = {"beta_s": _r(0.0, math.pi / 2), "beta_s_deg": _r(0.0, 90.0),
           "r_min": _r(0.0, 1e4), "r_max": _r(0.0, 1e4), "r_star": _r(0.0, 1e4),
           "v0": _r(0.0, 1e3), "omega_max": _r(0.0, 1e3), "k_beta": _r(0.0, 1e4),
           "k_r": _r(0.0, 1e4), "eps_beta": _r(0.0, 10.0), "eps_r": _r(0.0, 100.0),
           "eps_theta": _r(0.0, 10.0), "dwell": _r(0.0, 1e4),
           "final": Field("str", choices=("A", "B")), "k_ibvs": _r(0.0, 1e4),
-          "radius_margin": _r(0.0, 1e3)}
+          "radius_margin": _r(0.0, 1e3), "eps_theta_done": _r(0.0, 10.0, True),
+          "guard": Field("str", choices=("paper", "predictive")),
+          "stop_time": _r(0.0, 1e3), "stop_pad": _r(0.0, 1e3), "v_stop": _r(0.0, 1e3, True),
+          "yaw_lag": _r(0.0, 1e3), "v_rest": _r(0.0, 1e3, True),
+          "omega_rest": _r(0.0, 1e3, True), "settle_time": _r(0.0, 1e4)}
 _NOISE = {"pixel_std": _r(0.0, 1e4), "range_std": _r(0.0, 1e3), "pitch_std": _r(0.0, 10.0),
           "dropout": _r(0.0, 1.0), "latency_frames": Field("int", 0, 10_000)}
 _SIM = {"dt": _r(0.0, 1.0, True), "control_dt": _r(0.0, 10.0, True),

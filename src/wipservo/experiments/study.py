@@ -112,6 +112,11 @@ PERTURBATIONS: dict[str, _Key] = {
                                    doc="encoder resolution [counts/rev] (0: ideal)"),
     "rates_from_encoders": _Key("sensors", "bool", doc="wheel rates from encoder differences"),
     "odometry_std": _Key("sensors", "real", 0.0, 10.0, doc="wheel-rate noise [rad/s]"),
+    "pitch_bias": _Key("sensors", "real", -1.0, 1.0, doc="tilt-estimate bias [rad]"),
+    "odometry_bias_l": _Key("sensors", "real", -100.0, 100.0,
+                            doc="left wheel-rate bias [rad/s]"),
+    "odometry_bias_r": _Key("sensors", "real", -100.0, 100.0,
+                            doc="right wheel-rate bias [rad/s]"),
     # actuators
     "torque_limit": _Key("actuators", "real", 0.0, 1e6, low_inclusive=False,
                          doc="plant torque limit [N m] (the controller keeps its own)"),
@@ -156,7 +161,9 @@ _SENSOR_FIELD = {"imu_pitch_std": "pitch_std", "gyro_std": "gyro_std",
                  "gyro_bias": "gyro_bias", "pitch_from_gyro": "pitch_from_gyro",
                  "tilt_filter_tau": "tilt_filter_tau",
                  "encoder_counts_per_rev": "encoder_counts_per_rev",
-                 "rates_from_encoders": "rates_from_encoders", "odometry_std": "odometry_std"}
+                 "rates_from_encoders": "rates_from_encoders", "odometry_std": "odometry_std",
+                 "pitch_bias": "pitch_bias", "odometry_bias_l": "odometry_bias_l",
+                 "odometry_bias_r": "odometry_bias_r"}
 _FACTOR_CLIP = (0.5, 1.5)
 _ROW_METRICS = ("t_end", "completion_time", "max_abs_beta", "max_abs_rho", "rms_rho",
                 "switches", "final_e_r", "final_e_theta", "annulus_violation_m",
@@ -461,7 +468,7 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
                          f"(allowed {', '.join(sorted(_BASE_TABLES[scenario]))})")
     if scenario == "annulus":
         from ..sim import VisualServoSource
-        from .annulus import default_servo, start_state
+        from .annulus import default_servo, start_state, with_guard_model
         from .controllers import make_controller
 
         b = build_annulus(ScenarioSpec("annulus", plant, tables))
@@ -473,6 +480,7 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
             raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below "
                              f"the camera's half field of view {camera.half_fov_h:.4f} rad")
         config = b["config"].replace(duration=task.duration, seed=sim_seed)
+        task = with_guard_model(task, plant, robot, b["controller_options"], config)
         ctrl = make_controller(plant, robot, b["controller_options"], config.control_dt)
         source = VisualServoSource(default_servo(task, camera, robot), camera, task.landmark,
                                    robot, **task.source_options())

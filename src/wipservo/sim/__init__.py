@@ -14,10 +14,17 @@ from .protocols import (
 from .result import FAILURE_STATUSES, STATUSES, SimResult
 from .sensors import NoisySensors, SensorNoise
 from .simulator import ENGINES, Simulator, simulate
-from .visual import FEATURE_METHODS, ThetaTracking, VisionNoise, VisualServoSource
+from .visual import (
+    FEATURE_METHODS,
+    GoalTolerance,
+    ThetaTracking,
+    VisionNoise,
+    VisualServoSource,
+)
 
 __all__ = ["SimConfig", "Simulator", "simulate", "SimResult", "WIPPlant", "UnicyclePlant",
            "ConstantReference", "ReferenceSource", "ReferenceUpdate", "IdealSensors",
            "WIPState", "STATE_NAMES", "STATUSES", "FAILURE_STATUSES", "VisualServoSource",
-           "VisionNoise", "ThetaTracking", "FEATURE_METHODS", "NoisySensors", "SensorNoise",
+           "VisionNoise", "ThetaTracking", "GoalTolerance", "FEATURE_METHODS", "NoisySensors",
+           "SensorNoise",
            "ActuatedWIPPlant", "MotorLag", "Push", "FunctionReference", "ENGINES"]

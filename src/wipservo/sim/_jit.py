@@ -81,7 +81,8 @@ JITABLE_FUNCTIONS = (
     _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
     _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
     _stages.balance_control, _stages.builtin_law, _stages.apply_command,
-    _stages.hooked_control, _stages.plant_step,
+    _stages.hooked_control, _stages.plant_step, _stages.sensing, _stages.goal_errors,
+    _stages.judge_goal,
     _episode.record_row, _episode.tick, _episode.run_episode,
 )
 #: Inlined at numba IR level (``inline="always"``): LLVM's own inliner leaves these

@@ -157,9 +157,10 @@ class BatchResult:
         Mode switches of the servo controller (nan without one).
     n_steps : ndarray of int, shape (N,)
         Plant steps taken.
-    final_frame : ndarray, shape (N, 8)
-        The last frame's (beta, beta_true, r, r_true, theta_err, theta_err_true,
-        n_visible, rho_meas) (nan without a camera).
+    final_frame : ndarray, shape (N, 13)
+        The last frame's measurement, columns ``layout.FRAME_MEAS`` (beta, beta_true, r,
+        r_true, theta_err, theta_err_true, n_visible, rho_meas, rho_true, v_meas,
+        v_true, omega_meas, omega_true; nan without a camera).
     episode_state : ndarray, shape (N, n_x)
         The final episode states ``X`` (:mod:`wipservo.sim.layout`).
     wall_s : float
@@ -324,7 +325,8 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
                        max_abs_tau=XX[:, lay.X_MAX_TAU].copy(),
                        final_state=XX[:, lay.X_S:lay.X_S + 9].copy(), servo_mode=modes,
                        switches=switches, n_steps=XX[:, lay.X_K].astype(np.int64),
-                       final_frame=XX[:, lay.X_FMEAS:lay.X_FMEAS + 8].copy(), episode_state=XX,
+                       final_frame=XX[:, lay.X_FMEAS:lay.X_FMEAS + lay.N_FMEAS].copy(),
+                       episode_state=XX,
                        wall_s=wall)
 
 

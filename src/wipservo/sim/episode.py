@@ -3,12 +3,15 @@
 :func:`tick` is the only place where the order of operations of the closed loop is
 written (SPEC.md 2):
 
-1. at a frame instant: the reference source (constant, the visual loop: camera ->
-   features -> correction -> estimation -> latency -> servo, or a user source);
-2. at a control instant: sensors -> balance controller -> saturation;
-3. the record row (every ``record_every`` plant steps, and at the end);
-4. actuators and disturbances -> the plant's RK4 (or the unicycle arc);
-5. the end rules: non-finite state (``diverged``), ``|rho| > fall_limit`` (``fell``),
+1. at a control instant: the sensors (``X_MEAS``: the only view of the plant that the
+   estimators, the servo and the balance controller get);
+2. at a frame instant: the reference source (constant, the visual loop: camera ->
+   features -> correction with the measured pitch -> estimation -> latency -> servo,
+   with the end rule that judges a DONE on the true state; or a user source);
+3. at a control instant: the balance controller on the measured state -> saturation;
+4. the record row (every ``record_every`` plant steps, and at the end);
+5. actuators and disturbances -> the plant's RK4 (or the unicycle arc);
+6. the end rules: non-finite state (``diverged``), ``|rho| > fall_limit`` (``fell``),
    the duration (``completed``, or ``timeout`` for a source with a goal).
 
 It runs interpreted (plain Python: :class:`~wipservo.sim.Simulator`, ``engine=
@@ -24,11 +27,17 @@ import math
 
 import numpy as np
 
+from ..control.servo import M_T_GOAL
 from ..dynamics.state import STATE_NAMES
 from .layout import (
     CAUSE_CONTROLLER,
     CAUSE_OVERFLOW,
     CAUSE_PLANT,
+    GOAL_TOL_BETA,
+    GOAL_TOL_OMEGA,
+    GOAL_TOL_R,
+    GOAL_TOL_THETA,
+    GOAL_TOL_V,
     I_HAS_GOAL,
     I_LATENCY,
     I_N_STEPS,
@@ -40,6 +49,7 @@ from .layout import (
     LOST_N,
     LOST_UNDETECTED,
     N_DOTS,
+    N_FMEAS,
     N_FRAME_COLS,
     N_REC_COLS,
     P_CTRL_RATIO,
@@ -47,6 +57,7 @@ from .layout import (
     P_FACING,
     P_FALL,
     P_FRAME_RATIO,
+    P_GOAL,
     P_HMAX,
     P_HMIN,
     P_IMG,
@@ -56,6 +67,7 @@ from .layout import (
     P_PTS,
     PLANT_WIP,
     R_INFO,
+    R_MEAS,
     R_REF,
     R_S,
     R_U,
@@ -65,6 +77,7 @@ from .layout import (
     ST_DONE,
     ST_FELL,
     ST_LOST,
+    ST_OFF_GOAL,
     ST_RUNNING,
     ST_TIMEOUT,
     X_CAUSE,
@@ -85,6 +98,7 @@ from .layout import (
     X_LOST_WHY,
     X_MAX_RHO,
     X_MAX_TAU,
+    X_MEAS,
     X_NFR,
     X_NREC,
     X_RCOUNT,
@@ -92,6 +106,8 @@ from .layout import (
     X_RNG_CAM,
     X_S,
     X_S_PRE,
+    X_SERVO,
+    X_SERVO_RAN,
     X_STATUS,
     X_SUM_RHO2,
     X_TRACK,
@@ -101,7 +117,15 @@ from .layout import (
     x_size,
 )
 from .rng import N_RNG, seed_state
-from .stages import balance_control, hooked_control, next_event_k, plant_step, reference
+from .stages import (
+    balance_control,
+    goal_errors,
+    hooked_control,
+    next_event_k,
+    plant_step,
+    reference,
+    sensing,
+)
 
 __all__ = ["tick", "run_episode", "init_state", "record_row", "end_message",
            "record_capacity", "frame_capacity"]
@@ -119,6 +143,8 @@ def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
         row[R_REF], row[R_REF + 1] = X[X_REF], X[X_REF + 1]
         for i in range(7):
             row[R_INFO + i] = X[X_INFO + i]
+        for i in range(9):
+            row[R_MEAS + i] = X[X_MEAS + i]
     if X[X_CTRL_RAN] != 0.0:
         X[X_INFO_SEEN] = 1.0
     X[X_LAST_T] = t
@@ -172,6 +198,9 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
     k = X[X_K]
     t = k * dt
     do_record = False
+    control = k == X[X_CTRL_NEXT]
+    if control:
+        sensing(P, I, X, t, sens_hook)
     if k == X[X_FRAME_NEXT]:
         fi = int(X[X_NFR]) if record else 0
         st = reference(P, I, X, t, frames[fi], record, ref_hook, servo_hook,
@@ -183,11 +212,11 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
         if st != ST_RUNNING:
             status = st
             do_record = True
-    if status == ST_RUNNING and k == X[X_CTRL_NEXT]:
-        if ctrl_hook is None and sens_hook is None:
+    if status == ST_RUNNING and control:
+        if ctrl_hook is None:
             st = balance_control(P, I, X, t)
         else:
-            st = hooked_control(P, I, X, t, ctrl_hook, sens_hook)
+            st = hooked_control(P, I, X, t, ctrl_hook)
         j = X[X_CTRL_J] + 1.0
         X[X_CTRL_J] = j
         X[X_CTRL_NEXT] = next_event_k(j, P[P_CTRL_RATIO])
@@ -250,10 +279,11 @@ def init_state(P: np.ndarray, I: np.ndarray, s0: np.ndarray, seed: int) -> np.nd
     X[X_S:X_S + 9] = s0
     X[X_S_PRE:X_S_PRE + 9] = math.nan
     X[X_INFO:X_INFO + 7] = math.nan
+    X[X_MEAS:X_MEAS + 9] = math.nan
     X[X_STATUS] = ST_RUNNING
     X[X_TRACK:X_TRACK + 6] = (math.nan, math.nan, 0.0, 0.0, 0.0, math.nan)
     X[X_VIS + 2] = math.nan
-    X[X_FMEAS:X_FMEAS + 8] = math.nan
+    X[X_FMEAS:X_FMEAS + N_FMEAS] = math.nan
     X[X_FSTAT:X_FSTAT + 4] = math.nan
     X[X_RNG_CAM:X_RNG_CAM + 2 * N_RNG] = seed_state(seed, 2)
     return X
@@ -318,7 +348,22 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
                     f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots in the last frame)")
         return msg
     if status == ST_DONE:
-        return f"goal reached at t = {t:.2f} s"
+        msg = f"goal reached at t = {t:.2f} s, at rest"
+        t_goal = X[X_SERVO + M_T_GOAL] if X[X_SERVO_RAN] != 0.0 else -1.0
+        if t_goal >= 0.0:
+            msg += f" (first within the goal tolerances at {t_goal:.2f} s)"
+        return msg
+    if status == ST_OFF_GOAL:
+        e_r, e_th, e_b = goal_errors(P, X)
+        g = P_GOAL
+        bad = [f"{name} = {val:.3g} {unit} > {P[g + k]:g}" for name, val, k, unit in (
+            ("|e_r|", abs(e_r), GOAL_TOL_R, "m"), ("|e_theta|", abs(e_th), GOAL_TOL_THETA,
+                                                  "rad"),
+            ("|e_beta|", abs(e_b), GOAL_TOL_BETA, "rad"),
+            ("|v|", abs(X[X_S + 4]), GOAL_TOL_V, "m/s"),
+            ("|omega|", abs(X[X_S + 5]), GOAL_TOL_OMEGA, "rad/s")) if not val <= P[g + k]]
+        return (f"the servo stopped at t = {t:.2f} s believing the robot at the goal, but "
+                f"the true state is not: {', '.join(bad)} (its estimates were off)")
     if status == ST_LOST:
         why = int(X[X_LOST_WHY])
         half_fov = min(math.atan(-P[P_HMIN] / P[P_LAM]), math.atan(P[P_HMAX] / P[P_LAM]))

@@ -77,9 +77,11 @@ REF_CONSTANT, REF_VISUAL = 0, 1
 METHOD_EXACT, METHOD_FIRST_ORDER, METHOD_RAW = 0, 1, 2
 FINAL_A, FINAL_B = 0, 1
 #: End status codes: index into :data:`wipservo.sim.result.STATUSES` (-1 running).
-ST_RUNNING, ST_COMPLETED, ST_DONE, ST_FELL, ST_LOST, ST_TIMEOUT, ST_DIVERGED = range(-1, 6)
+(ST_RUNNING, ST_COMPLETED, ST_DONE, ST_FELL, ST_LOST, ST_TIMEOUT, ST_DIVERGED,
+ ST_OFF_GOAL) = range(-1, 7)
 STATUS_CODES = {"completed": ST_COMPLETED, "done": ST_DONE, "fell": ST_FELL,
-                "lost_landmark": ST_LOST, "timeout": ST_TIMEOUT, "diverged": ST_DIVERGED}
+                "lost_landmark": ST_LOST, "timeout": ST_TIMEOUT, "diverged": ST_DIVERGED,
+                "off_goal": ST_OFF_GOAL}
 #: Why a run diverged (for the message).
 CAUSE_NONE, CAUSE_CONTROLLER, CAUSE_PLANT, CAUSE_OVERFLOW = 0, 1, 2, 3
 #: Which image bound a lost landmark crossed (for the message).
@@ -158,6 +160,9 @@ P_LY = P_BLOCK.add("landmark_y", unit="m")
 P_FACING = P_BLOCK.add("landmark_facing", unit="rad")
 P_SIZE = P_BLOCK.add("landmark_size", unit="m")
 P_LOST_TIMEOUT = P_BLOCK.add("lost_timeout", unit="s")
+P_GOAL = P_BLOCK.add("goal_judge", 6, "m, m, rad, rad, m/s, rad/s",
+                     "the end rule's goal: r*, tolerances on |e_r|, |e_theta|, |e_beta|, "
+                     "|v|, |omega| of the true state at a DONE (GOAL_* indices)")
 P_PIX_STD = P_BLOCK.add("pixel_std", unit="px")
 P_RANGE_STD = P_BLOCK.add("range_std", unit="m")
 P_VPITCH_STD = P_BLOCK.add("vision_pitch_std", unit="rad")
@@ -169,6 +174,8 @@ P_S_GYRO_STD = P_BLOCK.add("gyro_std", unit="rad/s")
 P_S_GYRO_BIAS = P_BLOCK.add("gyro_bias", unit="rad/s")
 P_S_TILT_TAU = P_BLOCK.add("tilt_filter_tau", unit="s")
 P_S_ODO_STD = P_BLOCK.add("odometry_std", unit="rad/s")
+P_S_PITCH_BIAS = P_BLOCK.add("sensor_pitch_bias", unit="rad")
+P_S_ODO_BIAS = P_BLOCK.add("odometry_bias", 2, "rad/s", "left, right wheel-rate bias")
 P_S_R = P_BLOCK.add("sensor_wheel_radius", unit="m")
 P_S_W = P_BLOCK.add("sensor_track_width", unit="m")
 P_LAG_A = P_BLOCK.add("lag_decay", doc="exp(-dt / tau_m)")
@@ -182,6 +189,8 @@ P_IMG_DOTS = P_BLOCK.add("image_dots", 2 * N_DOTS, "m", "dots (5, 2) in plane co
 P_PUSHES = P_BLOCK.add("pushes", 0, "s, N, s, m", "tail: (t, force, duration, height) each")
 N_P_FIXED = P_BLOCK.size
 N_PUSH_FIELDS = 4
+#: Entries of the goal judge ``P_GOAL``.
+GOAL_RSTAR, GOAL_TOL_R, GOAL_TOL_THETA, GOAL_TOL_BETA, GOAL_TOL_V, GOAL_TOL_OMEGA = range(6)
 
 # --------------------------------------------------------------------------- X (float64)
 X_BLOCK = Block("X")
@@ -229,19 +238,22 @@ X_FN = X_BLOCK.add("frame_n", N_DOTS, "px", "raw image n of the last frame")
 X_FHC = X_BLOCK.add("frame_hc", N_DOTS, "px", "corrected h of the last frame")
 X_FNC = X_BLOCK.add("frame_nc", N_DOTS, "px", "corrected n of the last frame")
 X_FVIS = X_BLOCK.add("frame_visible", N_DOTS, doc="dot visible in the last frame")
-X_FMEAS = X_BLOCK.add("frame_measurement", 8, doc="beta, beta_true, r, r_true, theta, "
-                      "theta_true, n_visible, rho_meas of the last frame")
+X_FMEAS = X_BLOCK.add("frame_measurement", 13, doc="beta, beta_true, r, r_true, theta, "
+                      "theta_true, n_visible, rho_meas, rho_true, v_meas, v_true, "
+                      "omega_meas, omega_true of the last frame (each estimate beside its "
+                      "truth)")
 X_FSTAT = X_BLOCK.add("frame_statistics", 4, "rad, m, m, -",
                       "over every frame: max |beta_true|, min r_true, max r_true, fewest "
                       "dots inside the image (raw h, n against the borders, before "
                       "dropout); nan before the first frame")
 X_Q = X_BLOCK.add("latency_queue", 2, doc="head, length")
 X_QUEUE = X_BLOCK.add("latency_ring", 0, doc="tail: per slot t, r, v, theta, beta, "
-                      "hc (5), nc (5), visible (5)")
+                      "hc (5), nc (5), visible (5), omega")
 N_X_FIXED = X_BLOCK.size
-#: Floats per latency slot: t, r, v, theta, beta, hc (5), nc (5), visible (5).
-Q_T, Q_R, Q_V, Q_THETA, Q_BETA, Q_HC, Q_NC, Q_VIS = 0, 1, 2, 3, 4, 5, 10, 15
-N_Q_FIELDS = 20
+#: Floats per latency slot: t, r, measured v, theta, beta, hc (5), nc (5), visible (5),
+#: measured omega.
+Q_T, Q_R, Q_V, Q_THETA, Q_BETA, Q_HC, Q_NC, Q_VIS, Q_W = 0, 1, 2, 3, 4, 5, 10, 15, 20
+N_Q_FIELDS = 21
 
 
 def x_size(latency_frames: int) -> int:
@@ -256,25 +268,31 @@ def p_size(n_pushes: int) -> int:
 
 # --------------------------------------------------------------------------- records
 STATE_COLUMNS = ("x", "y", "psi", "rho", "v", "omega", "rhodot", "theta_lw", "theta_rw")
-#: Record row: t, state (9), u_cmd (2), u (2), ref (2), info (7).
+#: Record row: t, state (9), u_cmd (2), u (2), ref (2), info (7), the balance controller's
+#: measured state (9; nan before the first control tick).
 R_T, R_S, R_UCMD, R_U, R_REF, R_INFO = 0, 1, 10, 12, 14, 16
 N_INFO = 7
-N_REC_COLS = R_INFO + N_INFO
+R_MEAS = R_INFO + N_INFO
+N_REC_COLS = R_MEAS + 9
 REC_COLUMNS = (("t",) + STATE_COLUMNS + ("u_cmd_0", "u_cmd_1", "u_0", "u_1", "v_d",
                                          "omega_d")
-               + tuple(f"info_{i}" for i in range(N_INFO)))
+               + tuple(f"info_{i}" for i in range(N_INFO))
+               + tuple(f"{c}_meas" for c in STATE_COLUMNS))
 #: Controller diagnostics: names of the info slots per controller.
 LQR_INFO = ("rho_d", "saturated", "theta_r_ref", "theta_l_ref", "tau_sum_raw")
 PFL_INFO = ("rho_d", "alpha", "h21", "h22", "h21_guard", "saturated", "tau_sum_raw")
 INFO_NAMES = {CTRL_LQR: LQR_INFO, CTRL_PFL: PFL_INFO, CTRL_NONE: ()}
 #: Frame row: t, the measurement, the five dots' raw and corrected coordinates, the servo.
-FRAME_BASE = ("beta", "beta_true", "r", "r_true", "theta_err", "theta_err_true",
-              "n_visible", "rho_meas") + tuple(
+FRAME_MEAS = ("beta", "beta_true", "r", "r_true", "theta_err", "theta_err_true",
+              "n_visible", "rho_meas", "rho_true", "v_meas", "v_true", "omega_meas",
+              "omega_true")
+N_FMEAS = len(FRAME_MEAS)
+FRAME_BASE = FRAME_MEAS + tuple(
     f"{p}{i}" for i in range(N_DOTS) for p in ("h", "n", "hc", "nc"))
 FRAME_SERVO = ("mode", "beta_t", "d", "v_d", "omega_d", "t_used", "beta_used")
 FRAME_COLUMNS = ("t",) + FRAME_BASE + FRAME_SERVO
 F_MEAS = 1
-F_DOTS = 1 + 8
+F_DOTS = 1 + N_FMEAS
 F_SERVO = 1 + len(FRAME_BASE)
 N_FRAME_COLS = len(FRAME_COLUMNS)
 

@@ -136,6 +136,8 @@ def _pack_noisy(s: NoisySensors, P: np.ndarray, I: np.ndarray, ctx: _Ctx) -> Non
     P[lay.P_S_PITCH_STD], P[lay.P_S_GYRO_STD] = nz.pitch_std, nz.gyro_std
     P[lay.P_S_GYRO_BIAS], P[lay.P_S_TILT_TAU] = nz.gyro_bias, nz.tilt_filter_tau
     P[lay.P_S_ODO_STD] = nz.odometry_std
+    P[lay.P_S_PITCH_BIAS] = nz.pitch_bias
+    P[lay.P_S_ODO_BIAS], P[lay.P_S_ODO_BIAS + 1] = nz.odometry_bias_l, nz.odometry_bias_r
     P[lay.P_S_R], P[lay.P_S_W] = s.R, s.W
 
 
@@ -163,6 +165,8 @@ def _pack_visual(src: VisualServoSource, P: np.ndarray, I: np.ndarray, ctx: _Ctx
     P[lay.P_LX], P[lay.P_LY] = lm.position_xy
     P[lay.P_FACING], P[lay.P_SIZE] = lm.facing, lm.size
     P[lay.P_LOST_TIMEOUT] = src.lost_timeout
+    gt = src.goal
+    P[lay.P_GOAL:lay.P_GOAL + 6] = (gt.r_star, gt.r, gt.theta, gt.beta, gt.v, gt.omega)
     P[lay.P_PIX_STD], P[lay.P_RANGE_STD] = nz.pixel_std, nz.range_std
     P[lay.P_VPITCH_STD], P[lay.P_DROPOUT] = nz.pitch_std, nz.dropout
     _pack_image(src, P, I)
@@ -251,7 +255,8 @@ class ReferenceHook:
         self.message = ""
 
     def __call__(self, t: float, X: np.ndarray) -> tuple[float, float, int]:
-        upd = self.source.update(t, np.array(X[lay.X_S:lay.X_S + 9]))
+        # a user source sees what the sensors measured, as every controller does
+        upd = self.source.update(t, np.array(X[lay.X_MEAS:lay.X_MEAS + 9]))
         self.info = upd.info
         code = lay.ST_RUNNING
         if upd.status is not None:
@@ -276,7 +281,7 @@ class ServoHook:
             float(X[q + lay.Q_T]), np.array(X[q + lay.Q_HC:q + lay.Q_HC + 5]),
             np.array(X[q + lay.Q_NC:q + lay.Q_NC + 5]), X[q + lay.Q_VIS:q + lay.Q_VIS + 5] != 0.0,
             float(X[q + lay.Q_R]), float(X[q + lay.Q_V]), float(X[q + lay.Q_THETA]),
-            float(X[q + lay.Q_BETA]))
+            float(X[q + lay.Q_BETA]), float(X[q + lay.Q_W]))
         out = self.servo(meas)
         self.info = dict(out.info)
         return float(out.v_d), float(out.omega_d), out.mode == "DONE"

@@ -30,10 +30,12 @@ class ReferenceUpdate(NamedTuple):
 
 @runtime_checkable
 class ReferenceSource(Protocol):
-    """Produces (v_d, omega_d) at the camera frame rate from the true plant state.
+    """Produces (v_d, omega_d) at the camera frame rate from the *measured* state.
 
-    The visual-servo loop (camera, features, servo controller) is one such source; it
-    owns the camera as its sensor. ``has_goal = True`` makes a run that ends by time
+    ``update`` gets the sensors' output (the balance controller's measured state, as
+    :class:`~wipservo.sim.NoisySensors` or the user's sensor model give it), never the
+    plant's true state. The visual-servo loop (camera, features, servo controller) is one
+    such source; it owns the camera as its sensor. ``has_goal = True`` makes a run that ends by time
     ``timeout`` instead of ``completed``.
     """
 

@@ -14,8 +14,10 @@ from ..dynamics.state import STATE_NAMES
 
 __all__ = ["SimResult", "STATUSES", "FAILURE_STATUSES"]
 
-STATUSES = ("completed", "done", "fell", "lost_landmark", "timeout", "diverged")
-FAILURE_STATUSES = ("fell", "lost_landmark", "timeout", "diverged")
+STATUSES = ("completed", "done", "fell", "lost_landmark", "timeout", "diverged", "off_goal")
+#: ``off_goal``: the servo declared DONE from its estimates, but the true state was not at
+#: the goal and at rest (the end rule judges on the plant state).
+FAILURE_STATUSES = ("fell", "lost_landmark", "timeout", "diverged", "off_goal")
 
 
 @dataclass
@@ -42,6 +44,10 @@ class SimResult:
         Per-camera-frame records (key ``"t"`` holds the frame times).
     meta : dict
         JSON-able description: scenario, parameters, configuration, metrics.
+    measured : ndarray, shape (N, 9), optional
+        The balance controller's measured state at the record times (the sensors'
+        output, columns ``state_names``; nan before the first control tick), beside the
+        true ``states``.
     """
 
     status: str
@@ -56,6 +62,7 @@ class SimResult:
     meta: dict[str, Any] = field(default_factory=dict)
     state_names: tuple[str, ...] = STATE_NAMES
     input_names: tuple[str, ...] = ("tau_l", "tau_r")
+    measured: np.ndarray | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         """Column by state name (``res["rho"]``), input name or info key."""
@@ -69,7 +76,11 @@ class SimResult:
             return self.t
         if name in self.info:
             return self.info[name]
-        raise KeyError(f"{name!r}: not a state, input, reference or info column")
+        if (name.endswith("_meas") and self.measured is not None
+                and name[:-5] in self.state_names):
+            return self.measured[:, self.state_names.index(name[:-5])]
+        raise KeyError(f"{name!r}: not a state, measured state (NAME_meas), input, "
+                       "reference or info column")
 
     @property
     def ok(self) -> bool:
@@ -89,6 +100,8 @@ class SimResult:
             "t": self.t, "states": self.states, "u_cmd": self.u_cmd, "u": self.u,
             "ref": self.ref,
         }
+        if self.measured is not None:
+            arrays["measured"] = self.measured
         arrays.update({f"info__{k}": v for k, v in self.info.items()})
         arrays.update({f"frames__{k}": v for k, v in self.frames.items()})
         header = {"status": self.status, "message": self.message, "meta": self.meta,
@@ -109,7 +122,8 @@ class SimResult:
                        states=z["states"], u_cmd=z["u_cmd"], u=z["u"], ref=z["ref"],
                        info=info, frames=frames, meta=header["meta"],
                        state_names=tuple(header["state_names"]),
-                       input_names=tuple(header["input_names"]))
+                       input_names=tuple(header["input_names"]),
+                       measured=z["measured"] if "measured" in z.files else None)
 
     def columns(self) -> dict[str, np.ndarray]:
         """All per-step series as named 1-D columns."""
@@ -118,6 +132,9 @@ class SimResult:
         cols.update({f"{n}_cmd": self.u_cmd[:, i] for i, n in enumerate(self.input_names)})
         cols.update({n: self.u[:, i] for i, n in enumerate(self.input_names)})
         cols["v_d"], cols["omega_d"] = self.ref[:, 0], self.ref[:, 1]
+        if self.measured is not None:
+            cols.update({f"{n}_meas": self.measured[:, i]
+                         for i, n in enumerate(self.state_names)})
         cols.update(self.info)
         return cols
 

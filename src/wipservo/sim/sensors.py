@@ -9,7 +9,8 @@ Models (the 9-state layout of :mod:`wipservo.dynamics.state`):
 
 * **Gyro** (pitch rate): ``rhodot_meas = rhodot + gyro_bias + gyro_std * N(0, 1)``, a
   fresh draw at each controller sample.
-* **Pitch**: by default an inclinometer / tilt estimate ``rho + pitch_std * N(0, 1)``.
+* **Pitch**: by default an inclinometer / tilt estimate ``rho + pitch_bias + pitch_std *
+  N(0, 1)``.
   With ``pitch_from_gyro=True`` the pitch is the trapezoidal integral of the measured gyro
   rate over the controller samples, started at the true initial pitch, so that a gyro
   bias b makes the estimate drift at b rad/s. ``tilt_filter_tau > 0`` blends the
@@ -20,13 +21,19 @@ Models (the 9-state layout of :mod:`wipservo.dynamics.state`):
   theta_lw, theta_rw are rounded to the nearest multiple of ``2 pi / N`` (error at most
   half a count). The wheel angles are those of the state (measured from the
   non-pitching frame), i.e. the motor encoder plus the pitch, as the LQR uses them.
-* **Odometry** (v, omega): by default the true wheel rates, plus ``odometry_std *
-  N(0, 1)`` on each wheel rate [rad/s]. With ``rates_from_encoders=True`` the wheel rates
+* **Odometry** (v, omega): by default the true wheel rates, plus a bias
+  (``odometry_bias_l``, ``odometry_bias_r``) and ``odometry_std * N(0, 1)`` on each wheel
+  rate [rad/s]. With ``rates_from_encoders=True`` the wheel rates
   are the backward differences of the (quantized) encoder angles over the controller
   period instead (the first sample uses the true rates); v and omega follow from the
   wheel rates through the wheel radius and the track width.
-* Position and yaw (x, y, psi) are passed through: the balance controllers do not use
-  them and the camera (:class:`~wipservo.sim.VisualServoSource`) has its own noise.
+* Position and yaw (x, y, psi) are passed through: no controller, estimator or servo
+  reads them (the servo has the camera; :class:`~wipservo.sim.VisualServoSource`).
+
+These measurements are the only view of the plant that the loop's estimators and
+controllers get: the balance controller, the servo's speed and rest test, the theta
+tracker's prediction and the camera's pitch correction all read them
+(:func:`wipservo.sim.stages.sense`, at the start of each control tick).
 
 In a simulation the models are the sensor stage of the closed loop's tick
 (:func:`wipservo.sim.stages.sense`, interpreted and compiled alike); they draw from the
@@ -74,6 +81,12 @@ class SensorNoise:
         Wheel rates (hence v, omega) from encoder differences instead of true rates.
     odometry_std : float
         Standard deviation of the white noise on each wheel rate [rad/s].
+    pitch_bias : float
+        Constant bias of the inclinometer / tilt estimate [rad] (either sign).
+    odometry_bias_l, odometry_bias_r : float
+        Constant bias of the left / right wheel rate [rad/s] (either sign; a wheel-radius
+        error or a miscalibrated encoder): v is off by R (b_l + b_r) / 2, omega by
+        R (b_r - b_l) / W.
     """
 
     pitch_std: float = 0.0
@@ -84,6 +97,9 @@ class SensorNoise:
     encoder_counts_per_rev: int = 0
     rates_from_encoders: bool = False
     odometry_std: float = 0.0
+    pitch_bias: float = 0.0
+    odometry_bias_l: float = 0.0
+    odometry_bias_r: float = 0.0
 
     def __post_init__(self) -> None:
         o = "SensorNoise"
@@ -93,6 +109,11 @@ class SensorNoise:
                                         high=10.0, low_inclusive=True))
         set_(self, "gyro_bias", check_real(o, "gyro_bias", self.gyro_bias, low=-10.0,
                                            high=10.0, low_inclusive=True))
+        set_(self, "pitch_bias", check_real(o, "pitch_bias", self.pitch_bias, low=-1.0,
+                                            high=1.0, low_inclusive=True))
+        for name in ("odometry_bias_l", "odometry_bias_r"):
+            set_(self, name, check_real(o, name, getattr(self, name), low=-100.0, high=100.0,
+                                        low_inclusive=True))
         set_(self, "tilt_filter_tau", check_real(o, "tilt_filter_tau", self.tilt_filter_tau,
                                                  low=0.0, high=1e6, low_inclusive=True))
         set_(self, "encoder_counts_per_rev",

@@ -81,7 +81,8 @@ def result_from_arrays(ep: Episode, X: np.ndarray, rec: np.ndarray, frames: np.n
                      u_cmd=rec[:n, lay.R_UCMD:lay.R_UCMD + 2].copy(),
                      u=rec[:n, lay.R_U:lay.R_U + 2].copy(),
                      ref=rec[:n, lay.R_REF:lay.R_REF + 2].copy(),
-                     info=info, frames=fr, meta=res_meta, input_names=tuple(ep.input_names))
+                     info=info, frames=fr, meta=res_meta, input_names=tuple(ep.input_names),
+                     measured=rec[:n, lay.R_MEAS:lay.R_MEAS + 9].copy())
 
 
 class Simulator:
@@ -305,8 +306,9 @@ class Simulator:
         vis = X[lay.X_FVIS:lay.X_FVIS + 5] != 0.0
         meas = ServoMeasurement(self.t, X[lay.X_FHC:lay.X_FHC + 5].copy(),
                                 X[lay.X_FNC:lay.X_FNC + 5].copy(), vis, float(X[f + 2]),
-                                float(X[lay.X_S + 4]), float(X[f + 4]), float(X[f]))
-        info = {name: float(X[f + i]) for i, name in enumerate(lay.FRAME_BASE[:8])}
+                                float(X[f + 9]), float(X[f + 4]), float(X[f]),
+                                float(X[f + 11]))
+        info = {name: float(X[f + i]) for i, name in enumerate(lay.FRAME_MEAS)}
         for i in range(5):
             info[f"h{i}"], info[f"n{i}"] = float(X[lay.X_FH + i]), float(X[lay.X_FN + i])
             info[f"hc{i}"], info[f"nc{i}"] = float(X[lay.X_FHC + i]), float(X[lay.X_FNC + i])

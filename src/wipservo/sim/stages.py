@@ -23,7 +23,17 @@ import numpy as np
 from ..control import servo as _servo
 from ..control.lqr import lqr_law, lqr_reference_rates
 from ..control.pfl import pfl_law, pfl_outer_loop
-from ..control.servo import DONE, FINAL, M_BETA_T, M_D, M_MODE, final_b_update, servo_law
+from ..control.servo import (
+    ACQUIRE,
+    DONE,
+    FINAL,
+    M_BETA_T,
+    M_D,
+    M_MODE,
+    acquire_law,
+    final_b_update,
+    servo_law,
+)
 from ..dynamics.integrate import wip_rk4_dist_scalar
 from ..dynamics.kinematics import unicycle_step
 from ..vision._kernels import (
@@ -47,6 +57,12 @@ from .layout import (
     F_MEAS,
     F_SERVO,
     FINAL_B,
+    GOAL_RSTAR,
+    GOAL_TOL_BETA,
+    GOAL_TOL_OMEGA,
+    GOAL_TOL_R,
+    GOAL_TOL_THETA,
+    GOAL_TOL_V,
     I_CAMERA_MODEL,
     I_CTRL,
     I_ENC_COUNTS,
@@ -75,6 +91,7 @@ from .layout import (
     METHOD_EXACT,
     METHOD_FIRST_ORDER,
     N_DOTS,
+    N_FMEAS,
     N_PUSH_FIELDS,
     N_Q_FIELDS,
     P_AXLE,
@@ -84,6 +101,7 @@ from .layout import (
     P_DROPOUT,
     P_FACING,
     P_G,
+    P_GOAL,
     P_HMAX,
     P_HMIN,
     P_IBVS,
@@ -109,7 +127,9 @@ from .layout import (
     P_RHO_MAX,
     P_S_GYRO_BIAS,
     P_S_GYRO_STD,
+    P_S_ODO_BIAS,
     P_S_ODO_STD,
+    P_S_PITCH_BIAS,
     P_S_PITCH_STD,
     P_S_R,
     P_S_TILT_TAU,
@@ -131,10 +151,12 @@ from .layout import (
     Q_THETA,
     Q_V,
     Q_VIS,
+    Q_W,
     REF_CONSTANT,
     ST_DIVERGED,
     ST_DONE,
     ST_LOST,
+    ST_OFF_GOAL,
     ST_RUNNING,
     X_APPLIED,
     X_CAUSE,
@@ -230,7 +252,7 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         gyro += gstd * rng_normal(X, X_RNG_SENS)
     if bias != 0.0 or gstd != 0.0:
         X[X_MEAS + 6] = gyro
-    incl = X[X_S + 3]
+    incl = X[X_S + 3] + P[P_S_PITCH_BIAS]
     if P[P_S_PITCH_STD] != 0.0:
         incl += P[P_S_PITCH_STD] * rng_normal(X, X_RNG_SENS)
     if I[I_PITCH_GYRO] != 0:
@@ -253,7 +275,8 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         X[X_MEAS + 7] = q * np.rint(X[X_S + 7] / q)
         X[X_MEAS + 8] = q * np.rint(X[X_S + 8] / q)
     ostd = P[P_S_ODO_STD]
-    if I[I_RATES_ENC] != 0 or ostd != 0.0:
+    b_l, b_r = P[P_S_ODO_BIAS], P[P_S_ODO_BIAS + 1]
+    if I[I_RATES_ENC] != 0 or ostd != 0.0 or b_l != 0.0 or b_r != 0.0:
         R, W = P[P_S_R], P[P_S_W]
         v, w = X[X_S + 4], X[X_S + 5]
         if I[I_RATES_ENC] != 0 and not first and h > 0.0:
@@ -261,6 +284,8 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
             dr = (X[X_MEAS + 8] - X[o + 5]) / h
         else:
             dl, dr = (v - 0.5 * W * w) / R, (v + 0.5 * W * w) / R
+        dl += b_l
+        dr += b_r
         if ostd != 0.0:
             dl += ostd * rng_normal(X, X_RNG_SENS)
             dr += ostd * rng_normal(X, X_RNG_SENS)
@@ -278,8 +303,11 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
 
     Writes the dots' raw and corrected coordinates and visibility (``X_FH`` ...
     ``X_FVIS``) and ``X_FMEAS`` = (beta, beta_true, r, r_true, theta_err,
-    theta_err_true, n_visible, rho_meas); updates the theta_tilde estimate. Returns
-    whether the landmark centre is visible.
+    theta_err_true, n_visible, rho_meas, rho_true, v_meas, v_true, omega_meas,
+    omega_true); updates the theta_tilde estimate. Returns whether the landmark centre is
+    visible. The estimation reads the sensors' outputs ``X_MEAS`` only (the pitch of the
+    correction, the speed of the tracker's prediction); the true state is read by the
+    camera model (projection, range sensor) and for the records beside each estimate.
 
     The camera model ``I[I_CAMERA_MODEL]``: ``CAMERA_POINTS`` projects the dot centres
     and adds the Gaussian pixel noise; ``CAMERA_RENDERED`` renders the image and detects
@@ -288,13 +316,18 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     its centroids (``nan`` for a dot not found) and validity flags go through the same
     correction, bearing and estimation.
     """
+    # the camera (a sensor model) sees the landmark from the true pose; everything that
+    # estimates from it reads measurements only: the pitch of the correction is the IMU
+    # estimate the balance controller uses (X_MEAS), the tracker's speed is odometry
     x, y, psi, rho = X[X_S], X[X_S + 1], X[X_S + 2], X[X_S + 3]
     lam, axle_h, mount_h = P[P_LAM], P[P_AXLE], P[P_MOUNT]
     h_min, h_max, n_min, n_max = P[P_HMIN], P[P_HMAX], P[P_NMIN], P[P_NMAX]
     pix_std, dropout = P[P_PIX_STD], P[P_DROPOUT]
     pitch_std = P[P_VPITCH_STD]
     method = I[I_METHOD]
-    rho_meas = rho + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0 else 0.0)
+    v_meas = X[X_MEAS + 4]
+    rho_meas = X[X_MEAS + 3] + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0
+                                else 0.0)
     nvis = 0
     n_in = 0
     rendered = I[I_CAMERA_MODEL] == CAMERA_RENDERED
@@ -376,7 +409,7 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
         tk = P_TRACKER
         (X[o], X[o + 1], X[o + 2], X[o + 3], X[o + 4], X[o + 5],
          theta) = track_theta_error(X[o], X[o + 1], X[o + 2], X[o + 3], X[o + 4], X[o + 5],
-                                    t, X[X_S + 4], beta, r, size, c1, c2, c3, c4, P[tk + 1],
+                                    t, v_meas, beta, r, size, c1, c2, c3, c4, P[tk + 1],
                                     P[tk + 2], P[tk + 3], P[tk + 4], P[tk + 5], P[tk + 6])
         X[X_VIS + 2] = theta
     else:
@@ -391,6 +424,8 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     f = X_FMEAS
     X[f], X[f + 1], X[f + 2], X[f + 3] = beta, beta_true, r, r_true
     X[f + 4], X[f + 5], X[f + 6], X[f + 7] = theta, theta_true, float(nvis), rho_meas
+    X[f + 8], X[f + 9], X[f + 10] = rho, v_meas, X[X_S + 4]
+    X[f + 11], X[f + 12] = X[X_MEAS + 5], X[X_S + 5]
     # running frame statistics (the study metrics of a run without a recording);
     # ``not (a <= b)`` also replaces the nan of the first frame
     s = X_FSTAT
@@ -446,52 +481,85 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     head, n = int(X[X_Q]), int(X[X_Q + 1])
     q = X_QUEUE + N_Q_FIELDS * ((head + n) % qlen)
     f = X_FMEAS
-    X[q + Q_T], X[q + Q_R], X[q + Q_V] = t, X[f + 2], X[X_S + 4]
-    X[q + Q_THETA], X[q + Q_BETA] = X[f + 4], X[f]
+    X[q + Q_T], X[q + Q_R], X[q + Q_V] = t, X[f + 2], X[f + 9]
+    X[q + Q_THETA], X[q + Q_BETA], X[q + Q_W] = X[f + 4], X[f], X[f + 11]
     for i in range(N_DOTS):
         X[q + Q_HC + i] = X[X_FHC + i]
         X[q + Q_NC + i] = X[X_FNC + i]
         X[q + Q_VIS + i] = X[X_FVIS + i]
     n += 1
-    ran = False
+    kind = -2  # -2: no servo call (rest), -3: ACQUIRE, else the servo ran
     if n > I[I_LATENCY]:
         q = X_QUEUE + N_Q_FIELDS * head
         head = (head + 1) % qlen
         n -= 1
         if visible and math.isfinite(X[q + Q_BETA]) and math.isfinite(X[q + Q_THETA]):
-            ran = True
+            kind = ST_RUNNING
             if servo_hook is not None:
                 vd, wd, done = servo_hook(X, q)
                 if done:
                     status = ST_DONE
             else:
+                g = P[P_G:P_G + _servo.N_GAINS]
                 m = X[X_SERVO:X_SERVO + _servo.N_MEM]
-                vd, wd = servo_law(P[P_G:P_G + _servo.N_GAINS], m, X[q + Q_T], X[q + Q_BETA],
-                                   X[q + Q_R], X[q + Q_THETA], X[q + Q_V])
+                vd, wd = servo_law(g, m, X[q + Q_T], X[q + Q_BETA], X[q + Q_R],
+                                   X[q + Q_THETA], X[q + Q_V], X[q + Q_W])
                 if I[I_FINAL] == FINAL_B and int(m[M_MODE]) == FINAL:
                     vb, wb = _final_b(P, I, X, q)
-                    vd, wd = final_b_update(P[P_G:P_G + _servo.N_GAINS], m, X[q + Q_T],
-                                            X[q + Q_BETA], X[q + Q_R], X[q + Q_THETA], vb, wb)
+                    vd, wd = final_b_update(g, m, X[q + Q_BETA], vb, wb)
                 if int(m[M_MODE]) == DONE:
                     status = ST_DONE
             X[X_SERVO_RAN] = 1.0
             X[X_SERVO_OUT], X[X_SERVO_OUT + 1] = X[q + Q_T], X[q + Q_BETA]
+            if status == ST_DONE:
+                status = judge_goal(P, X)
+        elif visible and math.isfinite(X[q + Q_BETA]):
+            # the angular position is not known yet (corner dots outside the image):
+            # turn toward the landmark centre instead of waiting at rest
+            kind = -3
+            vd, wd = acquire_law(P[P_G:P_G + _servo.N_GAINS], X[q + Q_BETA])
     X[X_Q], X[X_Q + 1] = float(head), float(n)
     X[X_REF], X[X_REF + 1] = vd, wd
-    return status if ran or status != ST_RUNNING else -2  # -2: running, no servo call
+    return status if status != ST_RUNNING else kind
 
 
-def frame_row(X: np.ndarray, row: np.ndarray, t: float, servo_ran: bool) -> None:
-    """Write the frame record ``row`` (columns :data:`~wipservo.sim.layout.FRAME_COLUMNS`)."""
+def judge_goal(P: np.ndarray, X: np.ndarray) -> int:
+    """The end rule of a DONE: the *true* state at the goal and at rest, else off_goal.
+
+    The servo declares DONE from its measurements; the task is judged on the plant state:
+    |r - r*|, |theta - theta*| (wrapped), |beta| and the true |v|, |omega| within the
+    goal judge's tolerances (``P_GOAL``, :class:`~wipservo.sim.visual.GoalTolerance`).
+    """
+    e_r, e_th, e_b = goal_errors(P, X)
+    g = P_GOAL
+    ok = (abs(e_r) <= P[g + GOAL_TOL_R] and abs(e_th) <= P[g + GOAL_TOL_THETA]
+          and abs(e_b) <= P[g + GOAL_TOL_BETA] and abs(X[X_S + 4]) <= P[g + GOAL_TOL_V]
+          and abs(X[X_S + 5]) <= P[g + GOAL_TOL_OMEGA])
+    return ST_DONE if ok else ST_OFF_GOAL
+
+
+def goal_errors(P: np.ndarray, X: np.ndarray) -> tuple[float, float, float]:
+    """True (e_r, e_theta, e_beta) of the plant state against the task's goal [m, rad]."""
+    dx, dy = X[X_S] - P[P_LX], X[X_S + 1] - P[P_LY]
+    ang = math.atan2(dy, dx)
+    e_r = py_hypot(dx, dy) - P[P_GOAL + GOAL_RSTAR]
+    e_th = vision_wrap_angle(ang - P[P_FACING])
+    e_b = vision_wrap_angle(ang + math.pi - X[X_S + 2])
+    return e_r, e_th, e_b
+
+
+def frame_row(X: np.ndarray, row: np.ndarray, t: float, kind: int) -> None:
+    """Write the frame record ``row`` (columns :data:`~wipservo.sim.layout.FRAME_COLUMNS`);
+    ``kind``: the servo ran (>= -1), ACQUIRE (-3), or no command (-2: rest)."""
     row[0] = t
-    for i in range(8):
+    for i in range(N_FMEAS):
         row[F_MEAS + i] = X[X_FMEAS + i]
     for i in range(N_DOTS):
         row[F_DOTS + 4 * i] = X[X_FH + i]
         row[F_DOTS + 4 * i + 1] = X[X_FN + i]
         row[F_DOTS + 4 * i + 2] = X[X_FHC + i]
         row[F_DOTS + 4 * i + 3] = X[X_FNC + i]
-    if servo_ran:
+    if kind >= -1:
         row[F_SERVO] = X[X_SERVO + M_MODE]
         row[F_SERVO + 1] = X[X_SERVO + M_BETA_T]
         row[F_SERVO + 2] = X[X_SERVO + M_D]
@@ -500,6 +568,9 @@ def frame_row(X: np.ndarray, row: np.ndarray, t: float, servo_ran: bool) -> None
     else:
         for i in range(7):
             row[F_SERVO + i] = _NAN
+        if kind == -3:
+            row[F_SERVO] = float(ACQUIRE)
+            row[F_SERVO + 3], row[F_SERVO + 4] = X[X_REF], X[X_REF + 1]
 
 
 def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.ndarray,
@@ -522,8 +593,8 @@ def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.n
         return ST_RUNNING
     st = camera_frame(P, I, X, t, servo_hook, camera_hook)
     if record:
-        frame_row(X, frame, t, st != -2 and st != ST_LOST)
-    return ST_RUNNING if st == -2 else st
+        frame_row(X, frame, t, -2 if st == ST_LOST else st)
+    return ST_RUNNING if st < ST_RUNNING else st
 
 
 # --------------------------------------------------------------------------- control
@@ -610,31 +681,35 @@ def apply_command(P: np.ndarray, I: np.ndarray, X: np.ndarray, c0: float, c1: fl
     return ST_RUNNING
 
 
-def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> int:
-    """The balance controller at control time ``t`` with the built-in components:
-    sensors (:func:`sense`) -> law (:func:`builtin_law`) -> :func:`apply_command`."""
-    if I[I_CTRL] != CTRL_NONE:
+def sensing(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
+            sens_hook) -> None:  # noqa: ANN001 - a Python callable or None
+    """The sensor stage at a control instant: ``X_MEAS`` from the built-in models
+    (:func:`sense`) or a user sensor model ``sens_hook(t, X)``. Every plant is sensed (the
+    unicycle's wheel encoders too): the frame that follows at the same instant and the
+    balance law read these measurements, never the plant state."""
+    if sens_hook is not None:
+        sens_hook(t, X)
+    else:
         sense(P, I, X, t)
+
+
+def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> int:
+    """The balance controller at control time ``t`` with the built-in components: the law
+    (:func:`builtin_law`) on the measured state -> :func:`apply_command`."""
     c0, c1 = builtin_law(P, I, X, t)
     return apply_command(P, I, X, c0, c1)
 
 
-def hooked_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, ctrl_hook,
-                   sens_hook) -> int:  # noqa: ANN001 - Python callables or None
-    """:func:`balance_control` with a user sensor model ``sens_hook(t, X)`` (writes
-    ``X_MEAS``) and/or a user controller ``ctrl_hook(t, measured, v_d, omega_d) ->
-    (u0, u1)`` in place of the built-in ones."""
+def hooked_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
+                   ctrl_hook) -> int:  # noqa: ANN001 - a Python callable or None
+    """:func:`balance_control` with a user controller ``ctrl_hook(t, measured, v_d,
+    omega_d) -> (u0, u1)`` in place of the built-in one."""
     if ctrl_hook is None and I[I_CTRL] == CTRL_NONE:
         c0, c1 = X[X_REF], X[X_REF + 1]
+    elif ctrl_hook is not None:
+        c0, c1 = ctrl_hook(t, X[X_MEAS:X_MEAS + 9], X[X_REF], X[X_REF + 1])
     else:
-        if sens_hook is not None:
-            sens_hook(t, X)
-        else:
-            sense(P, I, X, t)
-        if ctrl_hook is not None:
-            c0, c1 = ctrl_hook(t, X[X_MEAS:X_MEAS + 9], X[X_REF], X[X_REF + 1])
-        else:
-            c0, c1 = builtin_law(P, I, X, t)
+        c0, c1 = builtin_law(P, I, X, t)
     return apply_command(P, I, X, c0, c1)
 
 
@@ -686,6 +761,7 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
         X[s + 8] += (u0 + 0.5 * W * u1) / R * dt
 
 
-__all__ = ["builtin_law", "apply_command", "hooked_control", "sense", "measure_frame",
+__all__ = ["builtin_law", "apply_command", "hooked_control", "sense", "sensing",
+           "judge_goal", "goal_errors", "measure_frame",
            "camera_frame", "frame_row", "reference", "balance_control", "plant_step",
            "next_event_k", "clip", "py_hypot"]

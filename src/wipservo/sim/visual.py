@@ -26,7 +26,8 @@ from ..params.landmark import LandmarkParams
 from ..vision import landmark_points
 from .protocols import ReferenceUpdate
 
-__all__ = ["VisionNoise", "ThetaTracking", "VisualServoSource", "FEATURE_METHODS"]
+__all__ = ["VisionNoise", "ThetaTracking", "GoalTolerance", "VisualServoSource",
+           "FEATURE_METHODS"]
 
 FEATURE_METHODS = ("exact", "first_order", "raw", "h_only")
 
@@ -171,6 +172,46 @@ class ThetaTracking:
         return px / focal_px
 
 
+@dataclass(frozen=True)
+class GoalTolerance:
+    """The end rule's goal: what a ``done`` means, judged on the *true* plant state.
+
+    The servo declares DONE from its measurements (its own, tighter tolerances and rest
+    test, :class:`~wipservo.control.servo.ServoParams`); the run's status is ``done``
+    only if the true state is then within these bounds, else ``off_goal`` (a failure
+    that names what was off).
+
+    Parameters
+    ----------
+    r_star : float
+        Goal range from the landmark [m] (``servo.r_star``).
+    r : float
+        Bound on |r - r*| [m].
+    theta : float
+        Bound on |theta - theta*| (wrapped) [rad].
+    beta : float
+        Bound on the true bearing |beta| [rad].
+    v : float
+        Bound on the true |v| [m/s] (at rest).
+    omega : float
+        Bound on the true |omega| [rad/s] (at rest).
+    """
+
+    r_star: float = 2.5
+    r: float = 0.02
+    theta: float = 0.1
+    beta: float = 0.02
+    v: float = 0.02
+    omega: float = 0.04
+
+    def __post_init__(self) -> None:
+        o = "GoalTolerance"
+        object.__setattr__(self, "r_star", check_real(o, "r_star", self.r_star, low=0.0))
+        for name in ("r", "theta", "beta", "v", "omega"):
+            object.__setattr__(self, name, check_real(o, name, getattr(self, name),
+                                                      low=0.0))
+
+
 class VisualServoSource:
     """Camera, feature pipeline and servo controller, updated at the frame rate.
 
@@ -206,6 +247,9 @@ class VisualServoSource:
     image : ImageParams, optional
         The camera model (``[camera.image]``): the projected points (default) or a
         rendered image with a detector on it (:mod:`wipservo.vision.render`).
+    goal : GoalTolerance, optional
+        How a DONE is judged on the true state (default: the servo's ``r_star`` with
+        the default bounds).
     """
 
     has_goal = True
@@ -214,7 +258,8 @@ class VisualServoSource:
                  robot: WIPParams, *, method: str = "exact", theta_source: str = "image",
                  noise: VisionNoise | None = None, lost_timeout: float = 0.0,
                  theta_tracking: ThetaTracking | None = None,
-                 image: ImageParams | None = None) -> None:
+                 image: ImageParams | None = None, goal: GoalTolerance | None = None
+                 ) -> None:
         if method not in FEATURE_METHODS:
             raise ValueError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
         theta_source = {"simulator": "true"}.get(theta_source, theta_source)
@@ -240,6 +285,10 @@ class VisualServoSource:
                              f"{landmark.dot_reflectance:g}) must be darker than the "
                              "background they are seen against; allowed above "
                              f"{landmark.dot_reflectance:g}")
+        if goal is None:
+            r_star = getattr(getattr(servo, "params", None), "r_star", None)
+            goal = GoalTolerance(r_star=r_star) if r_star is not None else GoalTolerance()
+        self.goal = goal
         self.points = landmark_points(landmark, camera, robot)
         self.h_lim, self.n_lim = camera.h_limits, camera.n_limits
 

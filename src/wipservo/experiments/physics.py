@@ -35,7 +35,8 @@ from typing import Any
 
 from ..params import WIPParams
 
-__all__ = ["PLANT_MODELS", "MUJOCO_ONLY", "ROW_COLUMNS", "plant_model", "make_plant",
+__all__ = ["PLANT_MODELS", "MUJOCO_ONLY", "ROW_COLUMNS", "ROW_BOOL_COLUMNS",
+           "ROW_TEXT_COLUMNS", "plant_model", "make_plant",
            "describe_plant", "plant_row"]
 
 PLANT_MODELS = ("analytic", "mujoco")
@@ -119,14 +120,21 @@ def make_plant(robot: WIPParams, table: Mapping[str, Any] | None = None, *,
 
 
 #: Columns a study or sweep row gets from a MuJoCo plant (:func:`plant_row`).
-ROW_COLUMNS = ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped")
+ROW_COLUMNS = ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped", "lifted",
+               "lift_time_s", "lift_wheel", "max_lift_m")
+#: Of those, the boolean and the text columns (the others are floats; None: not lifted).
+ROW_BOOL_COLUMNS = ("slipped", "tipped", "lifted")
+ROW_TEXT_COLUMNS = ("lift_wheel",)
 
 
 def plant_row(plant: Any) -> dict[str, Any]:
     """The MuJoCo diagnostics of a finished run as row columns (:data:`ROW_COLUMNS`):
-    the largest wheel slip speed [m/s], whether it passed the slip flag's tolerance, the
-    largest |roll| [rad] and whether the body tipped over sideways (which ends the run
-    as ``fell``). Empty for the analytic plants, which have no contact to slip and no
+    the largest slip speed of a loaded wheel in contact [m/s], whether it passed the slip
+    flag's tolerance, the largest |roll| [rad], whether the body tipped over sideways
+    (which ends the run as ``fell``), whether a wheel lifted off the ground, the first
+    instant [s] and which wheel (``"left"``/``"right"``, None when none lifted), and the
+    largest clearance of a lifted wheel [m] (a lifted wheel is not counted as slip;
+    :class:`wipservo.plants.mujoco.MuJoCoPlant`). Empty for the analytic plants, which have no contact to slip and no
     roll: their rows leave the columns out (blank in ``runs.csv``, NaN / NA in the
     DataFrame when the table mixes both)."""
     if getattr(plant, "name", "") != "mujoco":
@@ -144,5 +152,7 @@ def describe_plant(plant: Any) -> dict[str, Any]:
                 "substeps": plant.substeps, "wheel_width": plant.wheel_width,
                 "max_slip_m_s": float(plant.max_slip),
                 "slipped": bool(plant.slipped), "max_abs_roll_rad": float(plant.max_roll),
-                "tipped": bool(plant.tipped)}
+                "tipped": bool(plant.tipped), "lifted": bool(plant.lifted),
+                "lift_time_s": (None if plant.lift_time is None else float(plant.lift_time)),
+                "lift_wheel": plant.lift_wheel, "max_lift_m": float(plant.max_lift)}
     return {"model": "analytic"}

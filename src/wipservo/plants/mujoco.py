@@ -28,8 +28,17 @@ its :meth:`~MuJoCoPlant.step` applies the held wheel torques and pushes, steps M
 ``substeps`` times per plant step, and writes the 9-entry state back (pitch, pitch rate,
 wheel angles relative to the non-pitching frame, base velocity and yaw rate from the free
 joint). The body's full 3-D pose, roll included, is kept as :attr:`MuJoCoPlant.position`,
-:attr:`MuJoCoPlant.rotation` and :attr:`MuJoCoPlant.roll`; the wheel slip as
-:attr:`MuJoCoPlant.max_slip`.
+:attr:`MuJoCoPlant.rotation` and :attr:`MuJoCoPlant.roll`. Each wheel's contact is watched
+every MuJoCo step by its *load*, the contact normal force low-passed over ``load_window``
+(MuJoCo's soft contact chatters: a wheel near the limit, or a fast-sliding one, touches
+and leaves the ground within milliseconds while carrying its share of the weight on
+average). A wheel whose load falls below ``lift_load`` of its static share
+(M_b + 2 M_w) g / 2 has *lifted* (:attr:`MuJoCoPlant.lifted`, :attr:`~MuJoCoPlant.lift_time`,
+:attr:`~MuJoCoPlant.lift_wheel`, :attr:`~MuJoCoPlant.max_lift`, its largest clearance); a
+wheel in contact carrying at least ``slip_load`` of its share whose rim slides over the
+ground *slips* (:attr:`MuJoCoPlant.max_slip`). A wheel being unloaded slides as its
+friction limit mu N falls to zero, a lifted one spins freely and lands sliding: that is
+the lift, not counted as slip.
 
 Defaults (the no-slip agreement of tests/test_mujoco_plant.py): RK4 integrator, MuJoCo
 timestep dt/2 (0.5 ms at the 1 ms plant step), friction 1.0 (sliding only), an elliptic
@@ -380,6 +389,13 @@ class MuJoCoPlant:
         MuJoCo steps per plant step (MuJoCo's timestep = dt / substeps).
     slip_tol : float
         Slip speed [m/s] above which :attr:`slipped` is set.
+    load_window : float
+        Time constant [s] of the first-order low-pass that gives each wheel's load from
+        its contact normal force (default 0.01 s, five contact time constants).
+    lift_load, slip_load : float
+        Fractions of a wheel's static share of the weight: below ``lift_load`` (0.05) the
+        wheel has lifted; its slip counts only while its load is at least ``slip_load``
+        (0.25).
     wheel_width : float
         Width of the cylinder wheels' contact [m] (see :func:`wip_mjcf`).
     roll_limit : float
@@ -399,9 +415,23 @@ class MuJoCoPlant:
         Body roll [rad] (ZYX Euler angle about x; > 0 tilts the top to the right).
     max_slip : float
         Largest slip speed of a wheel's contact (|ground speed of the wheel centre -
-        R theta_dot| along the heading) seen in the run [m/s].
+        R theta_dot| along the heading) seen in the run while that wheel was in contact
+        and loaded (``slip_load``) [m/s].
     slipped : bool
         ``max_slip > slip_tol``.
+    lifted : bool
+        A wheel's load fell below ``lift_load`` of its static share at some MuJoCo step.
+    lift_time : float or None
+        The first such instant [s, from the run's start].
+    lift_wheel : {"left", "right"} or None
+        The wheel that lifted first.
+    max_lift : float
+        Largest clearance between a lifted wheel and the ground seen in the run [m]
+        (``mj_geomDistance``; 0 while the wheels touch).
+    normal_forces : tuple of float
+        The left and right wheel's contact normal forces after the last MuJoCo step [N].
+    loads : tuple of float
+        The left and right wheel's loads (low-passed normal forces) [N].
     max_roll : float
         Largest |roll| seen in the run [rad].
     tipped : bool
@@ -415,6 +445,8 @@ class MuJoCoPlant:
     def __init__(self, params: WIPParams, *, ground: GroundSpec | None = None,
                  pushes: Sequence[Any] = (), lateral_pushes: Sequence[LateralPush] = (),
                  integrator: str = "RK4", substeps: int = 2, slip_tol: float = 0.05,
+                 load_window: float = 0.01, lift_load: float = 0.05,
+                 slip_load: float = 0.25,
                  wheel_width: float = 2e-4, roll_limit: float = 0.6, landmark: Any = None,
                  camera: Any = None) -> None:
         self.mujoco = require_mujoco()
@@ -428,6 +460,11 @@ class MuJoCoPlant:
         self.integrator = integrator
         self.substeps = substeps
         self.slip_tol = float(slip_tol)
+        self.load_window = check_real("MuJoCoPlant", "load_window", load_window, low=0.0,
+                                      high=10.0)
+        self.lift_load = check_real("MuJoCoPlant", "lift_load", lift_load, low=0.0, high=1.0)
+        self.slip_load = check_real("MuJoCoPlant", "slip_load", slip_load, low=0.0, high=1.0)
+        self._static_load = 0.5 * (params.body_mass + 2.0 * params.wheel_mass) * params.gravity
         self.roll_limit = check_real("MuJoCoPlant", "roll_limit", roll_limit, low=0.0,
                                      high=math.pi)
         self.wheel_width = check_real("MuJoCoPlant", "wheel_width", wheel_width, low=0.0,
@@ -441,6 +478,10 @@ class MuJoCoPlant:
         self._body = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, "body")
         self._wheels = (mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, "wheel_l"),
                         mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, "wheel_r"))
+        self._wheel_geoms = (mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_GEOM, "wheel_l"),
+                             mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_GEOM, "wheel_r"))
+        self._floor = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_GEOM, "floor")
+        self._force6 = np.zeros(6)
         self._z_rest = self._rest_height()
         self.reset()
 
@@ -458,6 +499,12 @@ class MuJoCoPlant:
         self._last = np.full(9, np.nan)
         self.max_slip = 0.0
         self.slipped = False
+        self.lifted = False
+        self.lift_time: float | None = None
+        self.lift_wheel: str | None = None
+        self.max_lift = 0.0
+        self.normal_forces = (math.nan, math.nan)
+        self.loads = (self._static_load, self._static_load)
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
         self.roll = 0.0
@@ -569,7 +616,7 @@ class MuJoCoPlant:
             self._apply_forces(h)
             mj.mj_step(m, d)
             self._t += h
-            self._slip()
+            self._slip(h)
         self._write_state(s)
         self._last = s.copy()
 
@@ -605,8 +652,40 @@ class MuJoCoPlant:
                 w_abs = float(axle @ wb) + d.qvel[6 + i]
                 d.xfrc_applied[wid, 3:6] = -bg * w_abs * axle
 
-    def _slip(self) -> None:
+    def _wheel_normal_forces(self) -> tuple[float, float]:
+        """Sum of the contact normal forces on each wheel geom [N] (0: no contact)."""
+        mj, m, d = self.mujoco, self.model, self.data
+        gl, gr = self._wheel_geoms
+        n = [0.0, 0.0]
+        for i in range(d.ncon):
+            c = d.contact[i]
+            side = 0 if gl in (c.geom1, c.geom2) else 1 if gr in (c.geom1, c.geom2) else -1
+            if side < 0:
+                continue
+            mj.mj_contactForce(m, d, i, self._force6)
+            n[side] += float(self._force6[0])
+        return n[0], n[1]
+
+    def _slip(self, h: float) -> None:
+        """Loads, lift and slip of the wheels after a MuJoCo step of ``h``."""
         d, p = self.data, self.params
+        nf = self._wheel_normal_forces()
+        self.normal_forces = nf
+        k = min(1.0, h / self.load_window)
+        self.loads = (self.loads[0] + k * (nf[0] - self.loads[0]),
+                      self.loads[1] + k * (nf[1] - self.loads[1]))
+        counts = [False, False]
+        for i in (0, 1):
+            if self.loads[i] < self.lift_load * self._static_load:
+                if not self.lifted:
+                    self.lifted = True
+                    self.lift_time = self._t
+                    self.lift_wheel = ("left", "right")[i]
+                if nf[i] <= 0.0:
+                    gap = self.mujoco.mj_geomDistance(self.model, d, self._floor,
+                                                      self._wheel_geoms[i], 1.0, None)
+                    self.max_lift = max(self.max_lift, float(gap))
+            counts[i] = nf[i] > 0.0 and self.loads[i] >= self.slip_load * self._static_load
         Rm = _quat_mat(d.qpos[3:7])
         heading = np.array([Rm[0, 0], Rm[1, 0], 0.0])
         heading /= max(np.linalg.norm(heading), 1e-12)
@@ -615,7 +694,9 @@ class MuJoCoPlant:
         yaw_rate = float(wb[2])
         rhod = float(Rm[:, 1] @ wb)
         W, R = p.track_width, p.wheel_radius
-        for side, j in ((+1.0, 6), (-1.0, 7)):
+        for i, side, j in ((0, +1.0, 6), (1, -1.0, 7)):
+            if not counts[i]:
+                continue  # no contact, or unloaded: a lifting or landing wheel's sliding
             v_centre = v - side * 0.5 * W * yaw_rate
             slip = abs(v_centre - R * (d.qvel[j] + rhod))
             if slip > self.max_slip:

@@ -130,7 +130,8 @@ def test_steady_turn_closed_form(rho: float) -> None:
 ])
 def test_against_world_frame_newton_euler(case) -> None:
     """All forces match the independent world-frame computation (to 1e-4 N: its finite
-    differences, which converge as h^2: 1e-5 N at h = 1e-4 s), with motor and ground damping on, xi_dot from the dynamics."""
+    differences, which converge as h^2: 1e-5 N at h = 1e-4 s), with motor and ground
+    damping on, xi_dot from the dynamics."""
     s, u = case
     p = WIPParams(motor_damping=0.3, ground_damping=0.2)
     ref = newton_euler_reference(p, s, u)

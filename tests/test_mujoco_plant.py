@@ -264,7 +264,8 @@ def test_sweep_over_plant_friction_records_the_mujoco_diagnostics(tmp_path):
     assert r.exit_code == 0, r.output
     header, *lines = (out / "runs.csv").read_text().splitlines()
     cols = header.split(",")
-    for k in ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped"):
+    for k in ("max_slip_m_s", "slipped", "max_abs_roll_rad", "tipped", "lifted",
+              "lift_time_s", "lift_wheel", "max_lift_m"):
         assert k in cols
     rows = list(csv.DictReader([header, *lines]))
     low, high = sorted(rows, key=lambda row: float(row["plant.friction"]))
@@ -272,12 +273,14 @@ def test_sweep_over_plant_friction_records_the_mujoco_diagnostics(tmp_path):
     assert float(low["max_slip_m_s"]) > 0.05
     assert high["status"] == "completed" and high["slipped"] == "False"
     assert high["tipped"] == "False" and float(high["max_abs_roll_rad"]) < 1e-6
+    assert high["lifted"] == "False" and high["lift_wheel"] == "" and high["lift_time_s"] == ""
     con = sqlite3.connect(str(out / "runs.sqlite"))
     stored = [json.loads(x[0]) for x in con.execute("SELECT row_json FROM runs")]
     con.close()
     assert all("max_slip_m_s" in row and "tipped" in row for row in stored)
     pts = json.loads((out / "sweep.json").read_text())["points"]
     assert [p["tipped"] for p in pts] == [0, 0]
+    assert pts[1]["lifted"] == 0
 
     out2 = tmp_path / "an"
     r = CliRunner().invoke(cli, ["sweep", "balance", "--plant", "lqr", "--grid",

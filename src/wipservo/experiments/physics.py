@@ -134,9 +134,9 @@ def plant_row(plant: Any) -> dict[str, Any]:
     (which ends the run as ``fell``), whether a wheel lifted off the ground, the first
     instant [s] and which wheel (``"left"``/``"right"``, None when none lifted), and the
     largest clearance of a lifted wheel [m] (a lifted wheel is not counted as slip;
-    :class:`wipservo.plants.mujoco.MuJoCoPlant`). Empty for the analytic plants, which have no contact to slip and no
-    roll: their rows leave the columns out (blank in ``runs.csv``, NaN / NA in the
-    DataFrame when the table mixes both)."""
+    :class:`wipservo.plants.mujoco.MuJoCoPlant`). Empty for the analytic plants, which
+    have no contact to slip and no roll: their rows leave the columns out (blank in
+    ``runs.csv``, NaN / NA in the DataFrame when the table mixes both)."""
     if getattr(plant, "name", "") != "mujoco":
         return {}
     d = describe_plant(plant)

@@ -901,12 +901,13 @@ def runs_dataframe(runs: Sequence[Mapping[str, Any]]) -> Any:
             cols[k] = pd.array(vals, dtype="boolean")
         else:
             cols[k] = np.array([np.nan if v is None else float(v) for v in vals])
-    from .physics import ROW_COLUMNS
+    from .physics import ROW_BOOL_COLUMNS, ROW_COLUMNS, ROW_TEXT_COLUMNS
 
     for k in ROW_COLUMNS:  # MuJoCo runs only; NaN / NA in the rows of analytic runs
         if any(k in r for r in runs):
             vals = [r.get(k) for r in runs]
-            cols[k] = (pd.array(vals, dtype="boolean") if k in ("slipped", "tipped") else
+            cols[k] = (pd.array(vals, dtype="boolean") if k in ROW_BOOL_COLUMNS else
+                       pd.array(vals, dtype="string") if k in ROW_TEXT_COLUMNS else
                        np.array([np.nan if v is None else float(v) for v in vals]))
     cols["engine"] = pd.array([r.get("engine") for r in runs], dtype="string")
     cols["message"] = pd.array([r.get("message") for r in runs], dtype="string")

@@ -12,8 +12,9 @@ study. Each run row's ``values`` holds its grid values by ``TABLE.KEY``.
 The ``[plant]`` table (``--set plant.model=mujoco``, a scenario file's table, or grid
 axes such as ``plant.friction=0.05:1:4`` and ``plant.bump_height=0:0.08:5``) reaches
 every run through the study's one path (``study._build`` -> ``physics.make_plant``);
-runs on MuJoCo add the columns ``max_slip_m_s``, ``slipped``, ``max_abs_roll_rad`` and
-``tipped`` (:func:`wipservo.experiments.physics.plant_row`), analytic runs leave them
+runs on MuJoCo add the columns ``max_slip_m_s``, ``slipped``, ``max_abs_roll_rad``,
+``tipped``, ``lifted``, ``lift_time_s``, ``lift_wheel`` and ``max_lift_m``
+(:func:`wipservo.experiments.physics.plant_row`), analytic runs leave them
 out.
 
 Axes are scenario values (``task.r0``, ``task.theta0``, ``options.rho0``, ...,
@@ -123,7 +124,8 @@ class SweepResult:
 
     def points(self) -> list[dict[str, Any]]:
         """Per grid point: its values, runs, successes, success rate, median completion
-        (on the MuJoCo plant also the largest slip and |roll| and the tipped-run count)."""
+        (on the MuJoCo plant also the largest slip and |roll| and the tipped- and
+        lifted-run counts)."""
         out = []
         axes = list(self.grid)
         k = self.runs_per_point
@@ -139,6 +141,7 @@ class SweepResult:
                 pt["max_abs_roll_rad"] = max(float(r.get("max_abs_roll_rad") or 0.0)
                                              for r in rs)
                 pt["tipped"] = sum(1 for r in rs if r.get("tipped"))
+                pt["lifted"] = sum(1 for r in rs if r.get("lifted"))
             out.append(pt)
         return out
 

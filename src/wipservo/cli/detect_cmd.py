@@ -13,9 +13,16 @@ depths (exact for a pinhole; with one column only, that column's depth). The cam
 horizontal distance to the centre is ``Z / cos(beta)`` and the range from the axle adds
 the camera's forward offset ``mount_height * sin(pitch)``.
 
-Exit codes: 0 the landmark was found (the centre dot and at least 3 labelled dots), 1 it
-was not (what was found is reported), 2 bad input (unreadable image, bad camera file,
-unwritable ``--out``; one line), 3 internal error.
+A detection counts only when the five blobs fit the landmark
+(:func:`wipservo.vision.fit.landmark_fit`: filled discs of consistent size, sized as the
+range their columns imply, the corners a convex quadrilateral with upright columns whose
+diagonals meet at the centre dot; the tolerances are in that module's docstring). The
+result's ``detection`` is ``"found"``, ``"partial"`` (three or four dots that fit: a
+partial view) or ``"none"``, with the ``reason`` in one line.
+
+Exit codes: 0 the landmark was found (all five dots, fitting the landmark), 1 it was not
+(partial or none; the reason and what was found are reported), 2 bad input (unreadable
+image, bad camera file, unwritable ``--out``; one line), 3 internal error.
 """
 
 from __future__ import annotations
@@ -34,8 +41,9 @@ from ._errors import EXIT_CODES_EPILOG, EXIT_FAILURE_STATUS, handle_errors
 __all__ = ["detect", "read_image", "camera_from_toml", "analyse", "draw_overlay",
            "MIN_DOTS"]
 
-#: Labelled dots needed (the centre among them) to call the landmark found.
-MIN_DOTS = 3
+#: Labelled dots needed (the centre among them) to call the landmark found: all five,
+#: fitting the landmark (:func:`wipservo.vision.fit.landmark_fit`).
+MIN_DOTS = 5
 _DETECTOR_KEYS = ("k1", "k2", "threshold", "min_area")
 #: Overlay labels.
 _SHORT = {"centre": "C", "top_plus": "T+", "top_minus": "T-", "bottom_minus": "B-",
@@ -127,9 +135,10 @@ def analyse(gray: np.ndarray, camera: Any, landmark: Any, image: Any,
             pitch: float = 0.0) -> dict[str, Any]:
     """Detect the landmark in ``gray`` and estimate range, bearing and theta candidates.
 
-    Returns a JSON-able dict (``nan`` as ``None``); ``found`` is true when the centre dot
-    and at least :data:`MIN_DOTS` labelled dots were detected. ``_det`` holds the raw
-    :func:`~wipservo.vision.detect.detect_dots` result (not JSON-able; removed by the
+    Returns a JSON-able dict (``nan`` as ``None``); ``detection`` is ``"found"``,
+    ``"partial"`` or ``"none"`` (:func:`wipservo.vision.fit.landmark_fit`), ``reason`` why
+    it is not found, ``found`` true for ``"found"`` only (estimates only then). ``_det``
+    holds the raw :func:`~wipservo.vision.detect.detect_dots` result (not JSON-able; removed by the
     command before printing).
     """
     from ..vision import (
@@ -142,6 +151,7 @@ def analyse(gray: np.ndarray, camera: Any, landmark: Any, image: Any,
         pitch_correct,
     )
     from ..vision.detect import detect_dots
+    from ..vision.fit import landmark_fit
 
     lam, b = camera.focal_px, landmark.size
     det = detect_dots(gray, camera, landmark, k1=image.k1, k2=image.k2,
@@ -161,10 +171,12 @@ def analyse(gray: np.ndarray, camera: Any, landmark: Any, image: Any,
         status = lab if lab else ("cut by the image border" if bl.cut else "not in the layout")
         blobs.append({"col": bl.col, "row": bl.row, "area": int(bl.area),
                       "radius": bl.r_vert, "cut": bl.cut, "label": lab, "status": status})
-    found = bool(valid[CENTRE]) and int(valid.sum()) >= MIN_DOTS
+    status, reason = landmark_fit(det, landmark)
+    found = status == "found"
     off = camera.mount_height * math.sin(float(pitch))
     out: dict[str, Any] = {
-        "found": found, "n_valid": int(valid.sum()), "n_blobs": len(blobs),
+        "found": found, "detection": status, "reason": reason,
+        "n_valid": int(valid.sum()), "n_blobs": len(blobs),
         "pitch": float(pitch), "threshold": float(det["threshold"]),
         "dots": dots, "blobs": blobs,
         "features": {"h": [_f(v) for v in hc], "n": [_f(v) for v in nc],
@@ -280,10 +292,9 @@ def _found_summary(res: dict[str, Any]) -> str:
              + (" cut" if b["cut"] else "") for b in blobs[:6]]
     more = f"; {len(blobs) - 6} more" if len(blobs) > 6 else ""
     found = f" ({'; '.join(parts)}{more})" if blobs else ""
-    centre = "the centre" if res["dots"][0]["valid"] else "not the centre"
-    return (f"no landmark found in {res['image']!r}: {_plural(len(blobs), 'dark blob')}"
-            f"{found}, {_plural(res['n_valid'], 'labelled dot')}, {centre} (need the "
-            f"centre and {MIN_DOTS} dots; threshold {res['threshold']:g} DN)")
+    return (f"no landmark found in {res['image']!r} ({res['detection']}): {res['reason']}; "
+            f"{_plural(len(blobs), 'dark blob')}{found}, "
+            f"{_plural(res['n_valid'], 'labelled dot')} (threshold {res['threshold']:g} DN)")
 
 
 @click.command("detect", epilog=EXIT_CODES_EPILOG)
@@ -305,8 +316,9 @@ def detect(image_path: str, camera_file: str | None, focal_px: float | None, pit
     """Find the five-dot landmark in an image (PNG, JPEG): labelled centroids, h and n
     features, range, bearing and the theta triangulation candidates.
 
-    Exit code 1 when no landmark is found (the centre dot and 3 labelled dots needed);
-    what was found (blobs) is reported.
+    Exit code 1 when no landmark is found: all five dots must fit the landmark (sizes,
+    range, square under perspective); a partial view or stray blobs say why in one line,
+    and what was found (blobs) is reported.
     """
     from .._atomic import ensure_writable_dir, write_json
     from ..params import CameraParams, ImageParams, LandmarkParams

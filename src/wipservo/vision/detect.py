@@ -27,13 +27,17 @@ __all__ = ["Blob", "find_blobs", "label_dots", "label_by_prediction", "undistort
 @dataclass(frozen=True)
 class Blob:
     """One dark component: centroid (continuous coordinates), pixel count, vertical
-    radius estimate 2 sqrt(var_row) [px], and whether it touches the image border."""
+    radius estimate 2 sqrt(var_row) [px] (intensity-weighted variance plus a pixel's
+    1/12), whether it touches the image border, and the shape's vertical and horizontal
+    radii 2 sqrt(var) of its pixels, unweighted [px] (a filled disc of radius r: r)."""
 
     col: float
     row: float
     area: int
     r_vert: float
     cut: bool
+    shape_rv: float = math.nan
+    shape_rh: float = math.nan
 
 
 def _cv2() -> Any:
@@ -76,7 +80,9 @@ def find_blobs(img: np.ndarray, threshold: float | None = None, min_area: float 
         row = float((wt * (y0 + rr + 0.5)).sum() / sw)
         var_r = float((wt * (y0 + rr + 0.5 - row) ** 2).sum() / sw)
         cut = bool(x0 == 0 or y0 == 0 or x0 + w == W or y0 + h == H)
-        out.append(Blob(col, row, area, 2.0 * math.sqrt(var_r + 1.0 / 12.0), cut))
+        bv, bh = float(np.var(rr)) + 1.0 / 12.0, float(np.var(cc)) + 1.0 / 12.0
+        out.append(Blob(col, row, area, 2.0 * math.sqrt(var_r + 1.0 / 12.0), cut,
+                        2.0 * math.sqrt(bv), 2.0 * math.sqrt(bh)))
     return out, float(threshold)
 
 

@@ -60,7 +60,7 @@ def test_run_annulus_json_and_files(tmp_path):
     assert res.exit_code == 0
     summary = json.loads(res.output)
     assert summary["status"] == "done"
-    assert summary["metrics"]["completion_time"] == pytest.approx(58.96, abs=0.05)
+    assert summary["metrics"]["completion_time"] == pytest.approx(59.46, abs=0.05)
     for name in ("annulus_kinematic.png", "annulus_kinematic.npz", "summary.json"):
         assert (tmp_path / name).is_file()
 

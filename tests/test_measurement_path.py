@@ -180,3 +180,38 @@ def test_motor_lag_each_wheel_closed_form():
         a = math.exp(-k * 1e-3 / tau_m)
         assert abs(X[lay.X_APPLIED] - 3.0 * (1 - a)) < 1e-12
         assert abs(X[lay.X_APPLIED + 1] - (-5.0) * (1 - a)) < 1e-12
+
+
+# --------------------------------------------------------------------------- model limits
+def _torques(tl, tr):
+    def ctrl(t, s, v_d, w_d):
+        return tl, tr
+    return ctrl
+
+
+def test_a_lifting_wheel_ends_the_run():
+    """-15/+15 N m from 1 m/s: the rigid model's inner (left) wheel load crosses zero near
+    0.45 s (MuJoCo lifts that wheel there: tests/test_mujoco_contact.py); the analytic
+    plant now ends the run there, naming the wheel and the instant, instead of going on."""
+    from wipservo.dynamics.contact import contact_forces_state
+
+    res = Simulator(WIPPlant(P), _torques(-15.0, 15.0), (0.0, 0.0),
+                    SimConfig(duration=2.0)).run(np.array([0, 0, 0, 0, 1.0, 0, 0, 0, 0]))
+    assert res.status == "wheel_lift", res.message
+    assert "left wheel would lift at t = 0.44" in res.message
+    assert 0.40 < res.t_end < 0.50
+    # independently: the normal force of the recorded state just before is still >= 0
+    s = res.states[-2]
+    assert contact_forces_state(P.as_array(), s, -15.0, 15.0)["n_l"] > -50.0
+
+
+def test_a_slipping_wheel_ends_the_run_only_with_a_friction_coefficient():
+    """8 N m on both wheels from rest needs mu ~ 0.061: with plant friction 0.05 the run
+    ends wheel_slip; with 0.08 (or the default inf: lift check only) it goes on."""
+    cfg = SimConfig(duration=0.2)
+    low = Simulator(WIPPlant(P, friction=0.05), _torques(8.0, 8.0), (0.0, 0.0), cfg).run()
+    assert low.status == "wheel_slip" and "needs a friction coefficient of 0.06" in low.message
+    assert low.t_end < 0.01  # at once
+    for plant in (WIPPlant(P, friction=0.08), WIPPlant(P)):
+        res = Simulator(plant, _torques(8.0, 8.0), (0.0, 0.0), cfg).run()
+        assert res.status != "wheel_slip", res.message

@@ -161,7 +161,7 @@ def test_cli_run_balance_on_mujoco():
 
 @pytest.mark.parametrize("args, needle", [
     (["--set", "plant.model=bullet"], "plant.model = 'bullet'"),
-    (["--set", "plant.friction=0.5"], "plant.friction = 0.5"),
+    (["--set", "plant.bump_height=0.1"], "plant.bump_height = 0.1"),
     (["--set", "plant.model=mujoco", "--set", "plant.friction=-1"], "plant.friction = -1"),
 ])
 def test_cli_bad_plant_values_exit_2(args, needle):

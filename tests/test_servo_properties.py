@@ -64,7 +64,10 @@ def goal_errors(task: AnnulusTask, states: np.ndarray) -> tuple[np.ndarray, ...]
 def run_starts(plant: str, task: AnnulusTask, r0: np.ndarray, th0: np.ndarray,
                b0: np.ndarray):
     """All starts of one plant in one compiled batch."""
+    from wipservo.experiments.annulus import with_guard_model
+
     cfg = SimConfig().replace(duration=task.duration)
+    task = with_guard_model(task, plant, P, None, cfg)
     ctrl = make_controller(plant, P, None, cfg.control_dt)
     src = VisualServoSource(default_servo(task, CAM, P), CAM, task.landmark, P,
                             **task.source_options())
@@ -77,21 +80,27 @@ def run_starts(plant: str, task: AnnulusTask, r0: np.ndarray, th0: np.ndarray,
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("guard", ["paper", "predictive"])
 @pytest.mark.parametrize("plant", ["kinematic", "lqr", "pfl"])
-def test_every_done_is_at_the_goal(plant):
-    task = AnnulusTask()
+def test_every_done_is_at_the_goal_and_at_rest(plant, guard):
+    """Judged on the true final state, independently of the loop's own end rule: every
+    done within the servo's goal tolerances (plus the estimation error, < 5e-3 rad for the
+    noise-free triangulation) and at rest (the servo's rest bounds on the true speed)."""
+    base = AnnulusTask()
+    task = base.replace(servo=base.servo.replace(guard=guard))
     sp = task.servo
     r0, th0, b0, near = random_starts(task, N_STARTS)
     batch = run_starts(plant, task, r0, th0, b0)
     done = batch.status == "done"
     e_r, e_th, e_b = goal_errors(task, batch.final_state)
-    # DONE is decided on the measured r, beta and triangulated theta; the true state may
-    # differ from them by the triangulation error (< 5e-3 rad noise-free)
+    v, w = batch.final_state[:, 4], batch.final_state[:, 5]
     assert np.all(np.abs(e_r[done]) < sp.eps_r + 1e-3)
     assert np.all(np.abs(e_b[done]) < sp.eps_beta + 1e-3)
     false_done = done & (np.abs(e_th) >= sp.eps_theta_done + 5e-3)
     assert not false_done.any(), [(r0[i], math.degrees(th0[i]), math.degrees(b0[i]), e_th[i])
                                   for i in np.flatnonzero(false_done)[:5]]
+    moving = done & ((np.abs(v) >= sp.v_rest) | (np.abs(w) >= sp.omega_rest))
+    assert not moving.any(), [(v[i], w[i]) for i in np.flatnonzero(moving)[:5]]
     # the starts near the point opposite the goal are there and (noise-free) all succeed
     assert near.sum() > 0.25 * N_STARTS
     assert done.all(), batch.counts()
@@ -135,7 +144,9 @@ def test_done_needs_theta_and_a_converged_final_off_theta_replans():
     m = np.zeros(N_MEM)
     _law(g, m, 0.0, 0.0, 2.5, 0.0)  # |theta| <= eps_theta: ROT(0), its guard holds -> FINAL
     assert m[M_MODE] == FINAL
-    _law(g, m, 0.02, 0.0, 2.5, 0.0)
+    for k in range(1, 26):                   # at rest in the tolerances for settle_time
+        assert m[M_MODE] == FINAL
+        _law(g, m, 0.02 * k, 0.0, 2.5, 0.0)
     assert m[M_MODE] == DONE
     m = np.zeros(N_MEM)
     _law(g, m, 0.0, 0.0, 2.5, 0.0)
@@ -206,3 +217,23 @@ def test_guard_model_and_defaults():
     # the PFL's yaw loop is first order with k_omega = 3 1/s: lag 1/3 s (equations.md 3.3)
     assert pfl["yaw_lag"] == pytest.approx(1.0 / 3.0, rel=0.1)
     assert lqr["inverse_response"] > 0.0  # the WIP rolls back first to start forward
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["kinematic", "lqr", "pfl"])
+def test_no_start_with_the_centre_in_view_waits_forever(plant):
+    """|beta0| in [0.40, 0.585] rad (the centre dot in the image, a corner column possibly
+    outside it: the tracker cannot lock) and theta0 over the whole circle: ACQUIRE turns
+    toward the landmark, no run times out (before, 14-16 of 40 such starts per plant
+    waited at rest until the 150 s timeout)."""
+    task = AnnulusTask()
+    rng = np.random.default_rng(18)
+    n = 240
+    r0 = rng.uniform(task.servo.r_min, task.servo.r_max, n)
+    th0 = rng.uniform(-math.pi, math.pi, n)
+    b0 = rng.choice([-1.0, 1.0], n) * rng.uniform(0.40, 0.585, n)
+    batch = run_starts(plant, task, r0, th0, b0)
+    assert not np.any(batch.status == "timeout"), [
+        (r0[i], th0[i], b0[i], batch.message[i]) for i in
+        np.flatnonzero(batch.status == "timeout")[:5]]
+    assert np.all(batch.status == "done"), batch.counts()

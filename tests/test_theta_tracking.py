@@ -121,11 +121,14 @@ def test_tracking_options_validated():
     assert ThetaTracking.from_dict(ThetaTracking().to_dict()) == ThetaTracking()
 
 
-@pytest.mark.parametrize("plant, t_done", [("kinematic", 58.96), ("lqr", 60.42),
-                                           ("pfl", 56.44)])
-def test_noise_free_annulus_unchanged(plant, t_done):
+@pytest.mark.parametrize("plant, t_goal, t_done", [("kinematic", 58.96, 59.46),
+                                                   ("lqr", 60.42, 60.92), ("pfl", 56.44, 68.20)])
+def test_noise_free_annulus_unchanged(plant, t_goal, t_done):
+    """The paper's instants (first inside the goal tolerances) as before the measurement
+    path; done is at rest there, settle_time (0.5 s) after the robot stopped."""
     res = run_annulus(plant, engine="auto")
     assert res.status == "done"
+    assert res.meta["metrics"]["goal_time"] == pytest.approx(t_goal, abs=1e-9)
     assert res.t_end == pytest.approx(t_done, abs=1e-9)
     assert abs(res.meta["metrics"]["final_e_theta"]) < 0.03
 

@@ -4,7 +4,8 @@
 exit      meaning
 ========  ==========================================================================
 0         success
-1         a run ended in a failure status (fell, lost_landmark, timeout, diverged)
+1         a run ended in a failure status (fell, lost_landmark, timeout, diverged,
+          off_goal, wheel_lift, wheel_slip)
 2         bad input or an output that cannot be written: one line naming the file or
           flag, the field, the value and what is allowed
 3         internal error: one line, plus "run with --debug for the traceback"
@@ -39,12 +40,14 @@ EXIT_INTERRUPTED = 130
 #: The only statuses that count as success (``wipservo run`` exits 0).
 SUCCESS_STATUSES = ("completed", "done")
 #: Failure statuses from worst to least bad (``--plant both``: the worst decides).
-_FAILURE_ORDER = ("diverged", "fell", "lost_landmark", "timeout")
+_FAILURE_ORDER = ("diverged", "wheel_lift", "wheel_slip", "fell", "lost_landmark",
+                  "off_goal", "timeout")
 
 EXIT_CODES_EPILOG = (
     "\b\nExit codes: 0 success; 1 a run ended in a failure status (fell, lost_landmark, "
-    "timeout, diverged); 2 bad input or an unwritable output (one line); 3 internal error "
-    "(run with --debug for the traceback); 130 interrupted (Ctrl-C)."
+    "timeout, diverged, off_goal, wheel_lift, wheel_slip); 2 bad input or an unwritable "
+    "output (one line); 3 internal error (run with --debug for the traceback); 130 "
+    "interrupted (Ctrl-C)."
 )
 
 

@@ -1,7 +1,8 @@
 """The ``wipservo`` command (SPEC.md 3).
 
 Exit codes (:mod:`wipservo.cli._errors`): 0 success, 1 a run ended in a failure status
-(fell, lost_landmark, timeout, diverged; with ``--plant both`` the worst decides), 2 bad
+(fell, lost_landmark, timeout, diverged, off_goal, wheel_lift, wheel_slip; with
+``--plant both`` the worst decides), 2 bad
 input or an unwritable output (one line naming the file or flag, the field, the value and
 what is allowed; never a traceback), 3 internal error (one line; ``--debug`` shows the
 traceback), 130 interrupted.
@@ -121,7 +122,7 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
     """Run one scenario from a TOML file or by name, on one plant.
 
     Exit code 1 when the run ends in a failure status (fell, lost_landmark, timeout,
-    diverged); with --plant both the worst of the two decides.
+    diverged, off_goal, wheel_lift, wheel_slip); with --plant both the worst of the two decides.
     """
     from .._atomic import ensure_writable_dir
     from ..experiments._engine import use_engine

@@ -7,7 +7,9 @@
                               # derived on) | "mujoco" (wipservo.plants.mujoco)
     controller = "pfl"        # the scenario file's plant word (lqr | pfl | kinematic |
                               # both), when [plant] is a table
-    friction = 1.0            # mujoco: sliding friction coefficient
+    friction = 1.0            # sliding friction coefficient (mujoco: default 1; the
+                              # analytic plant checks the friction its wheels need against
+                              # it: default inf, the wheel-lift check only)
     torsional_friction = 0.0  # mujoco: torsional friction [m]
     rolling_friction = 0.0    # mujoco: rolling friction [m]
     slope = 0.0               # both: ground slope [rad] rising towards slope_heading
@@ -30,6 +32,7 @@ bumps, a lateral push, ...) on the analytic plant is an error naming it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -41,7 +44,7 @@ __all__ = ["PLANT_MODELS", "MUJOCO_ONLY", "ROW_COLUMNS", "ROW_BOOL_COLUMNS",
 
 PLANT_MODELS = ("analytic", "mujoco")
 #: keys of ``[plant]`` that only the MuJoCo plant models
-MUJOCO_ONLY = ("friction", "torsional_friction", "rolling_friction", "bump_height",
+MUJOCO_ONLY = ("torsional_friction", "rolling_friction", "bump_height",
                "bump_spacing", "bump_seed", "integrator", "substeps", "wheel_width")
 
 
@@ -96,10 +99,13 @@ def make_plant(robot: WIPParams, table: Mapping[str, Any] | None = None, *,
         if only:
             raise ValueError(f"plant.{only[0]} = {t.get(only[0])!r}: not modelled by "
                              "plant.model = 'analytic'; allowed with plant.model = 'mujoco'")
+        # the analytic plant checks the friction its no-slip constraint needs against
+        # plant.friction (default inf: the wheel-lift check only)
+        mu = float(t.get("friction", math.inf))
         if not all_pushes and sl == 0.0 and motor_tau == 0.0:
-            return WIPPlant(robot)
+            return WIPPlant(robot, friction=mu)
         return ActuatedWIPPlant(robot, motor=MotorLag(tau=motor_tau), pushes=all_pushes,
-                                slope=sl, slope_heading=sh)
+                                slope=sl, slope_heading=sh, friction=mu)
     if motor_tau != 0.0:
         raise ValueError(f"motor_tau = {motor_tau!r}: motor lag is not modelled by "
                          "plant.model = 'mujoco'; allowed 0")

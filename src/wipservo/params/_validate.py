@@ -10,7 +10,7 @@ import math
 import numbers
 from typing import Any
 
-__all__ = ["check_real", "check_int", "check_unknown_keys"]
+__all__ = ["check_real", "check_int", "check_unknown_keys", "check_positive_or_inf"]
 
 
 def check_real(
@@ -91,3 +91,11 @@ def _range_text(low: float | None, high: float | None, lo_inc: bool, hi_inc: boo
     if low is None:
         return f"{'<=' if hi_inc else '<'} {high:g}"
     return f"in {'[' if lo_inc else '('}{low:g}, {high:g}{']' if hi_inc else ')'}"
+
+
+def check_positive_or_inf(owner: str, name: str, value: Any) -> float:
+    """A real > 0 where ``inf`` means "unbounded" (e.g. a friction coefficient whose
+    infinite value switches a check off)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value == math.inf:
+        return math.inf
+    return check_real(owner, name, value, low=0.0)

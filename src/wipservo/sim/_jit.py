@@ -37,6 +37,7 @@ from ..control import base as _base
 from ..control import lqr as _lqr
 from ..control import pfl as _pfl
 from ..control import servo as _servo
+from ..dynamics import contact as _contact
 from ..dynamics import integrate as _integrate
 from ..dynamics import kinematics as _kinematics
 from ..dynamics import trig as _trig
@@ -58,6 +59,7 @@ JITABLE_FUNCTIONS = (
     _integrate.wip_deriv_scalar, _integrate.wip_deriv, _integrate.wip_rk4_scalar,
     _integrate.wip_rk4_inplace, _integrate.disturbance_forces, _integrate.slope_push_forces,
     _integrate.wip_deriv_dist_scalar, _integrate.wip_rk4_dist_scalar,
+    _contact.contact_forces, _contact.friction_ratios, _contact.contact_check,
     _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
     _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
     _pfl.pfl_outer_loop, *_servo.JITABLE_FUNCTIONS,

@@ -40,7 +40,7 @@ import numpy as np
 from ..dynamics.integrate import disturbance_forces
 from ..dynamics.state import S_RHO
 from ..params import WIPParams
-from ..params._validate import check_real, check_unknown_keys
+from ..params._validate import check_positive_or_inf, check_real, check_unknown_keys
 
 __all__ = ["MotorLag", "Push", "ActuatedWIPPlant", "disturbance_forces"]
 
@@ -148,8 +148,9 @@ class ActuatedWIPPlant:
 
     def __init__(self, params: WIPParams, *, motor: MotorLag | None = None,
                  pushes: Sequence[Push] = (), slope: float = 0.0,
-                 slope_heading: float = 0.0) -> None:
+                 slope_heading: float = 0.0, friction: float = float("inf")) -> None:
         self.params = params
+        self.friction = check_positive_or_inf("ActuatedWIPPlant", "friction", friction)
         self.pa = params.as_array()
         self.motor = motor or MotorLag()
         self.pushes = tuple(pushes)

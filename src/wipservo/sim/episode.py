@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from ..control.servo import M_T_GOAL
+from ..dynamics.contact import CONTACT_LIFT_LEFT, CONTACT_LIFT_RIGHT, CONTACT_SLIP_LEFT
 from ..dynamics.state import STATE_NAMES
 from .layout import (
     CAUSE_CONTROLLER,
@@ -62,6 +63,7 @@ from .layout import (
     P_HMIN,
     P_IMG,
     P_LAM,
+    P_MU,
     P_NMAX,
     P_NMIN,
     P_PTS,
@@ -80,7 +82,10 @@ from .layout import (
     ST_OFF_GOAL,
     ST_RUNNING,
     ST_TIMEOUT,
+    ST_WHEEL_LIFT,
+    ST_WHEEL_SLIP,
     X_CAUSE,
+    X_CONTACT,
     X_CTRL_J,
     X_CTRL_NEXT,
     X_CTRL_RAN,
@@ -246,7 +251,12 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
             X[X_DINDEX] = i
             X[X_STATUS] = ST_DIVERGED
             return ST_DIVERGED
-    if I[I_PLANT] == PLANT_WIP and abs(X[X_S + 3]) > P[P_FALL]:
+    if X[X_CONTACT] != 0.0:
+        c = int(X[X_CONTACT])
+        status = ST_WHEEL_LIFT if c == CONTACT_LIFT_LEFT or c == CONTACT_LIFT_RIGHT \
+            else ST_WHEEL_SLIP
+        X[X_DINDEX] = k  # the step the model stopped holding in
+    elif I[I_PLANT] == PLANT_WIP and abs(X[X_S + 3]) > P[P_FALL]:
         status = ST_FELL
     elif k >= I[I_N_STEPS]:
         status = ST_TIMEOUT if I[I_HAS_GOAL] != 0 else ST_COMPLETED
@@ -390,6 +400,17 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
         if X[X_CTRL_RAN] != 0.0 and (X[X_U] != X[X_UCMD] or X[X_U + 1] != X[X_UCMD + 1]):
             notes.append("the wheel command was saturated")
         return msg + "".join(f"; {n}" for n in notes)
+    if status == ST_WHEEL_LIFT or status == ST_WHEEL_SLIP:
+        c = int(X[X_CONTACT])
+        wheel = "left" if c == CONTACT_LIFT_LEFT or c == CONTACT_SLIP_LEFT else "right"
+        t_at = (X[X_DINDEX] - 1.0) * P[P_DT]
+        if status == ST_WHEEL_LIFT:
+            return (f"the {wheel} wheel would lift at t = {t_at:.3f} s (normal force "
+                    f"{X[X_CONTACT + 1]:.1f} N): the rigid two-wheel model no longer holds "
+                    "(a physics plant such as plant.model = 'mujoco' models it)")
+        return (f"the {wheel} wheel would slip at t = {t_at:.3f} s (it needs a friction "
+                f"coefficient of {X[X_CONTACT + 1]:.3g}, the ground has "
+                f"{P[P_MU]:g}): the no-slip model no longer holds")
     if status == ST_FELL:
         return (f"|rho| = {abs(X[X_S + 3]):.3f} rad > fall_limit {P[P_FALL]} at "
                 f"t = {t:.3f} s")

@@ -78,10 +78,11 @@ METHOD_EXACT, METHOD_FIRST_ORDER, METHOD_RAW = 0, 1, 2
 FINAL_A, FINAL_B = 0, 1
 #: End status codes: index into :data:`wipservo.sim.result.STATUSES` (-1 running).
 (ST_RUNNING, ST_COMPLETED, ST_DONE, ST_FELL, ST_LOST, ST_TIMEOUT, ST_DIVERGED,
- ST_OFF_GOAL) = range(-1, 7)
+ ST_OFF_GOAL, ST_WHEEL_LIFT, ST_WHEEL_SLIP) = range(-1, 9)
 STATUS_CODES = {"completed": ST_COMPLETED, "done": ST_DONE, "fell": ST_FELL,
                 "lost_landmark": ST_LOST, "timeout": ST_TIMEOUT, "diverged": ST_DIVERGED,
-                "off_goal": ST_OFF_GOAL}
+                "off_goal": ST_OFF_GOAL, "wheel_lift": ST_WHEEL_LIFT,
+                "wheel_slip": ST_WHEEL_SLIP}
 #: Why a run diverged (for the message).
 CAUSE_NONE, CAUSE_CONTROLLER, CAUSE_PLANT, CAUSE_OVERFLOW = 0, 1, 2, 3
 #: Which image bound a lost landmark crossed (for the message).
@@ -183,6 +184,8 @@ P_LAG_FRAC = P_BLOCK.add("lag_mean", doc="tau_m / dt (1 - exp(-dt / tau_m))")
 P_TAN_SLOPE = P_BLOCK.add("tan_slope", doc="tan of the ground slope (computed once)")
 P_SLOPE_HEADING = P_BLOCK.add("slope_heading", unit="rad")
 P_PUSH_H0 = P_BLOCK.add("push_default_height", unit="m", doc="com_height")
+P_MU = P_BLOCK.add("ground_friction", doc="friction coefficient of the no-slip check "
+                   "(inf: the wheel-lift check only)")
 P_IMG = P_BLOCK.add("image", N_IMG, doc="rendered camera (vision.render IM_* indices)")
 P_IMG_DOTS = P_BLOCK.add("image_dots", 2 * N_DOTS, "m", "dots (5, 2) in plane coordinates "
                          "(tangent, up) about the centre dot")
@@ -246,6 +249,9 @@ X_FSTAT = X_BLOCK.add("frame_statistics", 4, "rad, m, m, -",
                       "over every frame: max |beta_true|, min r_true, max r_true, fewest "
                       "dots inside the image (raw h, n against the borders, before "
                       "dropout); nan before the first frame")
+X_CONTACT = X_BLOCK.add("contact", 3, "-, N, -", "CONTACT_* code of the last plant step, "
+                        "the lifting wheel's normal force or the slipping wheel's "
+                        "friction ratio, the other wheel's")
 X_Q = X_BLOCK.add("latency_queue", 2, doc="head, length")
 X_QUEUE = X_BLOCK.add("latency_ring", 0, doc="tail: per slot t, r, v, theta, beta, "
                       "hc (5), nc (5), visible (5), omega")

@@ -70,6 +70,7 @@ def _pack_wip(plant: WIPPlant, P: np.ndarray, I: np.ndarray, ctx: _Ctx) -> None:
     P[lay.P_TAU_PLANT] = float(plant.limit)
     P[lay.P_UNI:lay.P_UNI + 4] = (1.0, 1.0, math.inf, math.inf)
     P[lay.P_PUSH_H0] = plant.params.com_height
+    P[lay.P_MU] = plant.friction
     ctx.robot = plant.params
 
 

@@ -6,12 +6,15 @@ the servo controller and the plots treat them alike; the unicycle keeps rho = 0.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..dynamics.integrate import wip_rk4_inplace
 from ..dynamics.kinematics import unicycle_step
 from ..dynamics.state import N_STATE, S_OMEGA, S_PSI, S_RHO, S_THL, S_THR, S_V, S_X, S_Y
 from ..params import WIPParams
+from ..params._validate import check_positive_or_inf
 
 __all__ = ["WIPPlant", "UnicyclePlant"]
 
@@ -20,16 +23,22 @@ class WIPPlant:
     """The nonlinear WIP (equations.md 1.4), integrated with RK4, inputs [tau_l, tau_r].
 
     Torques are saturated to ``params.torque_limit`` before they reach the plant.
+    The model holds while both wheels stay on the ground and roll without slip: the loop
+    computes each wheel's normal force and the friction its no-slip constraint needs
+    (:mod:`wipservo.dynamics.contact`) every step and ends the run ``wheel_lift`` or
+    (with a finite ``friction`` coefficient) ``wheel_slip`` when that no longer holds.
+    ``friction = inf`` (default) checks the lift only.
     """
 
     name = "wip"
     input_names = ("tau_l", "tau_r")
     needs_controller = True
 
-    def __init__(self, params: WIPParams) -> None:
+    def __init__(self, params: WIPParams, friction: float = math.inf) -> None:
         self.params = params
         self.pa = params.as_array()
         self.limit = params.torque_limit
+        self.friction = check_positive_or_inf("WIPPlant", "friction", friction)
         self._work = np.empty((5, N_STATE))
 
     def saturate(self, u: np.ndarray) -> np.ndarray:

@@ -14,10 +14,14 @@ from ..dynamics.state import STATE_NAMES
 
 __all__ = ["SimResult", "STATUSES", "FAILURE_STATUSES"]
 
-STATUSES = ("completed", "done", "fell", "lost_landmark", "timeout", "diverged", "off_goal")
+STATUSES = ("completed", "done", "fell", "lost_landmark", "timeout", "diverged", "off_goal",
+            "wheel_lift", "wheel_slip")
 #: ``off_goal``: the servo declared DONE from its estimates, but the true state was not at
-#: the goal and at rest (the end rule judges on the plant state).
-FAILURE_STATUSES = ("fell", "lost_landmark", "timeout", "diverged", "off_goal")
+#: the goal and at rest (the end rule judges on the plant state). ``wheel_lift`` /
+#: ``wheel_slip``: the analytic plant's model no longer holds (a wheel's normal force
+#: went negative, or it needs more friction than the ground's coefficient).
+FAILURE_STATUSES = ("fell", "lost_landmark", "timeout", "diverged", "off_goal",
+                    "wheel_lift", "wheel_slip")
 
 
 @dataclass

@@ -34,6 +34,13 @@ from ..control.servo import (
     final_b_update,
     servo_law,
 )
+from ..dynamics.contact import (
+    CONTACT_LIFT_LEFT,
+    CONTACT_LIFT_RIGHT,
+    CONTACT_OK,
+    CONTACT_SLIP_LEFT,
+    contact_check,
+)
 from ..dynamics.integrate import wip_rk4_dist_scalar
 from ..dynamics.kinematics import unicycle_step
 from ..vision._kernels import (
@@ -117,6 +124,7 @@ from .layout import (
     P_LX,
     P_LY,
     P_MOUNT,
+    P_MU,
     P_NMAX,
     P_NMIN,
     P_PIX_STD,
@@ -160,6 +168,7 @@ from .layout import (
     ST_RUNNING,
     X_APPLIED,
     X_CAUSE,
+    X_CONTACT,
     X_CTRL_RAN,
     X_DINDEX,
     X_DVALUE,
@@ -751,6 +760,18 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
         n = wip_rk4_dist_scalar(P, X[s], X[s + 1], X[s + 2], X[s + 3],
                                 X[s + 4], X[s + 5], X[s + 6], X[s + 7], X[s + 8], u0, u1,
                                 dt, f_push, h_push, tan_slope, P[P_SLOPE_HEADING])
+        if f_push == 0.0 and tan_slope == 0.0:
+            # does the rigid model still hold? each wheel's normal force and the friction
+            # its no-slip constraint needs, with the step's mean acceleration (flat
+            # ground, no push: the contact model's assumptions)
+            code, n_l, n_r, q_l, q_r = contact_check(
+                P, X[s + 3], X[s + 4], X[s + 5], X[s + 6], u0, u1, (n[4] - X[s + 4]) / dt,
+                (n[5] - X[s + 5]) / dt, (n[6] - X[s + 6]) / dt, P[P_MU])
+            if code != CONTACT_OK:
+                X[X_CONTACT] = code
+                lift = code == CONTACT_LIFT_LEFT or code == CONTACT_LIFT_RIGHT
+                X[X_CONTACT + 1] = (n_l if code == CONTACT_LIFT_LEFT else n_r) if lift \
+                    else (q_l if code == CONTACT_SLIP_LEFT else q_r)
         for i in range(9):
             X[s + i] = n[i]
     else:

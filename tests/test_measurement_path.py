@@ -215,3 +215,29 @@ def test_a_slipping_wheel_ends_the_run_only_with_a_friction_coefficient():
     for plant in (WIPPlant(P, friction=0.08), WIPPlant(P)):
         res = Simulator(plant, _torques(8.0, 8.0), (0.0, 0.0), cfg).run()
         assert res.status != "wheel_slip", res.message
+
+
+def test_lost_landmark_timer_restarts_when_the_centre_returns():
+    """lost_timeout = 0.5 s: out of view at 0 s, back at 0.2 s, out again from 0.4 s: at
+    0.7 s it has been out 0.3 s (not lost); at 0.9 s 0.5 s (lost). A timer that is not
+    reset when the centre reappears would count from 0 s and end the run at 0.7 s."""
+    from wipservo.sim.episode import init_state
+    from wipservo.sim.pack import build_episode
+
+    task = AnnulusTask(lost_timeout=0.5)
+    src = VisualServoSource(default_servo(task, CAM, P), CAM, task.landmark, P,
+                            **task.source_options())
+    ep = build_episode(UnicyclePlant(R, W), None, src, SimConfig())
+    s0 = start_state(task).to_array()
+    X = init_state(ep.P, ep.I, s0, 0)
+
+    def frame(t, in_view):
+        X[lay.X_S + 2] = s0[2] if in_view else s0[2] + math.pi  # face the landmark or away
+        stages.sense(ep.P, ep.I, X, t)
+        return stages.camera_frame(ep.P, ep.I, X, t, None, None)
+
+    assert frame(0.0, False) != lay.ST_LOST
+    assert frame(0.2, True) != lay.ST_LOST
+    assert frame(0.4, False) != lay.ST_LOST
+    assert frame(0.7, False) != lay.ST_LOST
+    assert frame(0.9, False) == lay.ST_LOST

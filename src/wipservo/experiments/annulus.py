@@ -391,11 +391,34 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
     out["final_e_r"] = float(r[-1] - sp.r_star)
     out["final_e_theta"] = float(fr["theta_err_true"][-1])
     out["final_e_beta"] = float(beta[-1])
+    # estimation errors over every frame (each estimate beside its truth), as the episode
+    # state sums them (the same sequential sums: a study row equals its replay's)
     ok = np.isfinite(fr["theta_err"]) & np.isfinite(fr["theta_err_true"])
+    d = np.array([_wrap(a - b) for a, b in zip(fr["theta_err"][ok], fr["theta_err_true"][ok],
+                                               strict=True)])
+    out["theta_est_max_err"] = float(np.max(np.abs(d))) if len(d) else None
+    out["theta_est_rms_err"] = _seq_rms(d) if len(d) else None
+    dv = fr["v_meas"] - fr["v_true"]
+    drho = fr["rho_meas"] - fr["rho_true"]
+    out["v_meas_max_err"] = float(np.max(np.abs(dv)))
+    out["v_meas_rms_err"] = _seq_rms(dv)
+    out["rho_meas_max_err"] = float(np.max(np.abs(drho)))
+    out["rho_meas_rms_err"] = _seq_rms(drho)
     out["max_theta_estimate_error"] = (float(np.max(np.abs(fr["theta_err"][ok]
                                                           - fr["theta_err_true"][ok])))
                                        if ok.any() else None)
     return out
+
+
+def _seq_rms(x: np.ndarray) -> float:
+    """sqrt(mean(x^2)) with the squares summed in order (as the episode state does)."""
+    return float(math.sqrt(float(np.cumsum(np.asarray(x) ** 2)[-1]) / len(x)))
+
+
+def _wrap(a: float) -> float:
+    from ..vision import wrap_angle
+
+    return float(wrap_angle(a))
 
 
 def dots_in_image(frames: dict[str, np.ndarray], camera: CameraParams) -> np.ndarray:

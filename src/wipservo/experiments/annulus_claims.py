@@ -251,7 +251,7 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
         "C11", "LQR-WIP takes almost twice as long as the kinematic model",
         _criterion_text(criterion_c11),
         {"t_kinematic": t_kin, "t_lqr": met["lqr"]["completion_time"], "ratio": r_lqr,
-         "sensitivity": sens},
+         "goal_time": {k: met[k].get("goal_time") for k in met}, "sensitivity": sens},
         criterion_c11(r_lqr, [v["ratio_to_kinematic"] for v in sens.values()]),
         {"sensitivity_configs": [k for k, _ in configs]}).to_dict())
     t_pfl, t_lqr = met["pfl"]["completion_time"], met["lqr"]["completion_time"]
@@ -269,6 +269,14 @@ def annulus_claims(quick: bool = False, *, task: AnnulusTask | None = None,
          "rms_rho": {k: met[k]["rms_rho"] for k in ("lqr", "pfl")},
          "max_abs_rho": {k: met[k]["max_abs_rho"] for k in ("lqr", "pfl")},
          "completion_time": {k: met[k]["completion_time"] for k in met}, "checks": checks,
+         # the paper's instant (first inside the goal tolerances, still moving) beside
+         # the completion time (stopped at the goal): the PFL is first there but arrives
+         # at 0.24 m/s and comes to rest only after its overshoot
+         "goal_time": {k: met[k].get("goal_time") for k in met},
+         "v_at_goal_time": {k: met[k].get("v_at_goal_time") for k in met},
+         "info_faster_at_paper_instant": bool(
+             met["pfl"].get("goal_time") is not None and met["lqr"].get("goal_time")
+             is not None and met["pfl"]["goal_time"] < met["lqr"]["goal_time"]),
          "sensitivity": {"pfl_k_v_3": pfl_kv3, "pfl_radius_margin": pfl_margin}},
         criterion_c12(checks), {"pfl": "K1=10, K2=25, k_rho=0.114 (k_v=1)"}).to_dict())
     kept = {k: bool(m["fov_kept"] and m["status"] != "lost_landmark") for k, m in met.items()}

@@ -324,7 +324,7 @@ HEADLINE: dict[str, tuple[str, ...]] = {
     "C10": ("path_deviation_m", "rms_diff_e_r_m"),
     "C11": ("t_kinematic", "t_lqr", "ratio"),
     "C12": ("path_deviation_m.pfl", "path_deviation_m.lqr", "rms_rho.pfl", "rms_rho.lqr",
-            "completion_time.pfl", "completion_time.lqr"),
+            "completion_time.pfl", "completion_time.lqr", "goal_time.pfl", "goal_time.lqr"),
     "C13": ("min_dots_in_image.kinematic", "min_dots_in_image.lqr", "min_dots_in_image.pfl",
             "max_abs_beta.kinematic", "max_abs_beta.lqr", "max_abs_beta.pfl", "half_fov_h"),
 }
@@ -351,14 +351,17 @@ def claims_table(claims: list[Mapping[str, Any]]) -> str:
 def task_table(task_metrics: Mapping[str, Mapping[str, Any]]) -> str:
     """Markdown table of the annulus-task metrics per plant."""
     lines = [
-        "| plant | status | completion time [s] | switches | max abs beta [rad] (half FOV) "
+        "| plant | status | completion time [s] (at rest) | paper's instant [s] (speed there "
+        "[m/s]) | switches | max abs beta [rad] (half FOV) "
         "| r range [m] | annulus violation [m] | min dots in image (of 5) "
         "| max abs rho [rad] | RMS rho [rad] | final e_r [m] | final e_theta [rad] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for plant, m in task_metrics.items():
         lines.append(
-            f"| {plant} | {m['status']} | {_fmt(m['completion_time'])} | {m.get('switches')} | "
+            f"| {plant} | {m['status']} | {_fmt(m['completion_time'])} | "
+            f"{_fmt(m.get('goal_time'))} ({_fmt(m.get('v_at_goal_time'))}) | "
+            f"{m.get('switches')} | "
             f"{_fmt(m.get('max_abs_beta'))} ({_fmt(m.get('half_fov_h'))}) | "
             f"[{_fmt(m.get('r_min'))}, {_fmt(m.get('r_max'))}] | "
             f"{_fmt(m.get('annulus_violation_m'))} | {_fmt(m.get('min_dots_in_image'))} | "
@@ -366,6 +369,34 @@ def task_table(task_metrics: Mapping[str, Mapping[str, Any]]) -> str:
             f"{_fmt(m.get('rms_rho'))} | {_fmt(m.get('final_e_r'))} | "
             f"{_fmt(m.get('final_e_theta'))} |")
     return "\n".join(lines)
+
+
+def stopped_time_notes(metrics: Mapping[str, Any]) -> list[str]:
+    """What changed with "done means stopped at the goal" (issue 18), from the metrics:
+    the paper's instant against the stopped time per plant, and the C12 check it flips."""
+    tm = metrics["task_metrics"]
+    lines = ["`done` means at the goal *and at rest* (measured |v| < v_rest, |omega| < "
+             "omega_rest for settle_time, judged on the true state). The paper's instant, "
+             "the first frame inside the goal tolerances, is kept beside it:", ""]
+    for plant, m in tm.items():
+        if m.get("goal_time") is not None and m.get("completion_time") is not None:
+            lines.append(f"- {plant}: first inside the tolerances at {_fmt(m['goal_time'])} s "
+                         f"at {_fmt(m.get('v_at_goal_time'))} m/s; at rest at the goal at "
+                         f"{_fmt(m['completion_time'])} s")
+    c12 = next((c for c in metrics["claims"] if c["id"] == "C12"), None)
+    if c12 is not None:
+        meas = c12["measured"]
+        was = meas.get("info_faster_at_paper_instant")
+        now = meas.get("checks", {}).get("faster_than_lqr")
+        if was is not None and was != now:
+            lines += ["", f"C12's task-time check changes with it: the PFL is first at the "
+                      f"paper's instant ({_fmt(meas['goal_time'].get('pfl'))} s against "
+                      f"{_fmt(meas['goal_time'].get('lqr'))} s) but arrives still driving and "
+                      f"is at rest only at {_fmt(meas['completion_time'].get('pfl'))} s "
+                      f"(LQR {_fmt(meas['completion_time'].get('lqr'))} s): "
+                      f"faster_than_lqr = {_fmt(now)} (it read {_fmt(was)} on the paper's "
+                      "instant)."]
+    return lines
 
 
 def render_report(metrics: Mapping[str, Any]) -> str:
@@ -392,6 +423,8 @@ def render_report(metrics: Mapping[str, Any]) -> str:
         "## Annulus task metrics",
         "",
         task_table(metrics["task_metrics"]),
+        "",
+        *stopped_time_notes(metrics),
         *(["", "## The paper scenarios on MuJoCo (--extended)", "",
            "Friction 1 on flat ground, RK4 at 0.5 ms (2 substeps of the 1 ms plant step); "
            "the kinematic unicycle (Fig. 6) has no physics to swap.", "",

@@ -167,7 +167,8 @@ _SENSOR_FIELD = {"imu_pitch_std": "pitch_std", "gyro_std": "gyro_std",
 _FACTOR_CLIP = (0.5, 1.5)
 _ROW_METRICS = ("t_end", "completion_time", "max_abs_beta", "max_abs_rho", "rms_rho",
                 "switches", "final_e_r", "final_e_theta", "annulus_violation_m",
-                "min_dots_in_image", "fov_kept")
+                "min_dots_in_image", "fov_kept", "theta_est_max_err", "theta_est_rms_err",
+                "v_meas_max_err", "v_meas_rms_err", "rho_meas_max_err", "rho_meas_rms_err")
 WRONG_POSE = "done_wrong_pose"
 THETA_TOL = 0.1
 _STAT_METRICS = ("completion_time", "max_abs_beta", "max_abs_rho", "rms_rho", "t_end")
@@ -655,6 +656,13 @@ def state_metrics(scenario: str, X: np.ndarray, status: str, r_star: float | Non
     m["rms_rho"] = float(math.sqrt(X[lay.X_SUM_RHO2] / nrec))
     m["final_e_r"] = float(X[f + 3] - r_star)
     m["final_e_theta"] = float(X[f + 5])
+    e = lay.X_ESTAT
+    m["theta_est_max_err"] = float(X[e + 1]) if X[e] > 0 else None
+    m["theta_est_rms_err"] = float(math.sqrt(X[e + 2] / X[e])) if X[e] > 0 else None
+    m["v_meas_max_err"] = float(X[e + 4])
+    m["v_meas_rms_err"] = float(math.sqrt(X[e + 5] / X[e + 3]))
+    m["rho_meas_max_err"] = float(X[e + 6])
+    m["rho_meas_rms_err"] = float(math.sqrt(X[e + 7] / X[e + 3]))
     return m
 
 

@@ -252,6 +252,10 @@ X_FSTAT = X_BLOCK.add("frame_statistics", 4, "rad, m, m, -",
 X_CONTACT = X_BLOCK.add("contact", 3, "-, N, -", "CONTACT_* code of the last plant step, "
                         "the lifting wheel's normal force or the slipping wheel's "
                         "friction ratio, the other wheel's")
+X_ESTAT = X_BLOCK.add("estimation_statistics", 8, "-, rad, rad^2, -, m/s, (m/s)^2, rad, "
+                      "rad^2", "over every frame: frames with a theta estimate, max and sum "
+                      "of squares of its error (wrapped), frames, max and sum of squares of "
+                      "the speed error v_meas - v, of the pitch error rho_meas - rho")
 X_Q = X_BLOCK.add("latency_queue", 2, doc="head, length")
 X_QUEUE = X_BLOCK.add("latency_ring", 0, doc="tail: per slot t, r, v, theta, beta, "
                       "hc (5), nc (5), visible (5), omega")

@@ -172,6 +172,7 @@ from .layout import (
     X_CTRL_RAN,
     X_DINDEX,
     X_DVALUE,
+    X_ESTAT,
     X_FH,
     X_FHC,
     X_FMEAS,
@@ -447,6 +448,22 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
         X[s + 2] = r_true
     if not float(n_in) >= X[s + 3]:
         X[s + 3] = float(n_in)
+    # estimation errors (a run's study row reports them without a recording)
+    e = X_ESTAT
+    if math.isfinite(theta) and math.isfinite(theta_true):
+        d = vision_wrap_angle(theta - theta_true)
+        X[e] += 1.0
+        if abs(d) > X[e + 1]:
+            X[e + 1] = abs(d)
+        X[e + 2] += d * d
+    X[e + 3] += 1.0
+    dv, dr = v_meas - X[X_S + 4], rho_meas - rho
+    if abs(dv) > X[e + 4]:
+        X[e + 4] = abs(dv)
+    X[e + 5] += dv * dv
+    if abs(dr) > X[e + 6]:
+        X[e + 6] = abs(dr)
+    X[e + 7] += dr * dr
     return centre
 
 

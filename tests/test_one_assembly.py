@@ -36,3 +36,25 @@ def test_run_study_and_sweep_agree_on_the_predictive_guard(tmp_path):
     assert row["t_end"] == pytest.approx(ran.t_end, abs=0.0)
     summary = json.loads(r.output)
     assert summary["status"] == ran.status
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "lqr", "pfl"])
+def test_one_scenario_file_runs_on_every_plant(plant, tmp_path):
+    """The shipped PFL file (its gains in [controller.pfl]) runs with --plant lqr and
+    kinematic too (it exited 2 when [controller] held PFL gains)."""
+    r = CliRunner().invoke(cli, ["run", "scenarios/annulus_pfl.toml", "--plant", plant,
+                                 "--set", "task.duration=2", "--json"])
+    assert r.exit_code in (0, 1), r.output
+    assert json.loads(r.output)["status"] == "timeout"
+
+
+def test_per_controller_tables_reach_the_controller():
+    from wipservo.experiments.controllers import controller_options
+
+    t = {"controller": {"K1": 9.0, "reference": "velocity"}, "controller.pfl": {"K2": 20.0},
+         "controller.lqr": {"weights": "mild"}}
+    assert controller_options(t, "pfl") == {"K1": 9.0, "K2": 20.0}
+    assert controller_options(t, "lqr") == {"reference": "velocity", "weights": "mild"}
+    assert controller_options(t, "kinematic") is None
+    with pytest.raises(ValueError, match="K3"):
+        controller_options({"controller": {"K3": 1.0}}, "pfl")

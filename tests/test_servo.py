@@ -115,8 +115,8 @@ def _final(sp):
 
 @pytest.mark.parametrize("v, w", [(0.05, 0.0), (0.0, 0.05), (-0.02, 0.0), (0.0, -0.03)])
 def test_done_needs_rest(v, w):
-    """In the goal tolerances while still moving (measured |v| >= v_rest or |omega| >=
-    omega_rest): never DONE, however long."""
+    """In the goal tolerances while still moving (mean measured |v| >= v_rest or |omega|
+    >= omega_rest over the settle window): never DONE, however long."""
     sp = ServoParams()
     g, m = _final(sp)
     for k in range(200):
@@ -129,7 +129,8 @@ def test_done_needs_rest(v, w):
     while int(m[0]) != DONE:
         servo_law(g, m, t0 + 0.02 * k, 0.0, sp.r_star + 0.001, 0.0, 0.0, 0.0)
         k += 1
-    assert 0.02 * (k - 1) == pytest.approx(sp.settle_time)
+    # a window that held moving frames ends moving: the next one, all at rest, ends DONE
+    assert sp.settle_time - 1e-9 <= 0.02 * (k - 1) <= 2 * sp.settle_time + 0.02 + 1e-9
 
 
 def test_leaving_the_tolerance_restarts_the_settle_time():
@@ -294,3 +295,16 @@ def test_radius_margin_keeps_the_pfl_inside_the_annulus():
     assert sp.r_min - 0.05 <= m["r_min"] and m["r_max"] <= sp.r_max + 0.05
     with pytest.raises(ValueError, match="radius_margin"):
         ServoParams(radius_margin=1.5)
+
+
+def test_rest_is_judged_on_the_window_mean_not_each_frame():
+    """Wheel-rate noise of +-3 omega_rest around zero on every frame: the mean over the
+    settle window is at rest, DONE follows (a per-frame test would never end)."""
+    sp = ServoParams()
+    g, m = _final(sp)
+    k = 0
+    while int(m[0]) != DONE and k < 200:
+        w = 3 * sp.omega_rest * (1 if k % 2 else -1)
+        servo_law(g, m, 0.04 + 0.02 * k, 0.0, sp.r_star, 0.0, 0.0, w)
+        k += 1
+    assert int(m[0]) == DONE and k < 60

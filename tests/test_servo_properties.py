@@ -144,7 +144,7 @@ def test_done_needs_theta_and_a_converged_final_off_theta_replans():
     m = np.zeros(N_MEM)
     _law(g, m, 0.0, 0.0, 2.5, 0.0)  # |theta| <= eps_theta: ROT(0), its guard holds -> FINAL
     assert m[M_MODE] == FINAL
-    for k in range(1, 26):                   # at rest in the tolerances for settle_time
+    for k in range(1, 27):                   # at rest in the tolerances for settle_time
         assert m[M_MODE] == FINAL
         _law(g, m, 0.02 * k, 0.0, 2.5, 0.0)
     assert m[M_MODE] == DONE

@@ -47,11 +47,12 @@ N_GAINS = 21
 # mode-memory layout: current mode, target bearing, direction d, mode after ROT,
 # travel direction sigma, time the mode was entered, number of switches, initialised flag,
 # unwrapped theta_tilde (continuous across +-pi), bearing and time of the previous frame,
-# start of the current stay at rest at the goal (-1: none), first instant inside the goal
-# tolerances (the paper's DONE instant; -1: not yet)
+# start of the current settle window in the goal tolerances (-1: none), first instant
+# inside the goal tolerances (the paper's DONE instant; -1: not yet), the sums of the
+# measured v and omega over the settle window and its frame count
 (M_MODE, M_BETA_T, M_D, M_NEXT, M_SIGMA, M_T_ENTER, M_SWITCHES, M_INIT, M_TH_UNW,
- M_BETA_PREV, M_T_PREV, M_T_SETTLE, M_T_GOAL) = range(13)
-N_MEM = 13
+ M_BETA_PREV, M_T_PREV, M_T_SETTLE, M_T_GOAL, M_SUM_V, M_SUM_W, M_N_SETTLE) = range(16)
+N_MEM = 16
 
 
 @dataclass(frozen=True)
@@ -92,11 +93,11 @@ class ServoParams:
         at rest there (``v_rest``, ``omega_rest``, ``settle_time``). A FINAL that
         converges in r and beta away from theta* re-plans (ROT -> SPIRAL) instead.
     v_rest, omega_rest : float
-        DONE needs the measured speed |v| < v_rest [m/s] and yaw rate |omega| <
-        omega_rest [rad/s] (odometry) inside the goal tolerances ...
+        DONE needs the mean measured speed |v| < v_rest [m/s] and yaw rate |omega| <
+        omega_rest [rad/s] (odometry) over a window inside the goal tolerances ...
     settle_time : float
-        ... continuously for this long [s]: the robot has stopped at the goal (the
-        FINAL law keeps acting meanwhile, so a stop that overshoots is brought back).
+        ... of this length [s]: the robot has stopped at the goal (the FINAL law keeps
+        acting meanwhile, so a stop that overshoots is brought back).
     guard : {"paper", "predictive"}
         ``"paper"``: the kinematic switching rules of equations.md 6.4 (the faithful
         controller). ``"predictive"`` (beyond the paper): the spirals end, and the goal
@@ -257,9 +258,13 @@ def _goal_rule(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
 
     In the goal tolerances (|r - r*| < eps_r, |beta| < eps_beta) with |theta_tilde| <
     eps_theta_done, the first such instant is kept (``M_T_GOAL``: the paper's DONE
-    instant); DONE needs, besides, the measured |v| < v_rest and |omega| < omega_rest,
-    held for settle_time. With theta_tilde outside its tolerance there, the approach
-    ended on the wrong side: re-plan.
+    instant) and a settle window opens; DONE once the window has lasted settle_time with
+    every frame inside the tolerances and the robot at rest over it: the *mean* measured
+    |v| < v_rest and |omega| < omega_rest (the distance and turn travelled over the
+    window, as odometry gives them: a per-frame test would read wheel-rate noise as
+    motion). A window that ends moving opens the next; leaving the tolerances closes it.
+    With theta_tilde outside its tolerance there, the approach ended on the wrong side:
+    re-plan.
     """
     if abs(r - g[G_RSTAR]) < g[G_EPS_R] and abs(beta) < g[G_EPS_B]:
         if not abs(theta_err) < g[G_EPS_TH_DONE]:
@@ -267,12 +272,20 @@ def _goal_rule(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
             return 2
         if m[M_T_GOAL] < 0.0:
             m[M_T_GOAL] = t
-        if abs(v_meas) < g[G_V_REST] and abs(omega_meas) < g[G_W_REST]:
-            if m[M_T_SETTLE] < 0.0:
-                m[M_T_SETTLE] = t
-            if t - m[M_T_SETTLE] >= g[G_SETTLE] - 1e-12:
-                return 1
+        if m[M_T_SETTLE] < 0.0:
+            m[M_T_SETTLE] = t
+            m[M_SUM_V], m[M_SUM_W], m[M_N_SETTLE] = 0.0, 0.0, 0.0
             return 0
+        m[M_SUM_V] += v_meas
+        m[M_SUM_W] += omega_meas
+        m[M_N_SETTLE] += 1.0
+        if t - m[M_T_SETTLE] >= g[G_SETTLE] - 1e-12:
+            n = m[M_N_SETTLE]
+            if abs(m[M_SUM_V] / n) < g[G_V_REST] and abs(m[M_SUM_W] / n) < g[G_W_REST]:
+                return 1
+            m[M_T_SETTLE] = t  # still moving: the next window starts now
+            m[M_SUM_V], m[M_SUM_W], m[M_N_SETTLE] = 0.0, 0.0, 0.0
+        return 0
     m[M_T_SETTLE] = -1.0
     return 0
 

@@ -18,7 +18,8 @@ from ..control.pfl import PFLController
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
 
-__all__ = ["LQR_OPTIONS", "PFL_OPTIONS", "LQR_WEIGHTS", "make_controller", "split_options"]
+__all__ = ["LQR_OPTIONS", "PFL_OPTIONS", "LQR_WEIGHTS", "make_controller", "split_options",
+           "controller_tables", "controller_options"]
 
 LQR_OPTIONS = frozenset({"Q", "R", "Q_diag", "R_diag", "weights", "reference", "discrete"})
 PFL_OPTIONS = frozenset({"K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant"})
@@ -31,6 +32,24 @@ def split_options(options: Mapping[str, Any] | None) -> tuple[dict[str, Any], di
     check_unknown_keys("controller", opts, set(LQR_OPTIONS | PFL_OPTIONS))
     return ({k: v for k, v in opts.items() if k in LQR_OPTIONS},
             {k: v for k, v in opts.items() if k in PFL_OPTIONS})
+
+
+def controller_tables(tables: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(LQR options, PFL options) of a scenario's tables: the shared ``[controller]`` table
+    (each key goes to the controller it belongs to) overridden by ``[controller.lqr]`` and
+    ``[controller.pfl]``, so that one file runs on every plant with ``--plant``."""
+    lqr, pfl = split_options(tables.get("controller"))
+    lqr.update(tables.get("controller.lqr") or {})
+    pfl.update(tables.get("controller.pfl") or {})
+    return lqr, pfl
+
+
+def controller_options(tables: Mapping[str, Any], plant: str) -> dict[str, Any] | None:
+    """The balance-controller options of ``plant`` from a scenario's tables
+    (:func:`controller_tables`; ``None`` for the kinematic plant or none given)."""
+    lqr, pfl = controller_tables(tables)
+    own = {"lqr": lqr, "pfl": pfl}.get(plant, {})
+    return own or None
 
 
 def make_controller(kind: str, params: WIPParams, options: Mapping[str, Any] | None = None,

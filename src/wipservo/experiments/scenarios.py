@@ -34,7 +34,7 @@ from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, VisionNoise
 from .annulus import PLANTS, AnnulusTask, run_annulus
 from .claims import jsonable
-from .controllers import split_options
+from .controllers import controller_options, controller_tables
 from .schema import (
     SCENARIO_TABLES,
     check_physics,
@@ -144,9 +144,9 @@ def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict
     return d
 
 
-def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
+def build_annulus(spec: ScenarioSpec, plant: str | None = None) -> dict[str, Any]:
     """Keyword arguments of :func:`run_annulus` (robot, camera, task, config, controller
-    options) from a scenario's tables, validated."""
+    options of ``plant``, default the spec's) from a scenario's tables, validated."""
     t = spec.tables
     robot = WIPParams.from_dict(t.get("robot", {})) if "robot" in t else WIPParams()
     cam_d = dict(t.get("camera", {}))
@@ -169,7 +169,7 @@ def build_annulus(spec: ScenarioSpec) -> dict[str, Any]:
         raise ValueError("sim.duration: set the annulus time limit as task.duration")
     config = SimConfig.from_dict(sim_d)
     out = {"robot": robot, "camera": camera, "task": task, "config": config,
-           "controller_options": t.get("controller") or None}
+           "controller_options": controller_options(t, plant or spec.plant or "pfl")}
     check_physics("annulus", t, out, spec.source)
     return out
 
@@ -207,7 +207,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         extra = set(t) - set(SCENARIO_TABLES["annulus"])
         if extra:
             raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
-        res = run_annulus(plant, **build_annulus(spec), physics=physics_table(t))
+        res = run_annulus(plant, **build_annulus(spec, plant), physics=physics_table(t))
         summary = {"scenario": name, "plant": plant, "status": res.status,
                    "message": res.message, "metrics": res.meta["metrics"],
                    "physics": res.meta["physics"]}
@@ -230,7 +230,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         opts = dict(t.get("options", {}))
         if physics_table(t):
             opts["physics"] = physics_table(t)
-        lqr_opts, pfl_opts = split_options(t.get("controller"))
+        lqr_opts, pfl_opts = controller_tables(t)
         opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
         opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})
         friction = bool(opts.pop("friction", False))

@@ -212,18 +212,23 @@ TABLES: dict[str, dict[str, Field]] = {
     "servo": _SERVO, "noise": _NOISE, "sim": _SIM, "controller": _CONTROLLER,
     "options": {**_BALANCE_OPTIONS, **_PITCH_OPTIONS, **_FEATURE_OPTIONS}, "study": _STUDY,
     "plant": _PLANT, "camera.image": _IMAGE,
+    "controller.lqr": {k: v for k, v in _CONTROLLER.items() if k in
+                       ("Q", "R", "Q_diag", "R_diag", "weights", "reference", "discrete")},
+    "controller.pfl": {k: v for k, v in _CONTROLLER.items() if k in
+                       ("K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant")},
 }
 #: Sub-tables (``[camera.image]`` in TOML, ``camera.image.KEY`` in flags): kept flat
 #: under their dotted name (:func:`flatten_tables`).
-SUBTABLES = ("camera.image",)
+SUBTABLES = ("camera.image", "controller.lqr", "controller.pfl")
 _OPTIONS = {"balance": _BALANCE_OPTIONS, "constant_velocity": _BALANCE_OPTIONS,
             "pitch_correction": _PITCH_OPTIONS, "feature_errors": _FEATURE_OPTIONS}
 #: Tables each scenario takes (``study`` only in study files).
 SCENARIO_TABLES = {
     "annulus": ("robot", "camera", "camera.image", "landmark", "task", "servo", "noise", "sim",
-                "controller", "plant"),
-    "balance": ("robot", "options", "controller", "plant"),
-    "constant_velocity": ("robot", "options", "controller", "plant"),
+                "controller", "controller.lqr", "controller.pfl", "plant"),
+    "balance": ("robot", "options", "controller", "controller.lqr", "controller.pfl", "plant"),
+    "constant_velocity": ("robot", "options", "controller", "controller.lqr",
+                          "controller.pfl", "plant"),
     "pitch_correction": ("options",), "feature_errors": ("options",),
 }
 #: (table, key) pairs that name the same value; at most one may be given.

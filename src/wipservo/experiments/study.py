@@ -72,10 +72,11 @@ STUDY_SCENARIOS = ("annulus", "balance", "constant_velocity")
 SUCCESS_STATUS = {"annulus": "done", "balance": "completed", "constant_velocity": "completed"}
 _PLANTS = {"annulus": ("kinematic", "lqr", "pfl"), "balance": ("lqr", "pfl"),
            "constant_velocity": ("lqr", "pfl")}
+_CTRL_TABLES = {"controller", "controller.lqr", "controller.pfl"}
 _BASE_TABLES = {"annulus": {"robot", "camera", "camera.image", "landmark", "task", "servo",
-                            "noise", "sim", "controller", "plant"},
-                "balance": {"robot", "options", "controller", "plant"},
-                "constant_velocity": {"robot", "options", "controller", "plant"}}
+                            "noise", "sim", "plant"} | _CTRL_TABLES,
+                "balance": {"robot", "options", "plant"} | _CTRL_TABLES,
+                "constant_velocity": {"robot", "options", "plant"} | _CTRL_TABLES}
 ENGINES = ("python", "compiled", "auto")
 _INF = math.inf
 
@@ -499,10 +500,10 @@ def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[s
                 "sensors": sensors, "state0": state0, "meta": meta, "task": task,
                 "camera": camera}
     from . import balance
-    from .controllers import split_options
+    from .controllers import controller_tables
 
     opts = dict(tables.get("options", {}))
-    lqr_opts, pfl_opts = split_options(tables.get("controller"))  # as ``wipservo run``
+    lqr_opts, pfl_opts = controller_tables(tables)  # as ``wipservo run``
     opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
     opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})
     friction = bool(opts.pop("friction", False))

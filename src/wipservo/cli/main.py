@@ -115,9 +115,15 @@ def _check_scenario_name(name: str, names: tuple[str, ...]) -> None:
               "text field takes a bare word (--set task.theta_source=true).")
 @click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
               help=_ENGINE_HELP)
+@click.option("--mcap", "mcap_path", type=click.Path(dir_okay=False),
+              help="Also write the run as MCAP with ROS 2 messages (Foxglove); --plant both "
+              "puts each plant under its own namespace. Needs the ros extra.")
+@click.option("--mcap-images", is_flag=True, help="With --mcap: render every frame's "
+              "camera image (rendered camera only; slow).")
 @handle_errors
 def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir: str | None,
-        as_json: bool, sets: tuple[str, ...], engine: str | None) -> None:
+        as_json: bool, sets: tuple[str, ...], engine: str | None, mcap_path: str | None,
+        mcap_images: bool) -> None:
     """Run one scenario from a TOML file or by name, on one plant.
 
     Exit code 1 when the run ends in a failure status (fell, lost_landmark, timeout,
@@ -136,8 +142,10 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
         ensure_writable_dir(out_dir, "--out")
     spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "")
     merge_sets(spec.tables, _parse_set(sets, spec.scenario))
-    with use_engine(engine):
-        summary = run_scenario(spec, plant=plant, out_dir=out_dir)
+    with mcap_run_dir(mcap_path, out_dir, mcap_images) as run_dir, use_engine(engine):
+        summary = run_scenario(spec, plant=plant, out_dir=run_dir)
+        if mcap_path is not None:
+            write_summary_mcap(summary, Path(run_dir), Path(mcap_path), images=mcap_images)
     results = summary.get("results") or {}
     status = worst_status([r["status"] for r in results.values()]) if results else (
         summary["status"])
@@ -156,6 +164,8 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
                 click.echo(f"  {key:<18s} {summary['metrics'][key]}")
         if out_dir:
             click.echo(f"  files in {out_dir}/")
+        if mcap_path:
+            click.echo(f"  wrote {mcap_path}")
     sys.stdout.flush()
     sys.exit(exit_for_status(status))
 
@@ -248,6 +258,10 @@ cli.add_command(_characterize_cmd)
 from .detect_cmd import detect as _detect_cmd  # noqa: E402
 
 cli.add_command(_detect_cmd)
+from .mcap_cmd import mcap as _mcap_cmd  # noqa: E402
+from .mcap_cmd import mcap_run_dir, write_summary_mcap  # noqa: E402
+
+cli.add_command(_mcap_cmd)
 
 
 def _log_to_stderr() -> None:

@@ -1,0 +1,123 @@
+"""``wipservo mcap``: a saved run (``.npz``) as an MCAP file of ROS 2 messages; and the
+helper behind ``wipservo run --mcap``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ._errors import EXIT_CODES_EPILOG, handle_errors
+
+__all__ = ["mcap", "write_summary_mcap", "require_mcap", "run_files", "mcap_run_dir"]
+
+_IMAGES_HELP = ("Also render the camera image of every frame (/camera/image, mono8) of a "
+                "run with the rendered camera (camera.image.model = rendered); slow.")
+_EVERY_HELP = "Keep every N-th record row (default 1: all; frames are always all kept)."
+
+
+def require_mcap() -> None:
+    """Bad input (exit 2) unless the ``mcap`` and ``mcap-ros2-support`` packages import."""
+    try:
+        import mcap  # noqa: F401
+        import mcap_ros2.writer  # noqa: F401
+    except ImportError:
+        raise ValueError("--mcap needs the mcap and mcap-ros2-support packages: "
+                         "pip install 'wipservo[ros]'") from None
+
+
+def mcap_run_dir(mcap_path: str | None, out_dir: str | None, images: bool = False) -> Any:
+    """Context manager of ``wipservo run``'s output folder: ``out_dir``, or with ``--mcap``
+    alone a temporary one; checks first that the MCAP file can be written."""
+    import contextlib
+    import tempfile
+
+    from .._atomic import ensure_writable_file
+
+    if images and mcap_path is None:
+        raise ValueError("--mcap-images: needs --mcap FILE")
+    if mcap_path is not None:
+        require_mcap()
+        ensure_writable_file(mcap_path, "--mcap")
+        if out_dir is None:
+            return tempfile.TemporaryDirectory(prefix="wipservo-mcap-")
+    return contextlib.nullcontext(out_dir)
+
+
+def _load(path: Path) -> Any:
+    from ..sim.result import SimResult
+
+    try:
+        return SimResult.load(path)
+    except FileNotFoundError:
+        raise ValueError(f"RUN_FILE {str(path)!r}: no such file") from None
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(f"RUN_FILE {str(path)!r}: not a run saved by wipservo run --out "
+                         f"(.npz with header_json): {exc}") from None
+
+
+def run_files(summary: Mapping[str, Any], out_dir: Path) -> dict[str, Path]:
+    """The run records (``.npz`` of :meth:`SimResult.save`) a scenario's summary names,
+    by plant (or by file stem)."""
+    found: list[Path] = []
+
+    def walk(obj: Any) -> None:
+        if isinstance(obj, str) and obj.endswith(".npz"):
+            found.append(out_dir / Path(obj).name)  # every scenario writes into out_dir
+        elif isinstance(obj, Mapping):
+            for v in obj.values():
+                walk(v)
+        elif isinstance(obj, list | tuple):
+            for v in obj:
+                walk(v)
+
+    walk({k: summary[k] for k in ("files", "time_series") if k in summary})
+    out: dict[str, Path] = {}
+    for p in found:
+        if p.name.endswith("_features.npz"):
+            continue
+        prefix = f"{summary.get('scenario', '')}_"
+        out[p.stem[len(prefix):] if p.stem.startswith(prefix) else p.stem] = p
+    return out
+
+
+def write_summary_mcap(summary: Mapping[str, Any], out_dir: Path, target: Path,
+                       images: bool = False) -> dict[str, int]:
+    """Write the runs of a scenario run into ``target`` (one run: plain topics; several:
+    one namespace each)."""
+    from ..ros.mcap_io import write_mcap
+    from ..sim.result import SimResult
+
+    files = run_files(summary, Path(out_dir))
+    if not files:
+        raise ValueError(f"--mcap: scenario {summary.get('scenario', '?')!r} saves no run "
+                         "record to convert (balance, constant_velocity, annulus and "
+                         "feature_errors do)")
+    runs = {k: SimResult.load(p) for k, p in files.items()}
+    return write_mcap(next(iter(runs.values())) if len(runs) == 1 else runs, target,
+                      images=images)
+
+
+@click.command(epilog=EXIT_CODES_EPILOG)
+@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False),
+              help="Output .mcap; default: RUN_FILE with .mcap.")
+@click.option("--images", is_flag=True, help=_IMAGES_HELP)
+@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
+              help=_EVERY_HELP)
+@handle_errors
+def mcap(run_file: str, out_path: str | None, images: bool, every: int) -> None:
+    """Convert a saved run (.npz from wipservo run --out) to MCAP with ROS 2 messages
+    (tf, Imu, JointState, Odometry, cmd_vel, camera detections, servo mode): open it in
+    Foxglove. Topics: README, "Runs as MCAP (Foxglove)"."""
+    from .._atomic import ensure_writable_file
+    from ..ros.mcap_io import write_mcap
+
+    require_mcap()
+    target = Path(out_path) if out_path else Path(run_file).with_suffix(".mcap")
+    ensure_writable_file(target, "--out" if out_path else "output")
+    res = _load(Path(run_file))
+    counts = write_mcap(res, target, images=images, every=every)
+    click.echo(f"wrote {target} ({sum(counts.values())} messages on {len(counts)} topics)")

@@ -1,0 +1,300 @@
+"""Runs as MCAP of ROS 2 messages: read back with the MCAP reader and checked against the
+run's record, with independent references (scipy rotations, finite differences)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+pytest.importorskip("mcap_ros2.reader")
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from mcap_ros2.reader import read_ros2_messages  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from wipservo.cli.main import cli  # noqa: E402
+from wipservo.control.servo import MODE_NAMES  # noqa: E402
+from wipservo.ros import msgs  # noqa: E402
+from wipservo.ros.frames import EPOCH_NS  # noqa: E402
+from wipservo.ros.mcap_io import write_mcap  # noqa: E402
+from wipservo.sim.result import SimResult  # noqa: E402
+
+FAST_KIN = ["--set", "sim.dt=0.02", "--set", "sim.control_dt=0.02",
+            "--set", "task.duration=20"]
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+def read(path) -> dict[str, list]:
+    """topic -> [(log_time, schema name, decoded message)] in log-time order."""
+    out: dict[str, list] = defaultdict(list)
+    for m in read_ros2_messages(str(path)):
+        out[m.channel.topic].append((m.log_time_ns, m.schema.name, m.ros_msg))
+    return out
+
+
+def stamp(h) -> int:
+    return h.stamp.sec * 10**9 + h.stamp.nanosec
+
+
+@pytest.fixture(scope="module")
+def annulus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("annulus")
+    res = invoke("run", "--scenario", "annulus", "--plant", "kinematic", "--out", str(d),
+                 "--mcap", str(d / "run.mcap"), *FAST_KIN)
+    assert res.exit_code in (0, 1), res.output
+    return SimResult.load(d / "annulus_kinematic.npz"), d / "run.mcap", d
+
+
+@pytest.fixture(scope="module")
+def balance(tmp_path_factory):
+    from wipservo.experiments.balance import simulate_scenario
+
+    res = simulate_scenario("balance", "lqr", duration=1.5)["lqr"]
+    path = tmp_path_factory.mktemp("balance") / "balance.mcap"
+    counts = write_mcap(res, path)
+    return res, path, counts
+
+
+def _check_times(topics, t):
+    """Every record topic: one message per record, log time = stamp = EPOCH + t."""
+    want = EPOCH_NS + np.rint(np.asarray(t) * 1e9).astype(np.int64)
+    assert np.all(np.diff(want) > 0)
+    for topic in ("/tf", "/imu", "/joint_states", "/odom", "/cmd_vel"):
+        log = np.array([m[0] for m in topics[topic]])
+        assert len(log) == len(t), topic
+        assert np.array_equal(log, want), topic
+        assert np.all(np.abs((log - EPOCH_NS) * 1e-9 - t) <= 1e-9), topic
+    for topic in ("/imu", "/joint_states", "/odom"):
+        assert [stamp(m[2].header) for m in topics[topic]] == want.tolist(), topic
+    for tf in (m[2] for m in topics["/tf"]):
+        assert {stamp(x.header) for x in tf.transforms} == {stamp(tf.transforms[0].header)}
+
+
+def _check_pose(topics, res):
+    s = res.states
+    R = res.meta["robot"]["wheel_radius"]
+    # odom -> base_footprint -> base_link, composed with scipy; the reference orientation
+    # is the intrinsic z-y Euler rotation (yaw psi, then pitch rho about the body's y)
+    ref = Rotation.from_euler("ZY", s[:, [2, 3]])
+    pos, rot = [], []
+    for tf in (m[2] for m in topics["/tf"]):
+        a, b = tf.transforms
+        assert (a.header.frame_id, a.child_frame_id) == ("odom", "base_footprint")
+        assert (b.header.frame_id, b.child_frame_id) == ("base_footprint", "base_link")
+        ra = Rotation.from_quat([getattr(a.transform.rotation, k) for k in "xyzw"])
+        rb = Rotation.from_quat([getattr(b.transform.rotation, k) for k in "xyzw"])
+        ta = np.array([getattr(a.transform.translation, k) for k in "xyz"])
+        tb = np.array([getattr(b.transform.translation, k) for k in "xyz"])
+        pos.append(ta + ra.apply(tb))
+        rot.append((ra * rb).as_quat())
+    pos, rot = np.array(pos), Rotation.from_quat(np.array(rot))
+    np.testing.assert_array_equal(pos[:, :2], s[:, :2])
+    np.testing.assert_allclose(pos[:, 2], R, rtol=0, atol=1e-15)
+    assert np.max((rot.inv() * ref).magnitude()) < 1e-12
+    imu = Rotation.from_quat([[getattr(m[2].orientation, k) for k in "xyzw"]
+                              for m in topics["/imu"]])
+    assert np.max((imu.inv() * ref).magnitude()) < 1e-12
+    # the yaw and the pitch read back with atan2 of the quaternions
+    yaw = np.array([2 * math.atan2(tf.transforms[0].transform.rotation.z,
+                                   tf.transforms[0].transform.rotation.w)
+                    for tf in (m[2] for m in topics["/tf"])])
+    pitch = np.array([2 * math.atan2(tf.transforms[1].transform.rotation.y,
+                                     tf.transforms[1].transform.rotation.w)
+                      for tf in (m[2] for m in topics["/tf"])])
+    np.testing.assert_allclose(np.angle(np.exp(1j * (yaw - s[:, 2]))), 0.0, atol=1e-12)
+    np.testing.assert_allclose(pitch, s[:, 3], rtol=0, atol=1e-12)
+    odom = [m[2] for m in topics["/odom"]]
+    np.testing.assert_array_equal([o.pose.pose.position.x for o in odom], s[:, 0])
+    np.testing.assert_array_equal([o.twist.twist.linear.x for o in odom], s[:, 4])
+    np.testing.assert_array_equal([o.twist.twist.angular.z for o in odom], s[:, 5])
+    return imu
+
+
+def _check_wheels_and_commands(topics, res):
+    s = res.states
+    js = [m[2] for m in topics["/joint_states"]]
+    assert all(j.name == ["left_wheel_joint", "right_wheel_joint"] for j in js)
+    pos = np.array([j.position for j in js])
+    np.testing.assert_array_equal(pos, s[:, 7:9])
+    # the rates against the wheel angles' differences (independent of v, omega): the
+    # unicycle holds each step's (v, omega), which its next record shows, so the backward
+    # difference is its rate; the WIP's smooth rates average over the step (trapezoid)
+    vel = np.array([j.velocity for j in js])
+    bd = np.diff(pos, axis=0) / np.diff(res.t)[:, None]
+    if tuple(res.input_names) == ("v", "omega"):
+        np.testing.assert_allclose(vel[1:], bd, rtol=1e-9, atol=1e-9)
+    else:
+        scale = max(1.0, float(np.max(np.abs(vel))))
+        assert np.max(np.abs(0.5 * (vel[1:] + vel[:-1]) - bd)) < 1e-3 * scale
+    cmd = [m[2] for m in topics["/cmd_vel"]]
+    np.testing.assert_array_equal([c.linear.x for c in cmd], res.ref[:, 0])
+    np.testing.assert_array_equal([c.angular.z for c in cmd], res.ref[:, 1])
+    return js
+
+
+def test_msgdefs_join_every_dependency_once():
+    text = msgs.msgdef("nav_msgs/Odometry")
+    parts = text.split("=" * 80 + "\n")
+    names = [p.splitlines()[0] for p in parts[1:]]
+    assert names[0] == "MSG: std_msgs/Header"
+    assert len(names) == len(set(names))
+    assert set(names) == {f"MSG: {n}" for n in (
+        "std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/PoseWithCovariance",
+        "geometry_msgs/Pose", "geometry_msgs/Point", "geometry_msgs/Quaternion",
+        "geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist", "geometry_msgs/Vector3")}
+    with pytest.raises(KeyError, match="no message definition"):
+        msgs.msgdef("nav_msgs/Path")
+
+
+def test_annulus_run_mcap_topics_counts_times_values(annulus):
+    res, path, _ = annulus
+    topics = read(path)
+    nf = len(res.frames["t"])
+    assert nf > 100 and len(res.t) > 100
+    assert set(topics) == {"/tf", "/tf_static", "/imu", "/imu/measured", "/joint_states",
+                           "/odom", "/cmd_vel", "/servo/mode", "/camera/detections",
+                           "/camera/camera_info", "/camera/annotations"}
+    assert topics["/cmd_vel"][0][1] == "geometry_msgs/msg/Twist"
+    _check_times(topics, res.t)
+    _check_pose(topics, res)
+    js = _check_wheels_and_commands(topics, res)
+    assert all(j.effort == [] for j in js)  # the unicycle's input is (v, omega)
+    for topic in ("/servo/mode", "/camera/detections", "/camera/annotations"):
+        log = np.array([m[0] for m in topics[topic]])
+        assert np.array_equal(log, EPOCH_NS + np.rint(res.frames["t"] * 1e9).astype(int))
+    modes = [m[2].data for m in topics["/servo/mode"]]
+    assert modes == [MODE_NAMES[int(k)] for k in res.frames["mode"]]
+    assert {"ROT", "SPIRAL"} <= set(modes)
+    det = np.array([m[2].data for m in topics["/camera/detections"]]).reshape(nf, 5, 5)
+    dims = topics["/camera/detections"][0][2].layout.dim
+    assert [(d.label, d.size, d.stride) for d in dims] == [("dot", 5, 25), ("field", 5, 5)]
+    for i in range(5):
+        np.testing.assert_array_equal(det[:, i, 0], res.frames[f"h{i}"])
+        np.testing.assert_array_equal(det[:, i, 3], res.frames[f"nc{i}"])
+    # the measured pitch the vision used, at frame rate
+    meas = [m[2] for m in topics["/imu/measured"]]
+    np.testing.assert_allclose([2 * math.atan2(q.orientation.y, q.orientation.w)
+                                for q in meas], res.frames["rho_meas"], atol=1e-15)
+    # the camera: optical axis along the body's x, image x to the right (-y), 3/4 up
+    (static,) = [m[2] for m in topics["/tf_static"]]
+    (cam,) = static.transforms
+    rc = Rotation.from_quat([getattr(cam.transform.rotation, k) for k in "xyzw"])
+    np.testing.assert_allclose(rc.apply([[0, 0, 1], [1, 0, 0], [0, 1, 0]]),
+                               [[1, 0, 0], [0, -1, 0], [0, 0, -1]], atol=1e-15)
+    assert cam.transform.translation.z == res.meta["camera"]["mount_height"]
+    # annotations: the visible dots at principal point + (h, n) (no distortion here)
+    info = topics["/camera/camera_info"][0][2]
+    j = int(np.argmax(np.sum(np.isfinite(det[:, :, 0]), axis=1)))
+    circles = topics["/camera/annotations"][j][2].circles
+    got = sorted((c.position.x, c.position.y) for c in circles)
+    want = sorted((info.k[2] + h, info.k[5] + n) for h, n in det[j, :, :2]
+                  if np.isfinite(h) and np.isfinite(n))
+    assert got == want and len(got) == 5
+
+
+def test_balance_run_mcap(balance):
+    res, path, counts = balance
+    topics = read(path)
+    assert set(topics) == {"/tf", "/imu", "/joint_states", "/odom", "/cmd_vel",
+                           "/wheel_torque_cmd"}
+    assert counts == {k: len(v) for k, v in topics.items()}
+    _check_times(topics, res.t)
+    imu = _check_pose(topics, res)
+    js = _check_wheels_and_commands(topics, res)
+    np.testing.assert_array_equal([j.effort for j in js], res.u)
+    tq = [m[2].data for m in topics["/wheel_torque_cmd"]]
+    np.testing.assert_array_equal(tq, res.u_cmd)
+    assert np.ptp(res["rho"]) > 0.05  # the body pitches: the rates below mean something
+    # gyro: body rates against the orientation's finite differences
+    # omega_b = log(R_k^T R_{k+1}) / dt at the midpoint
+    gyro = np.array([[m[2].angular_velocity.x, m[2].angular_velocity.y,
+                      m[2].angular_velocity.z] for m in topics["/imu"]])
+    fd = (imu[:-1].inv() * imu[1:]).as_rotvec() / np.diff(res.t)[:, None]
+    mid = 0.5 * (gyro[:-1] + gyro[1:])
+    assert np.max(np.abs(fd - mid)) < 1e-3 * max(1.0, np.max(np.abs(gyro)))
+    acc_cov = topics["/imu"][0][2].linear_acceleration_covariance
+    assert acc_cov[0] == -1.0  # no acceleration in the record: marked unavailable
+
+
+def test_saved_npz_converts_and_matches_run_mcap(annulus, tmp_path):
+    res, run_mcap, d = annulus
+    out = tmp_path / "conv.mcap"
+    r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out))
+    assert r.exit_code == 0, r.output
+    assert "messages on 11 topics" in r.output
+    a, b = read(run_mcap), read(out)
+    assert {k: len(v) for k, v in a.items()} == {k: len(v) for k, v in b.items()}
+    assert [m[2].position for m in a["/joint_states"]] == [
+        m[2].position for m in b["/joint_states"]]
+    every = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out),
+                   "--every", "10")
+    assert every.exit_code == 0
+    assert len(read(out)["/tf"]) == len(range(0, len(res.t), 10))
+    with open(out, "rb") as fh:  # the plain MCAP reader and the ROS 2 decoder
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert meta["wipservo"]["epoch_ns"] == str(EPOCH_NS)
+        assert json.loads(meta["wipservo"]["meta"])["scenario"] == "annulus"
+
+
+def test_run_plant_both_namespaces(tmp_path):
+    out = tmp_path / "both.mcap"
+    r = invoke("run", "--scenario", "balance", "--plant", "both", "--set",
+               "options.duration=0.3", "--mcap", str(out))
+    assert r.exit_code == 0, r.output
+    topics = read(out)
+    assert {"/lqr/imu", "/pfl/imu", "/lqr/joint_states", "/pfl/cmd_vel"} <= set(topics)
+    children = {x.child_frame_id for x in topics["/tf"][0][2].transforms}
+    assert children == {"lqr/base_footprint", "lqr/base_link"} or children == {
+        "pfl/base_footprint", "pfl/base_link"}
+    assert len(topics["/tf"]) == len(topics["/lqr/imu"]) + len(topics["/pfl/imu"])
+
+
+def test_bad_input_exit_2(tmp_path):
+    r = invoke("mcap", str(tmp_path / "missing.npz"))
+    assert r.exit_code == 2 and "no such file" in r.output
+    (tmp_path / "x.npz").write_bytes(b"not a zip")
+    r = invoke("mcap", str(tmp_path / "x.npz"))
+    assert r.exit_code == 2 and "not a run saved" in r.output
+    r = invoke("run", "--scenario", "balance", "--mcap-images")
+    assert r.exit_code == 2 and "--mcap-images" in r.output
+    r = invoke("run", "--scenario", "balance", "--mcap", str(tmp_path / "x.npz" / "x.mcap"))
+    assert r.exit_code == 2 and "--mcap" in r.output
+    with pytest.raises(ValueError, match="every"):
+        write_mcap(SimResult.load, tmp_path / "y.mcap", every=0)
+
+
+@pytest.mark.slow
+def test_rendered_camera_images(tmp_path):
+    out = tmp_path / "img.mcap"
+    r = invoke("run", "--scenario", "annulus", "--plant", "kinematic", "--out", str(tmp_path),
+               "--mcap", str(out), "--mcap-images", "--set", "camera.image.model=rendered",
+               "--set", "landmark.form=spheres",
+               *FAST_KIN[:4], "--set", "task.duration=0.5")
+    assert r.exit_code in (0, 1), r.output
+    res = SimResult.load(tmp_path / "annulus_kinematic.npz")
+    topics = read(out)
+    images, notes = topics["/camera/image"], topics["/camera/annotations"]
+    assert len(images) == len(res.frames["t"]) == len(notes) > 10
+    assert [m[0] for m in images] == [m[0] for m in notes]
+    cam = res.meta["camera"]
+    for (_, _, img), (_, _, note) in zip(images, notes, strict=True):
+        assert (img.encoding, img.height, img.width, img.step) == (
+            "mono8", cam["height_px"], cam["width_px"], cam["width_px"])
+        assert img.header.frame_id == "camera_optical_frame"
+        pix = np.frombuffer(bytes(img.data), dtype=np.uint8).reshape(img.height, img.width)
+        # the detected dots (the loop's own detections) sit on dark blobs of the image
+        # rendered again from the recorded state
+        bg = np.median(pix)
+        assert note.circles
+        for c in note.circles:
+            i, j = int(c.position.y), int(c.position.x)
+            assert pix[i - 1:i + 2, j - 1:j + 2].min() < 0.5 * bg

@@ -1,0 +1,354 @@
+"""ROS 2 message types on Cyclone DDS, without a ROS installation (issue 22, the bridge's
+foundation).
+
+A ROS 2 node using ``rmw_cyclonedds_cpp`` talks to these types and topics as to any
+ROS 2 node's, because the wire names are ROS 2's (``docs/ros2.md``):
+
+* type names ``<pkg>::msg::dds_::<Type>_`` (``geometry_msgs::msg::dds_::Twist_``), fields
+  named and ordered as in the ``.msg`` files (:mod:`wipservo.ros.msgs`), final
+  extensibility, plain CDR (XCDR1) representation;
+* topic names ``rt/<name>`` for the ROS topic ``/<name>`` (:func:`dds_topic`), each
+  remappable (``remap={"/cmd_vel": "/robot/cmd_vel"}``);
+* QoS profiles as ROS 2's :func:`qos_default` (reliable, keep last 10, volatile) and
+  :func:`qos_sensor_data` (best effort, keep last 5, volatile).
+
+:func:`loopback_config` confines a domain to the loopback interface (no multicast,
+unicast discovery on 127.0.0.1), for tests and single-machine use; :func:`unique_domain_id`
+keeps concurrent tests apart. :func:`validate` is the gate every received message passes:
+a wrong type, a non-finite number or an out-of-range value is rejected with a reason,
+which :func:`accept` logs (logger ``wipservo.ros``).
+"""
+
+# no `from __future__ import annotations`: cyclonedds reads the field types at runtime
+import dataclasses
+import itertools
+import logging
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
+from cyclonedds.util import duration
+
+__all__ = ["Time", "Header", "Vector3", "Point", "Quaternion", "Pose", "PoseWithCovariance",
+           "Twist", "TwistWithCovariance", "Imu", "JointState", "Odometry", "Image", "Clock",
+           "ROS_TYPES", "TOPIC_TYPES", "ros_type_name", "dds_topic", "qos_default",
+           "qos_sensor_data", "loopback_config", "unique_domain_id", "validate", "accept",
+           "TwistLimits", "IMAGE_ENCODINGS"]
+
+_log = logging.getLogger("wipservo.ros")
+
+
+def _t(pkg: str, name: str) -> str:
+    return f"{pkg}::msg::dds_::{name}_"
+
+
+@dataclass
+class Time(IdlStruct, typename=_t("builtin_interfaces", "Time")):
+    """``builtin_interfaces/Time``: seconds and nanoseconds (< 1e9) since the epoch."""
+
+    sec: int32 = 0
+    nanosec: uint32 = 0
+
+
+@dataclass
+class Header(IdlStruct, typename=_t("std_msgs", "Header")):
+    """``std_msgs/Header``."""
+
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@dataclass
+class Vector3(IdlStruct, typename=_t("geometry_msgs", "Vector3")):
+    """``geometry_msgs/Vector3``."""
+
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Point(IdlStruct, typename=_t("geometry_msgs", "Point")):
+    """``geometry_msgs/Point`` [m]."""
+
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Quaternion(IdlStruct, typename=_t("geometry_msgs", "Quaternion")):
+    """``geometry_msgs/Quaternion`` (x, y, z, w)."""
+
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+    w: float64 = 1.0
+
+
+@dataclass
+class Pose(IdlStruct, typename=_t("geometry_msgs", "Pose")):
+    """``geometry_msgs/Pose``."""
+
+    position: Point = field(default_factory=Point)
+    orientation: Quaternion = field(default_factory=Quaternion)
+
+
+def _zeros(n: int) -> Any:
+    return field(default_factory=lambda: [0.0] * n)
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename=_t("geometry_msgs", "PoseWithCovariance")):
+    """``geometry_msgs/PoseWithCovariance``."""
+
+    pose: Pose = field(default_factory=Pose)
+    covariance: array[float64, 36] = _zeros(36)
+
+
+@dataclass
+class Twist(IdlStruct, typename=_t("geometry_msgs", "Twist")):
+    """``geometry_msgs/Twist``: linear [m/s] and angular [rad/s] velocity."""
+
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename=_t("geometry_msgs", "TwistWithCovariance")):
+    """``geometry_msgs/TwistWithCovariance``."""
+
+    twist: Twist = field(default_factory=Twist)
+    covariance: array[float64, 36] = _zeros(36)
+
+
+@dataclass
+class Imu(IdlStruct, typename=_t("sensor_msgs", "Imu")):
+    """``sensor_msgs/Imu`` (a covariance with element 0 = -1: that quantity is absent)."""
+
+    header: Header = field(default_factory=Header)
+    orientation: Quaternion = field(default_factory=Quaternion)
+    orientation_covariance: array[float64, 9] = _zeros(9)
+    angular_velocity: Vector3 = field(default_factory=Vector3)
+    angular_velocity_covariance: array[float64, 9] = _zeros(9)
+    linear_acceleration: Vector3 = field(default_factory=Vector3)
+    linear_acceleration_covariance: array[float64, 9] = _zeros(9)
+
+
+@dataclass
+class JointState(IdlStruct, typename=_t("sensor_msgs", "JointState")):
+    """``sensor_msgs/JointState``: rad, rad/s, N m per named joint."""
+
+    header: Header = field(default_factory=Header)
+    name: sequence[str] = field(default_factory=list)
+    position: sequence[float64] = field(default_factory=list)
+    velocity: sequence[float64] = field(default_factory=list)
+    effort: sequence[float64] = field(default_factory=list)
+
+
+@dataclass
+class Odometry(IdlStruct, typename=_t("nav_msgs", "Odometry")):
+    """``nav_msgs/Odometry``."""
+
+    header: Header = field(default_factory=Header)
+    child_frame_id: str = ""
+    pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
+    twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+
+@dataclass
+class Image(IdlStruct, typename=_t("sensor_msgs", "Image")):
+    """``sensor_msgs/Image``."""
+
+    header: Header = field(default_factory=Header)
+    height: uint32 = 0
+    width: uint32 = 0
+    encoding: str = ""
+    is_bigendian: uint8 = 0
+    step: uint32 = 0
+    data: sequence[uint8] = field(default_factory=list)
+
+
+@dataclass
+class Clock(IdlStruct, typename=_t("rosgraph_msgs", "Clock")):
+    """``rosgraph_msgs/Clock`` (topic ``/clock``: the simulated time of ``use_sim_time``)."""
+
+    clock: Time = field(default_factory=Time)
+
+
+#: ROS type name (``pkg/msg/Type``) -> the IDL dataclass.
+ROS_TYPES: dict[str, type] = {
+    "builtin_interfaces/msg/Time": Time, "std_msgs/msg/Header": Header,
+    "geometry_msgs/msg/Vector3": Vector3, "geometry_msgs/msg/Point": Point,
+    "geometry_msgs/msg/Quaternion": Quaternion, "geometry_msgs/msg/Pose": Pose,
+    "geometry_msgs/msg/PoseWithCovariance": PoseWithCovariance,
+    "geometry_msgs/msg/Twist": Twist, "geometry_msgs/msg/TwistWithCovariance":
+    TwistWithCovariance, "sensor_msgs/msg/Imu": Imu, "sensor_msgs/msg/JointState": JointState,
+    "nav_msgs/msg/Odometry": Odometry, "sensor_msgs/msg/Image": Image,
+    "rosgraph_msgs/msg/Clock": Clock,
+}
+#: The bridge's default ROS topics and their types.
+TOPIC_TYPES: dict[str, type] = {
+    "/cmd_vel": Twist, "/imu": Imu, "/joint_states": JointState, "/odom": Odometry,
+    "/camera/image": Image, "/clock": Clock,
+}
+IMAGE_ENCODINGS = {"mono8": 1, "mono16": 2, "rgb8": 3, "bgr8": 3}
+
+
+def ros_type_name(cls: type) -> str:
+    """The DDS type name of an IDL dataclass (``geometry_msgs::msg::dds_::Twist_``)."""
+    return str(cls.__idl_typename__)
+
+
+def dds_topic(ros_name: str, remap: Mapping[str, str] | None = None) -> str:
+    """The DDS topic of a ROS topic name (after ``remap``): ``/cmd_vel`` -> ``rt/cmd_vel``.
+
+    Relative names are taken in the root namespace. A name must be non-empty, of letters,
+    digits, ``_`` and ``/`` (ROS 2's rules), no ``//`` and no trailing ``/``.
+    """
+    name = (remap or {}).get(ros_name, ros_name)
+    body = name[1:] if name.startswith("/") else name
+    ok = bool(body) and all(c.isalnum() or c in "_/" for c in body) and (
+        "//" not in body and not body.endswith("/") and not body[0].isdigit())
+    if not ok:
+        raise ValueError(f"topic name {name!r}: expected a ROS 2 name such as /cmd_vel "
+                         "(letters, digits, _ and /; not starting with a digit)")
+    return f"rt/{body}"
+
+
+def qos_default(depth: int = 10) -> Qos:
+    """ROS 2's default QoS profile: reliable, keep last ``depth`` (10), volatile; plain CDR."""
+    return Qos(Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
+               Policy.History.KeepLast(depth), Policy.Durability.Volatile,
+               Policy.DataRepresentation(use_cdrv0_representation=True))
+
+
+def qos_sensor_data(depth: int = 5) -> Qos:
+    """ROS 2's sensor-data profile: best effort, keep last ``depth`` (5), volatile."""
+    return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(depth),
+               Policy.Durability.Volatile,
+               Policy.DataRepresentation(use_cdrv0_representation=True))
+
+
+def loopback_config(domain_id: int = 0) -> str:
+    """A Cyclone DDS configuration (``CYCLONEDDS_URI`` or :class:`cyclonedds.domain.Domain`)
+    confining ``domain_id`` to the loopback interface: no multicast, discovery by unicast
+    to 127.0.0.1 (up to 32 participants on the machine)."""
+    return ("<CycloneDDS><Domain Id=\"" + str(int(domain_id)) + "\"><General>"
+            "<Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
+            "<AllowMulticast>false</AllowMulticast></General><Discovery>"
+            "<ParticipantIndex>auto</ParticipantIndex>"
+            "<MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>"
+            "<Peers><Peer Address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>")
+
+
+_counter = itertools.count()
+
+
+def unique_domain_id(low: int = 100, high: int = 230) -> int:
+    """A domain id in [low, high) that differs between processes and calls (pid and a
+    counter), so that concurrent tests do not hear each other. Cyclone's port mapping
+    allows ids up to 232."""
+    return low + (os.getpid() * 7 + next(_counter)) % (high - low)
+
+
+@dataclass(frozen=True)
+class TwistLimits:
+    """Bounds of an accepted velocity command: |v| <= v_max [m/s], |omega| <= omega_max
+    [rad/s]; the other four components are ignored (a differential drive)."""
+
+    v_max: float = 2.0
+    omega_max: float = 4.0
+
+
+def _non_finite(obj: Any, path: str = "") -> str | None:
+    """The dotted path of the first non-finite float in a message, else None."""
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else path or "value"
+    if dataclasses.is_dataclass(obj):
+        for f in dataclasses.fields(obj):
+            bad = _non_finite(getattr(obj, f.name), f"{path}.{f.name}" if path else f.name)
+            if bad:
+                return bad
+    elif isinstance(obj, list | tuple):
+        for i, v in enumerate(obj):
+            if isinstance(v, float) and not math.isfinite(v):
+                return f"{path}[{i}]"
+            if dataclasses.is_dataclass(v):
+                bad = _non_finite(v, f"{path}[{i}]")
+                if bad:
+                    return bad
+    return None
+
+
+def _stamp(h: Header) -> str | None:
+    if not 0 <= h.stamp.nanosec < 1_000_000_000:
+        return f"header.stamp.nanosec = {h.stamp.nanosec}: must be below 1e9"
+    return None
+
+
+def validate(msg: Any, expected: type, limits: TwistLimits | None = None) -> str | None:
+    """Why ``msg`` must not be acted on as an ``expected`` message; ``None`` if it may.
+
+    Checks: the type; every float finite (``nan``/``inf`` anywhere rejects); a stamp's
+    nanoseconds below 1e9; per type: a :class:`Twist` within ``limits``; an :class:`Imu`
+    orientation of unit norm (1e-6) unless marked absent (covariance[0] = -1); a
+    :class:`JointState`'s arrays empty or one entry per name; an :class:`Image`'s data of
+    ``step * height`` bytes, ``step >= width * bytes per pixel``, a known encoding.
+    """
+    if type(msg) is not expected:
+        got = (ros_type_name(type(msg)) if hasattr(msg, "__idl_typename__")
+               else type(msg).__name__)
+        return f"expected {ros_type_name(expected)}, got {got}"
+    bad = _non_finite(msg)
+    if bad:
+        return f"{bad} = {_get(msg, bad)!r}: not finite"
+    header = getattr(msg, "header", None)
+    if isinstance(header, Header) and _stamp(header):
+        return _stamp(header)
+    if isinstance(msg, Twist):
+        lim = limits or TwistLimits()
+        if abs(msg.linear.x) > lim.v_max:
+            return f"linear.x = {msg.linear.x!r} m/s: allowed |v| <= {lim.v_max}"
+        if abs(msg.angular.z) > lim.omega_max:
+            return f"angular.z = {msg.angular.z!r} rad/s: allowed |omega| <= {lim.omega_max}"
+    elif isinstance(msg, Imu) and msg.orientation_covariance[0] != -1.0:
+        q = msg.orientation
+        norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
+        if abs(norm - 1.0) > 1e-6:
+            return f"orientation: |q| = {norm!r}, expected a unit quaternion"
+    elif isinstance(msg, JointState):
+        for name in ("position", "velocity", "effort"):
+            n = len(getattr(msg, name))
+            if n not in (0, len(msg.name)):
+                return f"{name}: {n} values for {len(msg.name)} joints"
+    elif isinstance(msg, Image):
+        bpp = IMAGE_ENCODINGS.get(msg.encoding)
+        if bpp is None:
+            return f"encoding = {msg.encoding!r}: allowed {', '.join(IMAGE_ENCODINGS)}"
+        if msg.step < msg.width * bpp or len(msg.data) != msg.step * msg.height:
+            return (f"data: {len(msg.data)} bytes for height {msg.height}, step {msg.step}, "
+                    f"width {msg.width} ({msg.encoding})")
+    return None
+
+
+def _get(msg: Any, path: str) -> Any:
+    obj = msg
+    for part in path.replace("[", ".[").split("."):
+        obj = obj[int(part[1:-1])] if part.startswith("[") else getattr(obj, part)
+    return obj
+
+
+def accept(topic: str, msg: Any, expected: type, limits: TwistLimits | None = None) -> bool:
+    """:func:`validate`; a rejection is logged (``wipservo.ros``, warning) with the topic
+    and the reason. True when the message may be acted on."""
+    reason = validate(msg, expected, limits)
+    if reason is not None:
+        _log.warning("rejected a message on %s: %s", topic, reason)
+        return False
+    return True

@@ -57,7 +57,8 @@ def annulus(tmp_path_factory):
 def balance(tmp_path_factory):
     from wipservo.experiments.balance import simulate_scenario
 
-    res = simulate_scenario("balance", "lqr", duration=1.5)["lqr"]
+    # pitching, driving and turning at once: yaw-pitch order and body rates matter
+    res = simulate_scenario("constant_velocity", "lqr", duration=1.5, rho0=0.1)["lqr"]
     path = tmp_path_factory.mktemp("balance") / "balance.mcap"
     counts = write_mcap(res, path)
     return res, path, counts
@@ -212,7 +213,8 @@ def test_balance_run_mcap(balance):
     np.testing.assert_array_equal([j.effort for j in js], res.u)
     tq = [m[2].data for m in topics["/wheel_torque_cmd"]]
     np.testing.assert_array_equal(tq, res.u_cmd)
-    assert np.ptp(res["rho"]) > 0.05  # the body pitches: the rates below mean something
+    # the body pitches and turns: the rotation order and the rates below mean something
+    assert np.ptp(res["rho"]) > 0.05 and np.ptp(res["psi"]) > 0.5
     # gyro: body rates against the orientation's finite differences
     # omega_b = log(R_k^T R_{k+1}) / dt at the midpoint
     gyro = np.array([[m[2].angular_velocity.x, m[2].angular_velocity.y,

@@ -4,6 +4,7 @@ run's record, with independent references (scipy rotations, finite differences).
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections import defaultdict
 
@@ -226,12 +227,16 @@ def test_balance_run_mcap(balance):
     assert acc_cov[0] == -1.0  # no acceleration in the record: marked unavailable
 
 
-def test_saved_npz_converts_and_matches_run_mcap(annulus, tmp_path):
+def test_saved_npz_converts_and_matches_run_mcap(annulus, tmp_path, caplog):
     res, run_mcap, d = annulus
     out = tmp_path / "conv.mcap"
     r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out))
     assert r.exit_code == 0, r.output
     assert "messages on 11 topics" in r.output
+    with caplog.at_level(logging.INFO, logger="wipservo"):
+        r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out), "--images")
+    assert r.exit_code == 0 and "/camera/image" not in read(out)
+    assert "no /camera/image: the run's camera is not rendered" in caplog.text
     a, b = read(run_mcap), read(out)
     assert {k: len(v) for k, v in a.items()} == {k: len(v) for k, v in b.items()}
     assert [m[2].position for m in a["/joint_states"]] == [
@@ -270,6 +275,9 @@ def test_bad_input_exit_2(tmp_path):
     assert r.exit_code == 2 and "--mcap-images" in r.output
     r = invoke("run", "--scenario", "balance", "--mcap", str(tmp_path / "x.npz" / "x.mcap"))
     assert r.exit_code == 2 and "--mcap" in r.output
+    r = invoke("run", "--scenario", "pitch_correction", "--mcap", str(tmp_path / "p.mcap"))
+    assert r.exit_code == 2 and "records no run" in r.output
+    assert not (tmp_path / "p.mcap").exists()
     with pytest.raises(ValueError, match="every"):
         write_mcap(SimResult.load, tmp_path / "y.mcap", every=0)
 

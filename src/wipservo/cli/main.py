@@ -142,7 +142,8 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
         ensure_writable_dir(out_dir, "--out")
     spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "")
     merge_sets(spec.tables, _parse_set(sets, spec.scenario))
-    with mcap_run_dir(mcap_path, out_dir, mcap_images) as run_dir, use_engine(engine):
+    mcap_dir = mcap_run_dir(mcap_path, out_dir, mcap_images, spec.scenario)
+    with mcap_dir as run_dir, use_engine(engine):
         summary = run_scenario(spec, plant=plant, out_dir=run_dir)
         if mcap_path is not None:
             write_summary_mcap(summary, Path(run_dir), Path(mcap_path), images=mcap_images)

@@ -28,7 +28,8 @@ def require_mcap() -> None:
                          "pip install 'wipservo[ros]'") from None
 
 
-def mcap_run_dir(mcap_path: str | None, out_dir: str | None, images: bool = False) -> Any:
+def mcap_run_dir(mcap_path: str | None, out_dir: str | None, images: bool = False,
+                 scenario: str = "") -> Any:
     """Context manager of ``wipservo run``'s output folder: ``out_dir``, or with ``--mcap``
     alone a temporary one; checks first that the MCAP file can be written."""
     import contextlib
@@ -39,6 +40,10 @@ def mcap_run_dir(mcap_path: str | None, out_dir: str | None, images: bool = Fals
     if images and mcap_path is None:
         raise ValueError("--mcap-images: needs --mcap FILE")
     if mcap_path is not None:
+        if scenario == "pitch_correction":
+            raise ValueError("--mcap: scenario 'pitch_correction' records no run (static "
+                             "poses); allowed with balance, constant_velocity, annulus, "
+                             "feature_errors")
         require_mcap()
         ensure_writable_file(mcap_path, "--mcap")
         if out_dir is None:

@@ -46,6 +46,7 @@ torques: its joint states carry no effort and there is no ``wheel_torque_cmd``.
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -64,7 +65,7 @@ MEASURED_PITCH_KEYS = ("rho_meas", "rho_hat")
 #: Columns of a detections row (one row per dot).
 DETECTION_FIELDS = ("h", "n", "hc", "nc", "visible")
 MODE_NAMES = ("ROT", "SPIRAL", "FINAL", "DONE")
-_IMAGE_FRAMES = ("image",)
+_log = logging.getLogger("wipservo")
 
 
 def _header(ns: int, frame_id: str) -> dict[str, Any]:
@@ -251,6 +252,9 @@ def _write_frames(out: _Out, res: SimResult, ns_prefix: str, fp: str, images: bo
     render = None
     if images and img is not None and cam is not None:
         render = _renderer(res, cam, img)
+    elif images:
+        _log.info("no /camera/image: the run's camera is not rendered "
+                  "(camera.image.model = points)")
     for j, ns in enumerate(int(s) for s in stamps):
         out(f"{ns_prefix}/camera/detections", "std_msgs/Float64MultiArray",
             _array(det[j], ("dot", "field")), ns)

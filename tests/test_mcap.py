@@ -161,7 +161,8 @@ def test_annulus_run_mcap_topics_counts_times_values(annulus):
     topics = read(path)
     nf = len(res.frames["t"])
     assert nf > 100 and len(res.t) > 100
-    assert set(topics) == {"/tf", "/tf_static", "/imu", "/imu/measured", "/joint_states",
+    assert set(topics) == {"/tf", "/tf_static", "/markers", "/imu", "/imu/measured",
+                           "/joint_states",
                            "/odom", "/cmd_vel", "/servo/mode", "/camera/detections",
                            "/camera/camera_info", "/camera/annotations"}
     assert topics["/cmd_vel"][0][1] == "geometry_msgs/msg/Twist"
@@ -205,7 +206,7 @@ def test_annulus_run_mcap_topics_counts_times_values(annulus):
 def test_balance_run_mcap(balance):
     res, path, counts = balance
     topics = read(path)
-    assert set(topics) == {"/tf", "/imu", "/joint_states", "/odom", "/cmd_vel",
+    assert set(topics) == {"/tf", "/markers", "/imu", "/joint_states", "/odom", "/cmd_vel",
                            "/wheel_torque_cmd"}
     assert counts == {k: len(v) for k, v in topics.items()}
     _check_times(topics, res.t)
@@ -232,7 +233,7 @@ def test_saved_npz_converts_and_matches_run_mcap(annulus, tmp_path, caplog):
     out = tmp_path / "conv.mcap"
     r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out))
     assert r.exit_code == 0, r.output
-    assert "messages on 11 topics" in r.output
+    assert "messages on 12 topics" in r.output
     with caplog.at_level(logging.INFO, logger="wipservo"):
         r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out), "--images")
     assert r.exit_code == 0 and "/camera/image" not in read(out)
@@ -308,3 +309,43 @@ def test_rendered_camera_images(tmp_path):
         for c in note.circles:
             i, j = int(c.position.y), int(c.position.x)
             assert pix[i - 1:i + 2, j - 1:j + 2].min() < 0.5 * bg
+
+
+def _tf_matrix(tf) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_quat([getattr(tf.transform.rotation, k) for k in "xyzw"]
+                                   ).as_matrix()
+    m[:3, 3] = [getattr(tf.transform.translation, k) for k in "xyz"]
+    return m
+
+
+def test_landmark_markers_project_onto_the_recorded_dots(annulus):
+    """What Foxglove does to overlay the 3D scene on the camera: the landmark marker's
+    points through the tf chain odom -> base_footprint -> base_link -> camera_optical_frame
+    and the CameraInfo K land on the run's recorded (noise-free) dot coordinates."""
+    res, path, _ = annulus
+    topics = read(path)
+    (markers,) = [m[2] for m in topics["/markers"]]
+    by_key = {(m.ns, m.id): m for m in markers.markers}
+    dots = by_key[("landmark", 0)]
+    assert dots.header.frame_id == "odom" and dots.type == 7 and len(dots.points) == 5
+    assert by_key[("robot", 0)].header.frame_id == "base_link"
+    assert {by_key[("robot", i)].header.frame_id for i in (1, 2)} == {"base_footprint"}
+    pts = np.array([[p.x, p.y, p.z, 1.0] for p in dots.points])
+    (cam,) = topics["/tf_static"][0][2].transforms
+    T_cam = _tf_matrix(cam)
+    K = np.array(topics["/camera/camera_info"][0][2].k).reshape(3, 3)
+    tf_at = {m[0]: m[2] for m in topics["/tf"]}
+    checked = 0
+    for j, (ns, _, _) in enumerate(topics["/camera/detections"]):
+        a, b = tf_at[ns].transforms
+        T = _tf_matrix(a) @ _tf_matrix(b) @ T_cam  # camera pose in odom
+        pc = (np.linalg.inv(T) @ pts.T)[:3]
+        uv = (K @ pc)[:2] / pc[2]
+        h = np.array([res.frames[f"h{i}"][j] for i in range(5)])
+        n = np.array([res.frames[f"n{i}"][j] for i in range(5)])
+        seen = np.isfinite(h)
+        np.testing.assert_allclose(uv[0][seen] - K[0, 2], h[seen], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(uv[1][seen] - K[1, 2], n[seen], rtol=0, atol=1e-6)
+        checked += int(seen.sum())
+    assert checked > 100

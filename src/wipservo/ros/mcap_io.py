@@ -13,6 +13,8 @@ topic                               type                             rate, conte
                                                                      pitch rho about y)
 ``/tf_static``                      tf2_msgs/TFMessage               once: base_link ->
                                                                      camera_optical_frame
+``/markers``                        visualization_msgs/MarkerArray   once: landmark, body,
+                                                                     wheels (:mod:`.scene`)
 ``ns/imu``                          sensor_msgs/Imu                  record: true
                                                                      orientation, body
                                                                      rates (no
@@ -57,6 +59,7 @@ import numpy as np
 from ..sim.result import SimResult
 from . import frames as fr
 from .msgs import msgdef
+from .scene import scene_markers
 
 __all__ = ["write_mcap", "MEASURED_PITCH_KEYS", "DETECTION_FIELDS", "MODE_NAMES"]
 
@@ -343,10 +346,17 @@ def write_mcap(runs: SimResult | Mapping[str, SimResult], path: str | Path, *,
                                    fp + fr.CAMERA_OPTICAL,
                                    (0.0, 0.0, float(cam["mount_height"])),
                                    fr.OPTICAL_IN_BASE))
+        t0 = min((int(fr.stamp_ns(r.t[0])) for r in named.values() if len(r.t)),
+                 default=fr.EPOCH_NS)
         if statics:
-            t0 = min(int(s["header"]["stamp"]["sec"]) * 10**9
-                     + int(s["header"]["stamp"]["nanosec"]) for s in statics)
             out("/tf_static", "tf2_msgs/TFMessage", {"transforms": statics}, t0)
+        markers: list[dict[str, Any]] = []
+        for k, (name, res) in enumerate(named.items()):
+            if "robot" in res.meta:
+                markers += scene_markers(res.meta, t0, f"{name}/" if name else "",
+                                         landmark=k == 0)["markers"]
+        if markers:
+            out("/markers", "visualization_msgs/MarkerArray", {"markers": markers}, t0)
         for name, res in named.items():
             ns_prefix, fp = (f"/{name}", f"{name}/") if name else ("", "")
             _write_records(out, res, ns_prefix, fp, every)

@@ -61,6 +61,20 @@ MSG_DEFINITIONS: dict[str, str] = {
                                "float64[9] r\nfloat64[12] p\nuint32 binning_x\n"
                                "uint32 binning_y\nsensor_msgs/RegionOfInterest roi\n"),
     "rosgraph_msgs/Clock": "builtin_interfaces/Time clock\n",
+    "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec\n",
+    "std_msgs/ColorRGBA": "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
+    # visualization_msgs/Marker as in ROS 2 Humble (Iron added texture and mesh_file)
+    "visualization_msgs/Marker": (
+        "int32 ARROW=0\nint32 CUBE=1\nint32 SPHERE=2\nint32 CYLINDER=3\nint32 LINE_STRIP=4\n"
+        "int32 LINE_LIST=5\nint32 CUBE_LIST=6\nint32 SPHERE_LIST=7\nint32 POINTS=8\n"
+        "int32 TEXT_VIEW_FACING=9\nint32 MESH_RESOURCE=10\nint32 TRIANGLE_LIST=11\n"
+        "int32 ADD=0\nint32 MODIFY=0\nint32 DELETE=2\nint32 DELETEALL=3\n"
+        "std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\n"
+        "geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\n"
+        "builtin_interfaces/Duration lifetime\nbool frame_locked\n"
+        "geometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\nstring text\n"
+        "string mesh_resource\nbool mesh_use_embedded_materials\n"),
+    "visualization_msgs/MarkerArray": "visualization_msgs/Marker[] markers\n",
     # Foxglove's image overlay (foxglove_msgs, ROS 2 package of foxglove/schemas)
     "foxglove_msgs/Point2": "float64 x\nfloat64 y\n",
     "foxglove_msgs/Color": "float64 r\nfloat64 g\nfloat64 b\nfloat64 a\n",

@@ -349,3 +349,33 @@ def test_landmark_markers_project_onto_the_recorded_dots(annulus):
         np.testing.assert_allclose(uv[1][seen] - K[1, 2], n[seen], rtol=0, atol=1e-6)
         checked += int(seen.sum())
     assert checked > 100
+
+
+def test_fast_encoders_give_mcap_ros2_bytes(balance, annulus):
+    """The hand-written CDR encoders against mcap_ros2's general encoder, on every message
+    of both runs' files (decoded, re-encoded both ways)."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from wipservo.ros.cdr import FAST_ENCODERS
+
+    seen = set()
+    for path in (balance[1], annulus[1]):
+        with open(path, "rb") as fh:
+            for schema, _, message in make_reader(fh).iter_messages():
+                short = schema.name.replace("/msg/", "/")
+                if short not in FAST_ENCODERS:
+                    continue
+                general = serialize_dynamic(schema.name, schema.data.decode())[schema.name]
+                msg = DecoderFactory().decoder_for("cdr", schema)(message.data)
+                as_dict = _to_dict(msg)
+                assert FAST_ENCODERS[short](as_dict) == general(as_dict) == message.data
+                seen.add(short)
+    assert seen == set(FAST_ENCODERS)
+
+
+def _to_dict(obj):
+    if hasattr(obj, "__slots__") and not isinstance(obj, str | bytes):
+        return {k: _to_dict(getattr(obj, k)) for k in obj.__slots__}
+    if isinstance(obj, list):
+        return [_to_dict(v) for v in obj]
+    return obj

@@ -56,8 +56,10 @@ from typing import Any
 
 import numpy as np
 
+from .. import __version__
 from ..sim.result import SimResult
 from . import frames as fr
+from .cdr import FAST_ENCODERS
 from .msgs import msgdef
 from .scene import scene_markers
 
@@ -100,21 +102,32 @@ def _array(data: np.ndarray, labels: tuple[str, ...]) -> dict[str, Any]:
 
 
 class _Out:
-    """Schemas registered once; messages written with their log time = header stamp."""
+    """Schemas and channels registered once; messages encoded (the fast encoders of
+    :mod:`.cdr` where there is one, else ``mcap_ros2``'s) and written with log time =
+    publish time = header stamp."""
 
     def __init__(self, writer: Any) -> None:
         self.w = writer
-        self.schemas: dict[str, Any] = {}
+        self.schemas: dict[str, tuple[int, Any]] = {}
+        self.channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
 
     def __call__(self, topic: str, datatype: str, msg: dict[str, Any], ns: int) -> None:
-        schema = self.schemas.get(datatype)
-        if schema is None:
-            schema = self.schemas[datatype] = self.w.register_msgdef(
-                datatype.replace("/", "/msg/"), msgdef(datatype))
+        entry = self.schemas.get(datatype)
+        if entry is None:
+            from mcap_ros2._dynamic import serialize_dynamic
+
+            name = datatype.replace("/", "/msg/")
+            text = msgdef(datatype)
+            sid = self.w.register_schema(name, "ros2msg", text.encode())
+            enc = FAST_ENCODERS.get(datatype) or serialize_dynamic(name, text)[name]
+            entry = self.schemas[datatype] = (sid, enc)
+        cid = self.channels.get(topic)
+        if cid is None:
+            cid = self.channels[topic] = self.w.register_channel(topic, "cdr", entry[0])
         seq = self.counts.get(topic, 0)
-        self.w.write_message(topic, schema, msg, log_time=int(ns), publish_time=int(ns),
-                             sequence=seq)
+        self.w.add_message(cid, log_time=int(ns), data=entry[1](msg), publish_time=int(ns),
+                           sequence=seq)
         self.counts[topic] = seq + 1
 
 
@@ -326,7 +339,7 @@ def write_mcap(runs: SimResult | Mapping[str, SimResult], path: str | Path, *,
     dict of str to int
         Messages written per topic.
     """
-    from mcap_ros2.writer import Writer
+    from mcap.writer import CompressionType, Writer
 
     from .._atomic import atomic_path
 
@@ -335,7 +348,8 @@ def write_mcap(runs: SimResult | Mapping[str, SimResult], path: str | Path, *,
     named = {"": runs} if isinstance(runs, SimResult) else dict(runs)
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        writer = Writer(fh)
+        writer = Writer(fh, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library=f"wipservo {__version__}")
         out = _Out(writer)
         statics = []
         for name, res in named.items():

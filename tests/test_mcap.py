@@ -379,3 +379,31 @@ def _to_dict(obj):
     if isinstance(obj, list):
         return [_to_dict(v) for v in obj]
     return obj
+
+
+def test_measured_record_columns(balance, tmp_path):
+    """Sensor outputs recorded as info columns <state>_meas reach imu/measured and
+    odom/measured at the record rate."""
+    import dataclasses
+
+    res = balance[0]
+    rng = np.random.default_rng(1)
+    meas = {f"{k}_meas": res[k] + 0.01 * rng.standard_normal(len(res.t))
+            for k in ("rho", "rhodot", "v", "omega")}
+    noisy = dataclasses.replace(res, info={**res.info, **meas})
+    write_mcap(noisy, tmp_path / "m.mcap")
+    topics = read(tmp_path / "m.mcap")
+    imu = [m[2] for m in topics["/imu/measured"]]
+    odom = [m[2] for m in topics["/odom/measured"]]
+    assert len(imu) == len(odom) == len(res.t)
+    assert [m[0] for m in topics["/imu/measured"]] == [m[0] for m in topics["/imu"]]
+    pitch = [2 * math.atan2(q.orientation.y, q.orientation.w) for q in imu]
+    np.testing.assert_allclose(pitch, meas["rho_meas"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal([q.angular_velocity.y for q in imu], meas["rhodot_meas"])
+    np.testing.assert_allclose([q.angular_velocity.z for q in imu],
+                               meas["omega_meas"] * np.cos(meas["rho_meas"]), atol=1e-15)
+    np.testing.assert_array_equal([o.twist.twist.linear.x for o in odom], meas["v_meas"])
+    np.testing.assert_array_equal([o.twist.twist.angular.z for o in odom],
+                                  meas["omega_meas"])
+    assert imu[0].orientation_covariance[8] == 1e6
+    assert odom[0].pose.covariance[0] == 1e6

@@ -20,8 +20,13 @@ topic                               type                             rate, conte
                                                                      rates (no
                                                                      acceleration: its
                                                                      covariance[0] = -1)
-``ns/imu/measured``                 sensor_msgs/Imu                  the record's measured
-                                                                     pitch, when it has one
+``ns/imu/measured``                 sensor_msgs/Imu                  the record's sensor
+                                                                     outputs (info columns
+                                                                     rho_meas, rhodot_meas,
+                                                                     omega_meas; else the
+                                                                     frames' rho_meas)
+``ns/odom/measured``                nav_msgs/Odometry                twist of v_meas,
+                                                                     omega_meas (no pose)
 ``ns/joint_states``                 sensor_msgs/JointState           record: wheel angles,
                                                                      rates, applied torques
 ``ns/odom``                         nav_msgs/Odometry                record: pose and twist
@@ -63,10 +68,10 @@ from .cdr import FAST_ENCODERS
 from .msgs import msgdef
 from .scene import scene_markers
 
-__all__ = ["write_mcap", "MEASURED_PITCH_KEYS", "DETECTION_FIELDS", "MODE_NAMES"]
+__all__ = ["write_mcap", "MEASURED_STATES", "DETECTION_FIELDS", "MODE_NAMES"]
 
-#: Record (info) or frame keys of a measured pitch [rad], first found wins.
-MEASURED_PITCH_KEYS = ("rho_meas", "rho_hat")
+#: States whose sensor outputs a record may hold as info columns ``<state>_meas``.
+MEASURED_STATES = ("rho", "rhodot", "v", "omega")
 #: Columns of a detections row (one row per dot).
 DETECTION_FIELDS = ("h", "n", "hc", "nc", "visible")
 MODE_NAMES = ("ROT", "SPIRAL", "FINAL", "DONE")
@@ -131,16 +136,6 @@ class _Out:
         self.counts[topic] = seq + 1
 
 
-def _first(res: SimResult, keys: tuple[str, ...]) -> tuple[str, str] | None:
-    """(where, key) of the first measured column present: ("info", k) or ("frames", k)."""
-    for k in keys:
-        if k in res.info:
-            return "info", k
-        if k in res.frames and k != "t":
-            return "frames", k
-    return None
-
-
 def _robot_geometry(res: SimResult) -> tuple[float, float]:
     robot = res.meta.get("robot") or {}
     try:
@@ -200,21 +195,57 @@ def _write_records(out: _Out, res: SimResult, ns_prefix: str, fp: str, every: in
         if torques:
             out(f"{ns_prefix}/wheel_torque_cmd", "std_msgs/Float64MultiArray",
                 _array(res.u_cmd[i], ("wheel",)), ns)
-    meas = _first(res, MEASURED_PITCH_KEYS)
-    if meas is not None:
-        where, key = meas
-        tt = res.t[idx] if where == "info" else res.frames["t"]
-        vals = res.info[key][idx] if where == "info" else res.frames[key]
-        cov = [0.0] * 9
-        cov[8] = 1e6  # heading not measured: yaw 0 with a huge variance
-        for ti, ns, rho in zip(tt, fr.stamp_ns(tt), vals, strict=True):
-            del ti
+    _write_measured(out, res, idx, ns_prefix, fp)
+
+
+def _measured(res: SimResult, idx: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(times, {state name: measured series}) of the run's sensor outputs: record columns
+    ``<state>_meas`` (info) at the kept records; else the frames' ``rho_meas``."""
+    rec = {k[:-5]: res.info[k][idx] for k in res.info if k.endswith("_meas")
+           and k[:-5] in MEASURED_STATES}
+    if rec:
+        return res.t[idx], rec
+    if "rho_meas" in res.frames and len(res.frames.get("t", ())):
+        return res.frames["t"], {"rho": res.frames["rho_meas"]}
+    return res.t[:0], {}
+
+
+def _write_measured(out: _Out, res: SimResult, idx: np.ndarray, ns_prefix: str,
+                    fp: str) -> None:
+    """``imu/measured`` (pitch; body rates where rhodot and omega are measured) and
+    ``odom/measured`` (twist, where v and omega are measured)."""
+    tt, m = _measured(res, idx)
+    if not m:
+        return
+    base, base_fp = fp + fr.BASE_LINK, fp + fr.BASE_FOOTPRINT
+    absent = [-1.0] + [0.0] * 8
+    cov = [0.0] * 9
+    cov[8] = 1e6  # heading not measured: yaw 0 with a huge variance
+    has_rates = "rhodot" in m and "omega" in m
+    for k, ns in enumerate(int(s) for s in fr.stamp_ns(tt)):
+        rho = float(m["rho"][k]) if "rho" in m else None
+        if rho is not None or has_rates:
+            rates = (fr.body_rates(rho or 0.0, float(m["omega"][k]), float(m["rhodot"][k]))
+                     if has_rates else (0.0, 0.0, 0.0))
             out(f"{ns_prefix}/imu/measured", "sensor_msgs/Imu", {
-                "header": _header(int(ns), base), "orientation": _quat(fr.quat_pitch(
-                    float(rho))), "orientation_covariance": cov,
-                "angular_velocity": _vec(0, 0, 0), "angular_velocity_covariance": no_acc,
+                "header": _header(ns, base),
+                "orientation": _quat(fr.quat_pitch(rho if rho is not None else 0.0)),
+                "orientation_covariance": cov if rho is not None else absent,
+                "angular_velocity": _vec(*rates),
+                "angular_velocity_covariance": [0.0] * 9 if has_rates else absent,
                 "linear_acceleration": _vec(0, 0, 0),
-                "linear_acceleration_covariance": no_acc}, int(ns))
+                "linear_acceleration_covariance": absent}, ns)
+        if "v" in m and "omega" in m:
+            big = [0.0] * 36
+            for i in range(3):  # no pose: its variance huge
+                big[7 * i] = big[21 + 7 * i] = 1e6
+            out(f"{ns_prefix}/odom/measured", "nav_msgs/Odometry", {
+                "header": _header(ns, fr.ODOM), "child_frame_id": base_fp,
+                "pose": {"pose": {"position": _vec(0, 0, 0), "orientation": _quat(
+                    (0.0, 0.0, 0.0, 1.0))}, "covariance": big},
+                "twist": {"twist": {"linear": _vec(float(m["v"][k]), 0, 0),
+                                    "angular": _vec(0, 0, float(m["omega"][k]))},
+                          "covariance": [0.0] * 36}}, ns)
 
 
 def _camera_info(ns: int, frame_id: str, cam: dict[str, Any], img: dict[str, Any] | None

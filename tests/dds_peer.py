@@ -14,11 +14,6 @@ import logging
 import sys
 import time
 
-from cyclonedds.domain import DomainParticipant
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
-
 from wipservo.ros import dds
 
 TRICKY = (1.0 / 3.0, -0.0, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
@@ -73,13 +68,12 @@ def _remap(argv: list[str]) -> dict[str, str]:
 def main(argv: list[str]) -> int:
     role, domain = argv[0], int(argv[1])
     remap = _remap(argv)
-    dp = DomainParticipant(domain)
+    node = dds.Participant(domain, remap=remap)  # CYCLONEDDS_URI: loopback
     types = {"/cmd_vel": dds.Twist, "/imu": dds.Imu}
     qos = dds.qos_default(depth=100)
-    topics = {k: Topic(dp, dds.dds_topic(k, remap), t, qos=qos) for k, t in types.items()}
     deadline = time.monotonic() + 120.0
     if role == "talker":
-        writers = {k: DataWriter(dp, t, qos=qos) for k, t in topics.items()}
+        writers = {k: node.publisher(k, qos=qos) for k in types}
         while any(not w.get_matched_subscriptions() for w in writers.values()):
             if time.monotonic() > deadline:
                 print("talker: no listener matched", file=sys.stderr)
@@ -94,7 +88,7 @@ def main(argv: list[str]) -> int:
     n = int(argv[2])
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr,
                         format="%(name)s: %(message)s")
-    readers = {k: DataReader(dp, t, qos=qos) for k, t in topics.items()}
+    readers = {k: node.subscriber(k, qos=qos) for k in types}
     got = 0
     while got < n and time.monotonic() < deadline:
         idle = True

@@ -14,6 +14,7 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 pytest.importorskip("mcap_ros2")
+from cyclonedds.core import Policy  # noqa: E402
 from mcap_ros2._dynamic import serialize_dynamic  # noqa: E402
 
 from wipservo.ros import dds  # noqa: E402
@@ -176,3 +177,36 @@ def test_qos_profiles_match_ros2_defaults():
     assert "127.0.0.1" in dds.loopback_config(7) and "<AllowMulticast>false" in (
         dds.loopback_config(7))
     assert len({dds.unique_domain_id() for _ in range(20)}) == 20
+
+
+def test_participant_in_process_with_a_loopback_domain(caplog):
+    domain = dds.unique_domain_id()
+    node = dds.Participant(domain, config=dds.loopback_config(domain),
+                           remap={"/cmd_vel": "/wip/cmd_vel"})
+    w = node.publisher("/cmd_vel")
+    r = node.subscriber("/cmd_vel")
+    assert w.topic.name == r.topic.name == "rt/wip/cmd_vel"
+    assert node.subscriber("/camera/image").get_qos()[Policy.Reliability] == (
+        Policy.Reliability.BestEffort)
+    with pytest.raises(ValueError, match="already geometry_msgs::msg::dds_::Twist_"):
+        node.publisher("/cmd_vel", dds.Imu)
+    with pytest.raises(ValueError, match="give its message type"):
+        node.publisher("/unknown")
+    import time
+
+    for _ in range(200):  # the reader matched (its own participant: immediate, but wait)
+        if w.get_matched_subscriptions():
+            break
+        time.sleep(0.05)
+    good = dds.Twist(linear=dds.Vector3(x=0.25), angular=dds.Vector3(z=-1 / 3))
+    w.write(good)
+    w.write(dds.Twist(linear=dds.Vector3(x=9.0)))
+    got: list = []
+    with caplog.at_level(logging.WARNING, logger="wipservo.ros"):
+        for _ in range(200):
+            got += node.take_valid(r, "/cmd_vel", n=10)
+            if len(got) >= 1 and "rejected" in caplog.text:
+                break
+            time.sleep(0.05)
+    assert got == [good]
+    assert "rejected a message on /cmd_vel: linear.x = 9.0 m/s" in caplog.text

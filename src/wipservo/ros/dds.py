@@ -30,15 +30,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int32, sequence, uint8, uint32
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 __all__ = ["Time", "Header", "Vector3", "Point", "Quaternion", "Pose", "PoseWithCovariance",
            "Twist", "TwistWithCovariance", "Imu", "JointState", "Odometry", "Image", "Clock",
            "ROS_TYPES", "TOPIC_TYPES", "ros_type_name", "dds_topic", "qos_default",
            "qos_sensor_data", "loopback_config", "unique_domain_id", "validate", "accept",
-           "TwistLimits", "IMAGE_ENCODINGS"]
+           "TwistLimits", "IMAGE_ENCODINGS", "Participant"]
 
 _log = logging.getLogger("wipservo.ros")
 
@@ -352,3 +356,71 @@ def accept(topic: str, msg: Any, expected: type, limits: TwistLimits | None = No
         _log.warning("rejected a message on %s: %s", topic, reason)
         return False
     return True
+
+
+class Participant:
+    """A DDS participant that speaks ROS 2 topics (the bridge's building block).
+
+    Parameters
+    ----------
+    domain_id : int
+        DDS domain (ROS's ``ROS_DOMAIN_ID``).
+    config : str, optional
+        Cyclone DDS configuration XML for this domain, e.g. :func:`loopback_config`;
+        default: ``CYCLONEDDS_URI`` or Cyclone's defaults.
+    remap : mapping of str to str, optional
+        ROS topic remapping (``{"/cmd_vel": "/robot/cmd_vel"}``), applied to every name.
+
+    Publishers and subscribers take ROS topic names; the type defaults to
+    :data:`TOPIC_TYPES` and the QoS to :func:`qos_default` (``/camera/image``:
+    :func:`qos_sensor_data`).
+    """
+
+    def __init__(self, domain_id: int = 0, *, config: str | None = None,
+                 remap: Mapping[str, str] | None = None) -> None:
+        self.domain_id = int(domain_id)
+        self._domain = Domain(self.domain_id, config) if config is not None else None
+        self.dp = DomainParticipant(self.domain_id)
+        self.remap = dict(remap or {})
+        self._topics: dict[str, tuple[Topic, type]] = {}
+
+    def _resolve(self, ros_name: str, cls: type | None) -> tuple[Topic, type]:
+        cls = cls or TOPIC_TYPES.get(ros_name)
+        if cls is None:
+            raise ValueError(f"topic {ros_name!r}: give its message type (known by default: "
+                             f"{', '.join(TOPIC_TYPES)})")
+        name = dds_topic(ros_name, self.remap)
+        if name in self._topics:
+            topic, known = self._topics[name]
+            if known is not cls:
+                raise ValueError(f"topic {ros_name!r}: already {ros_type_name(known)}, "
+                                 f"not {ros_type_name(cls)}")
+            return topic, cls
+        topic = Topic(self.dp, name, cls)
+        self._topics[name] = (topic, cls)
+        return topic, cls
+
+    @staticmethod
+    def _qos(ros_name: str, qos: Qos | None) -> Qos:
+        if qos is not None:
+            return qos
+        return qos_sensor_data() if ros_name == "/camera/image" else qos_default()
+
+    def publisher(self, ros_name: str, cls: type | None = None,
+                  qos: Qos | None = None) -> DataWriter:
+        """A writer of ``cls`` messages on the ROS topic ``ros_name``."""
+        topic, _ = self._resolve(ros_name, cls)
+        return DataWriter(self.dp, topic, qos=self._qos(ros_name, qos))
+
+    def subscriber(self, ros_name: str, cls: type | None = None,
+                   qos: Qos | None = None) -> DataReader:
+        """A reader of ``cls`` messages on the ROS topic ``ros_name``."""
+        topic, _ = self._resolve(ros_name, cls)
+        return DataReader(self.dp, topic, qos=self._qos(ros_name, qos))
+
+    def take_valid(self, reader: DataReader, ros_name: str, cls: type | None = None,
+                   limits: TwistLimits | None = None, n: int = 100) -> list[Any]:
+        """Up to ``n`` received messages that pass :func:`accept` (the others are logged
+        and dropped)."""
+        cls = cls or TOPIC_TYPES[ros_name]
+        return [m for m in reader.take(N=n) if accept(ros_name, m, cls, limits)]

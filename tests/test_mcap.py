@@ -407,3 +407,27 @@ def test_measured_record_columns(balance, tmp_path):
                                   meas["omega_meas"])
     assert imu[0].orientation_covariance[8] == 1e6
     assert odom[0].pose.covariance[0] == 1e6
+
+
+def test_several_saved_runs_into_one_file(annulus, balance, tmp_path):
+    res_b = balance[0]
+    b = res_b.save(tmp_path / "2-wip.npz")
+    a = annulus[2] / "annulus_kinematic.npz"
+    out = tmp_path / "both.mcap"
+    r = invoke("mcap", str(a), str(b), "--out", str(out))
+    assert r.exit_code == 0, r.output
+    topics = read(out)
+    assert len(topics["/annulus_kinematic/imu"]) == len(annulus[0].t)
+    assert len(topics["/run_2_wip/joint_states"]) == len(res_b.t)
+    np.testing.assert_array_equal([m[2].position for m in topics["/run_2_wip/joint_states"]],
+                                  res_b.states[:, 7:9])
+    frames = {x.child_frame_id for m in topics["/tf"] for x in m[2].transforms}
+    assert frames == {"annulus_kinematic/base_footprint", "annulus_kinematic/base_link",
+                      "run_2_wip/base_footprint", "run_2_wip/base_link"}
+    (markers,) = [m[2] for m in topics["/markers"]]
+    assert [(m.ns, m.id) for m in markers.markers if m.ns == "landmark"] == [
+        ("landmark", 0), ("landmark", 1)]  # dots and plate, once
+    r = invoke("mcap", str(a), str(b))
+    assert r.exit_code == 2 and "--out: required" in r.output
+    r = invoke("mcap", str(a), str(a), "--out", str(out))
+    assert r.exit_code == 2 and "same namespace" in r.output

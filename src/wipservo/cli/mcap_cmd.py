@@ -105,24 +105,39 @@ def write_summary_mcap(summary: Mapping[str, Any], out_dir: Path, target: Path,
                       images=images)
 
 
+def _namespace(path: Path) -> str:
+    """A ROS name from a file's stem: letters, digits and _ (a leading digit gets run_)."""
+    name = "".join(c if c.isalnum() or c == "_" else "_" for c in path.stem) or "run"
+    return f"run_{name}" if name[0].isdigit() else name
+
+
 @click.command(epilog=EXIT_CODES_EPILOG)
-@click.argument("run_file", type=click.Path(dir_okay=False))
+@click.argument("run_files", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--out", "out_path", type=click.Path(dir_okay=False),
-              help="Output .mcap; default: RUN_FILE with .mcap.")
+              help="Output .mcap; default: RUN_FILE with .mcap (one run only).")
 @click.option("--images", is_flag=True, help=_IMAGES_HELP)
 @click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
               help=_EVERY_HELP)
 @handle_errors
-def mcap(run_file: str, out_path: str | None, images: bool, every: int) -> None:
-    """Convert a saved run (.npz from wipservo run --out) to MCAP with ROS 2 messages
+def mcap(run_files: tuple[str, ...], out_path: str | None, images: bool, every: int) -> None:
+    """Convert saved runs (.npz from wipservo run --out) to MCAP with ROS 2 messages
     (tf, Imu, JointState, Odometry, cmd_vel, camera detections, servo mode): open it in
-    Foxglove. Topics: README, "Runs as MCAP (Foxglove)"."""
+    Foxglove. Several runs go into one file, each under the namespace of its file name
+    (/balance_lqr/imu ...). Topics: README, "Runs as MCAP (Foxglove)"."""
     from .._atomic import ensure_writable_file
     from ..ros.mcap_io import write_mcap
 
     require_mcap()
-    target = Path(out_path) if out_path else Path(run_file).with_suffix(".mcap")
+    paths = [Path(f) for f in run_files]
+    if len(paths) > 1 and out_path is None:
+        raise ValueError("--out: required with several RUN_FILEs")
+    names = [_namespace(p) for p in paths]
+    if len(set(names)) != len(names):
+        raise ValueError(f"RUN_FILEs {', '.join(map(str, paths))}: two give the same "
+                         f"namespace ({', '.join(names)}); rename one")
+    target = Path(out_path) if out_path else paths[0].with_suffix(".mcap")
     ensure_writable_file(target, "--out" if out_path else "output")
-    res = _load(Path(run_file))
-    counts = write_mcap(res, target, images=images, every=every)
+    runs = {n: _load(p) for n, p in zip(names, paths, strict=True)}
+    counts = write_mcap(runs[names[0]] if len(runs) == 1 else runs, target, images=images,
+                        every=every)
     click.echo(f"wrote {target} ({sum(counts.values())} messages on {len(counts)} topics)")

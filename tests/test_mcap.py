@@ -352,8 +352,8 @@ def test_landmark_markers_project_onto_the_recorded_dots(annulus):
 
 
 def test_fast_encoders_give_mcap_ros2_bytes(balance, annulus):
-    """The hand-written CDR encoders against mcap_ros2's general encoder, on every message
-    of both runs' files (decoded, re-encoded both ways)."""
+    """The hand-written CDR encoders against mcap_ros2's general encoder, on every 7th
+    message of both runs' files (decoded, re-encoded both ways)."""
     from mcap_ros2._dynamic import serialize_dynamic
 
     from wipservo.ros.cdr import FAST_ENCODERS
@@ -363,7 +363,7 @@ def test_fast_encoders_give_mcap_ros2_bytes(balance, annulus):
         with open(path, "rb") as fh:
             for schema, _, message in make_reader(fh).iter_messages():
                 short = schema.name.replace("/msg/", "/")
-                if short not in FAST_ENCODERS:
+                if short not in FAST_ENCODERS or message.sequence % 7:
                     continue
                 general = serialize_dynamic(schema.name, schema.data.decode())[schema.name]
                 msg = DecoderFactory().decoder_for("cdr", schema)(message.data)

@@ -7,7 +7,9 @@ exit      meaning
 1         a run ended in a failure status (fell, lost_landmark, timeout, diverged)
 2         bad input or an output that cannot be written: one line naming the file or
           flag, the field, the value and what is allowed
-3         internal error: one line, plus "run with --debug for the traceback"
+3         internal error: one line, plus "run with --debug for the traceback"; or a
+          worker process lost twice (e.g. to the out-of-memory killer): one line that
+          says how many runs are committed and that ``--resume`` continues the study
 130       interrupted (Ctrl-C); worker processes end with the parent
 ========  ==========================================================================
 
@@ -108,9 +110,14 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             sys.stderr.flush()
             sys.exit(EXIT_INTERRUPTED)
         except Exception as exc:
-            msg = _bad_input(exc)
+            from ..experiments.execute import WorkerLostError
+
             if debug:
                 traceback.print_exc()
+            if isinstance(exc, WorkerLostError):  # not the user's input, not our bug
+                click.echo(f"wipservo: error: {one_line(exc)}", err=True)
+                sys.exit(EXIT_INTERNAL)
+            msg = _bad_input(exc)
             if msg is not None:
                 click.echo(f"wipservo: error: {one_line(msg)}", err=True)
                 sys.exit(EXIT_BAD_INPUT)

@@ -42,9 +42,12 @@ def characterize(out_dir: str, quick: bool, seed: int, samples: int | None,
     from .._atomic import ensure_writable_dir
     from ..experiments.characterize import CharacterizeConfig
     from ..experiments.characterize import characterize as run
+    from ._limits import MAX_SAMPLES, check_cap
 
     if samples is not None and samples < 2:
         raise ValueError(f"--samples {samples}: expected an integer >= 2")
+    if samples is not None:
+        check_cap("--samples", samples, MAX_SAMPLES, "images per cell")
     if not 0 <= seed < 2 ** 64:
         raise ValueError(f"--seed {seed}: expected an integer in [0, 2^64)")
     ensure_writable_dir(out_dir, "--out")

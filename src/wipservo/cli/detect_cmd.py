@@ -60,6 +60,9 @@ def read_image(path: str | Path, what: str = "IMAGE", color: bool = False) -> np
         raise FileNotFoundError(f"{what} {str(p)!r}: not found")
     if p.is_dir():
         raise ValueError(f"{what} {str(p)!r}: is a folder; allowed: a PNG or JPEG file")
+    from ._limits import check_image_size
+
+    check_image_size(p, what)  # from the header, before decoding (a decompression bomb)
     try:
         data = np.fromfile(p, dtype=np.uint8)
     except OSError as exc:

@@ -100,14 +100,20 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
     """
     from .._atomic import ensure_writable_dir
     from ..experiments._engine import default_engine
+    from ..experiments.execute import WorkerLostError, check_address
     from ..experiments.schema import SCENARIO_TABLES, merge_sets
+    from ..experiments.store import resume_hint
     from ..experiments.study import STUDY_SCENARIOS, StudySpec, load_study_file, run_study
+    from ._limits import MAX_RUNS, check_cap
     from .main import _check_scenario_name, _parse_set
 
     if (scenario_file is None) == (name is None):
         raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
     if name is not None:
         _check_scenario_name(name, STUDY_SCENARIOS)
+    if n_runs is not None:
+        check_cap("--runs", n_runs, MAX_RUNS, "runs of a study")
+    check_address(scheduler, address)  # a handshake, before anything is written
     if out_dir is not None:
         ensure_writable_dir(out_dir, "--out")
     elif resume or overwrite:
@@ -116,20 +122,23 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
     merge_sets(spec.tables, _parse_set(sets, spec.scenario, SCENARIO_TABLES[spec.scenario]))
     pert = dict(spec.perturbations)
     pert.update(parse_perturb_flags(perturbs))
-    res = run_study(
-        spec.scenario, plant or spec.plant or "pfl",
-        n_runs=n_runs if n_runs is not None else (spec.n_runs or 20),
-        seed=seed if seed is not None else (spec.seed or 0),
-        perturbations=pert, base=spec.tables, out_dir=out_dir,
-        n_worst=n_worst if n_worst is not None else (
-            spec.n_worst if spec.n_worst is not None else 3),
-        n_jobs=n_jobs if n_jobs is not None else (spec.n_jobs or 1),
-        engine=engine or spec.engine or default_engine(),
-        theta_tol=theta_tol if theta_tol is not None else (
-            spec.theta_tol if spec.theta_tol is not None else 0.1),
-        progress=not no_progress, resume=resume, overwrite=overwrite,
-        scheduler=scheduler, address=address, chunk_size=chunk_size, export=export,
-    )
+    try:
+        res = run_study(
+            spec.scenario, plant or spec.plant or "pfl",
+            n_runs=n_runs if n_runs is not None else (spec.n_runs or 20),
+            seed=seed if seed is not None else (spec.seed or 0),
+            perturbations=pert, base=spec.tables, out_dir=out_dir,
+            n_worst=n_worst if n_worst is not None else (
+                spec.n_worst if spec.n_worst is not None else 3),
+            n_jobs=n_jobs if n_jobs is not None else (spec.n_jobs or 1),
+            engine=engine or spec.engine or default_engine(),
+            theta_tol=theta_tol if theta_tol is not None else (
+                spec.theta_tol if spec.theta_tol is not None else 0.1),
+            progress=not no_progress, resume=resume, overwrite=overwrite,
+            scheduler=scheduler, address=address, chunk_size=chunk_size, export=export,
+        )
+    except WorkerLostError as exc:  # a worker killed twice (e.g. out of memory)
+        raise WorkerLostError(f"{exc}; {resume_hint(out_dir, 'study')}") from None
     if as_json:
         click.echo(json.dumps(res.summary(), indent=2))
     else:

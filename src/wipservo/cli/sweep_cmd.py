@@ -61,8 +61,10 @@ def sweep(scenario: str, grid_items: tuple[str, ...], plant: str | None,
     flags override it.
     """
     from ..experiments._engine import default_engine
+    from ..experiments.execute import WorkerLostError, check_address
     from ..experiments.scenarios import check_document, read_toml, scenario_tables
     from ..experiments.schema import SCENARIO_TABLES, merge_sets
+    from ..experiments.store import resume_hint
     from ..experiments.study import STUDY_SCENARIOS
     from ..experiments.sweep import parse_grid, run_sweep
     from ..params._validate import check_unknown_keys
@@ -88,18 +90,22 @@ def sweep(scenario: str, grid_items: tuple[str, ...], plant: str | None,
         name = scenario
     if (resume or overwrite) and out_dir is None:
         raise ValueError("--resume / --overwrite: need --out DIR")
+    check_address(scheduler, address)  # a handshake, before anything is written
     merge_sets(tables, _parse_set(sets, name, SCENARIO_TABLES[name]))
     pert.update(parse_perturb_flags(perturbs))
     grid = parse_grid(grid_items) if grid_items else parse_grid(sw.get("grid", {}))
-    res = run_sweep(
-        name, plant or file_plant or "pfl", grid, base=tables,
-        runs_per_point=runs_per_point or sw.get("runs_per_point", 1),
-        seed=seed if seed is not None else sw.get("seed", 0), perturbations=pert,
-        out_dir=out_dir, n_jobs=n_jobs or sw.get("jobs", 1),
-        engine=engine or sw.get("engine") or default_engine(),
-        theta_tol=theta_tol if theta_tol is not None else sw.get("theta_tol", 0.1),
-        progress=not no_progress, resume=resume, overwrite=overwrite, scheduler=scheduler,
-        address=address, chunk_size=chunk_size, export=export)
+    try:
+        res = run_sweep(
+            name, plant or file_plant or "pfl", grid, base=tables,
+            runs_per_point=runs_per_point or sw.get("runs_per_point", 1),
+            seed=seed if seed is not None else sw.get("seed", 0), perturbations=pert,
+            out_dir=out_dir, n_jobs=n_jobs or sw.get("jobs", 1),
+            engine=engine or sw.get("engine") or default_engine(),
+            theta_tol=theta_tol if theta_tol is not None else sw.get("theta_tol", 0.1),
+            progress=not no_progress, resume=resume, overwrite=overwrite, scheduler=scheduler,
+            address=address, chunk_size=chunk_size, export=export)
+    except WorkerLostError as exc:  # a worker killed twice (e.g. out of memory)
+        raise WorkerLostError(f"{exc}; {resume_hint(out_dir, 'sweep')}") from None
     if as_json:
         click.echo(json.dumps(res.to_dict(), indent=2))
     else:

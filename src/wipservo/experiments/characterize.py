@@ -47,6 +47,9 @@ from typing import Any
 
 import numpy as np
 
+#: Images per cell at most (the arrays are allocated per cell).
+MAX_SAMPLES = 10**5
+
 __all__ = ["CharacterizeConfig", "CellErrors", "CharacterizeResult", "cell_errors",
            "summarize", "characterize", "perspective_offset", "SWEEPS", "TABLE_COLUMNS"]
 
@@ -112,6 +115,9 @@ class CharacterizeConfig:
         if isinstance(self.samples, bool) or not isinstance(self.samples, (int, np.integer)) \
                 or self.samples < 2:
             raise ValueError(f"samples = {self.samples!r}: expected an integer >= 2")
+        if self.samples > MAX_SAMPLES:
+            raise ValueError(f"samples = {self.samples!r}: more than the cap of "
+                             f"{MAX_SAMPLES} images per cell")
         set_(self, "samples", int(self.samples))
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or \
                 not 0 <= int(self.seed) < 2 ** 64:

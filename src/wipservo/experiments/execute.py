@@ -32,9 +32,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SCHEDULERS", "run_chunk", "chunked", "execute", "default_chunk_size"]
+__all__ = ["SCHEDULERS", "run_chunk", "chunked", "execute", "default_chunk_size",
+           "WorkerLostError", "check_address"]
 
 SCHEDULERS = ("processes", "dask")
+
+
+class WorkerLostError(RuntimeError):
+    """A worker process died (e.g. killed by the out-of-memory killer) twice."""
 
 
 # --------------------------------------------------------------------------- one chunk
@@ -189,19 +194,62 @@ def execute(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]
         for ch in chunks:
             yield run_chunk(ctx, ch)
         return
+    yield from _execute_pool(ctx, chunks, n_jobs)
+
+
+def _exit_reason(procs: Sequence[Any]) -> str:
+    codes = sorted({p.exitcode for p in procs if p.exitcode not in (None, 0)})
+    if not codes:
+        return "a worker process ended unexpectedly"
+    sig = [-c for c in codes if c < 0]
+    if sig:
+        import signal
+
+        names = ", ".join(signal.Signals(s).name if s in signal.Signals._value2member_map_
+                          else str(s) for s in sig)
+        hint = " (perhaps the out-of-memory killer)" if 9 in sig else ""
+        return f"a worker process was killed by {names}{hint}"
+    return f"a worker process exited with code {codes[0]}"
+
+
+def _execute_pool(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]],
+                  n_jobs: int) -> Iterator[list[dict[str, Any]]]:
+    """The process pool; a pool broken by a lost worker is replaced once and the
+    chunks not yet finished run again (their rows are the same bits)."""
+    import logging
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
-    ex = ProcessPoolExecutor(max_workers=min(n_jobs, len(chunks)),
-                             mp_context=mp.get_context("fork"), initializer=worker_init)
-    try:
-        futs = [ex.submit(run_chunk, ctx, ch) for ch in chunks]
-        for fut in as_completed(futs):
-            yield fut.result()
-    except BaseException:  # Ctrl-C, a failed run, or the consumer stopped: end the workers
-        _stop_pool(ex)
-        raise
-    ex.shutdown()
+    pending = dict(enumerate(chunks))
+    lost = 0
+    while pending:
+        ex = ProcessPoolExecutor(max_workers=min(n_jobs, len(pending)),
+                                 mp_context=mp.get_context("fork"), initializer=worker_init)
+        procs: list[Any] = []
+        try:
+            futs = {ex.submit(run_chunk, ctx, ch): i for i, ch in pending.items()}
+            procs = list((getattr(ex, "_processes", None) or {}).values())
+            for fut in as_completed(futs):
+                rows = fut.result()
+                del pending[futs[fut]]
+                yield rows
+        except BrokenProcessPool:
+            procs = procs or list((getattr(ex, "_processes", None) or {}).values())
+            _stop_pool(ex)
+            reason = _exit_reason(procs)
+            lost += 1
+            if lost > 1:
+                raise WorkerLostError(f"{reason}, twice; {len(pending)} of {len(chunks)} "
+                                      "chunks did not finish") from None
+            logging.getLogger("wipservo").warning(
+                "%s; running its %d unfinished chunks again in a fresh pool", reason,
+                len(pending))
+            continue
+        except BaseException:  # Ctrl-C, a failed run, or the consumer stopped: end the workers
+            _stop_pool(ex)
+            raise
+        ex.shutdown()
 
 
 def _execute_dask(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]],
@@ -214,28 +262,180 @@ def _execute_dask(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str,
                          "pip install 'wipservo[dask]'") from None
     cluster = None
     if address is None:
-        cluster = LocalCluster(n_workers=n_jobs, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address=None,
-                               silence_logs=40)
+        with _sigint_ignored():  # the workers inherit it: Ctrl-C reaches the parent only
+            cluster = LocalCluster(n_workers=min(n_jobs, len(chunks)), threads_per_worker=1,
+                                   processes=True, host="127.0.0.1", dashboard_address=None,
+                                   silence_logs=40)
         client = Client(cluster)
     else:
-        if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-            raise ValueError(f"address = {address!r}: expected tcp://HOST:PORT")
+        check_address("dask", address)
         try:
-            client = Client(address, timeout=10)
-        except OSError as exc:
-            raise ValueError(f"address = {address!r}: no Dask scheduler there ({exc})") \
+            client = Client(address, timeout=HANDSHAKE_TIMEOUT_S)
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"--address {address!r}: no Dask scheduler there ({exc})") \
                 from None
     if on_start is not None:
         on_start(f"dask scheduler {client.scheduler.address}")
     futs = []
+    quiet = False
     try:
         futs = [client.submit(run_chunk, ctx, ch, pure=False) for ch in chunks]
         for fut in as_completed(futs):
             yield fut.result()
+    except BaseException:
+        quiet = True  # Ctrl-C or a failure: the shutdown's own complaints are noise
+        raise
     finally:
-        for f in futs:
-            f.cancel()
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        with _quiet_logs(quiet):
+            for f in futs:
+                f.cancel()
+            _close(client)
+            if cluster is not None:
+                _close(cluster)
+
+
+def _close(obj: Any) -> None:
+    try:
+        obj.close()
+    except Exception:  # noqa: BLE001 - a shutdown that fails has nothing left to save
+        pass
+
+
+class _sigint_ignored:  # noqa: N801 - a context manager, used as a statement
+    """Ignore SIGINT while worker processes are started (main thread only)."""
+
+    def __enter__(self) -> None:
+        import signal
+
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+class _quiet_logs:  # noqa: N801
+    """Silence Dask's, Tornado's and asyncio's loggers (``on``) for a shutdown."""
+
+    _NAMES = ("distributed", "tornado", "asyncio")
+
+    def __init__(self, on: bool) -> None:
+        self.on = on
+
+    def __enter__(self) -> None:
+        import logging
+
+        self._old = {}
+        if self.on:
+            for n in self._NAMES:
+                log = logging.getLogger(n)
+                self._old[n] = (log.level, log.disabled)
+                log.disabled = True
+
+    def __exit__(self, *exc: object) -> None:
+        import logging
+
+        for n, (_level, disabled) in self._old.items():
+            logging.getLogger(n).disabled = disabled
+
+
+# --------------------------------------------------------------------------- --address
+#: Seconds the address check waits for a Dask scheduler's handshake.
+HANDSHAKE_TIMEOUT_S = 10.0
+
+
+def _looks_like_dask(data: bytes) -> bool:
+    """A Dask TCP comm's first message: an 8-byte little-endian byte count, the frame
+    lengths, then a msgpack handshake (its keys include ``compression``/``python``)."""
+    if len(data) < 8:
+        return False
+    size = int.from_bytes(data[:8], "little")
+    return 0 < size < 2**26 and (b"compression" in data or b"python" in data
+                                  or b"pickle-protocol" in data)
+
+
+def check_address(scheduler: str, address: str | None,
+                  timeout: float = HANDSHAKE_TIMEOUT_S) -> None:
+    """Check ``--address`` before anything is written: a Dask scheduler must answer there.
+
+    A plain socket connects (within ``timeout``) and reads the first bytes: a Dask
+    scheduler sends its handshake at once; a peer that stays silent for a second gets
+    an HTTP request line, so that an HTTP server (or anything else) says what it is.
+
+    Raises
+    ------
+    ValueError
+        ``--address`` without ``--scheduler dask``, a malformed address, nothing
+        listening, no answer within ``timeout``, or a peer that is not a Dask scheduler
+        (the message names the address and what answered).
+    """
+    import socket
+    import time
+
+    if address is None:
+        return
+    if scheduler != "dask":
+        raise ValueError(f"--address {address!r}: needs --scheduler dask")
+    if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+        raise ValueError(f"--address {address!r}: expected tcp://HOST:PORT")
+    if not address.startswith("tcp://"):
+        return  # tls/ucx/inproc: the client's own handshake (with its timeout) decides
+    hostport = address[len("tcp://"):].rstrip("/")
+    host, _, port_s = hostport.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port_s.isdigit() or not 0 < int(port_s) < 65536:
+        raise ValueError(f"--address {address!r}: expected tcp://HOST:PORT with a port "
+                         "in 1..65535")
+    where = f"--address {address!r}"
+    deadline = time.monotonic() + timeout
+    try:
+        sock = socket.create_connection((host, int(port_s)), timeout=timeout)
+    except ConnectionRefusedError:
+        raise ValueError(f"{where}: nothing listens there (connection refused); allowed: "
+                         "the address a running Dask scheduler prints") from None
+    except TimeoutError:
+        raise ValueError(f"{where}: no answer within {timeout:g} s (connect timed "
+                         "out)") from None
+    except OSError as exc:
+        raise ValueError(f"{where}: cannot connect ({exc.strerror or exc})") from None
+    data = b""
+    probed = False
+    try:
+        with sock:
+            while len(data) < 64:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                sock.settimeout(min(left, 1.0) if not probed else left)
+                try:
+                    chunk = sock.recv(256)
+                except TimeoutError:
+                    if not probed:
+                        probed = True
+                        sock.sendall(b"GET / HTTP/1.0\r\n\r\n")
+                    continue
+                if not chunk:
+                    break
+                data += chunk
+                if _looks_like_dask(data) or data.startswith(b"HTTP/"):
+                    break
+    except OSError as exc:
+        raise ValueError(f"{where}: the connection failed during the handshake "
+                         f"({exc.strerror or exc})") from None
+    if _looks_like_dask(data):
+        return
+    if data.startswith(b"HTTP/"):
+        first = data.split(b"\r\n", 1)[0].split(b"\n", 1)[0].decode("latin-1")[:60]
+        raise ValueError(f"{where}: an HTTP server answered ({first!r}), not a Dask "
+                         "scheduler; allowed: the scheduler's tcp:// address (not its "
+                         "dashboard)")
+    if not data:
+        raise ValueError(f"{where}: not a Dask scheduler (the peer sent nothing within "
+                         f"{timeout:g} s)" if not probed or time.monotonic() >= deadline
+                         else f"{where}: not a Dask scheduler (the peer closed the "
+                         "connection without a handshake)")
+    raise ValueError(f"{where}: not a Dask scheduler (it answered {data[:24]!r})")

@@ -22,6 +22,7 @@ Tables
 
 from __future__ import annotations
 
+import errno
 import json
 import sqlite3
 from collections.abc import Iterable, Mapping
@@ -31,7 +32,8 @@ from typing import Any
 from .._atomic import OutputError
 
 __all__ = ["STORE_NAME", "STORE_FORMAT", "RunStore", "StoreMismatchError", "OUR_FILES",
-           "prepare_out_dir", "clear_worst_runs", "read_store"]
+           "prepare_out_dir", "finish_out_dir", "clear_worst_runs", "read_store",
+           "StoreDamagedError"]
 
 STORE_NAME = "runs.sqlite"
 STORE_FORMAT = "wipservo-store-1"
@@ -49,34 +51,41 @@ def _canonical(spec: Mapping[str, Any]) -> str:
     return json.dumps(spec, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
-def _ours(name: str) -> bool:
-    return name in OUR_FILES or (name.startswith("run_") and name.endswith(".npz"))
-
-
 def prepare_out_dir(out_dir: str | Path, *, resume: bool, overwrite: bool,
                     what: str = "--out") -> Path:
-    """Check and clear the output folder before a study starts (before any run).
+    """Check, lock and clear the output folder before a study starts (before any run).
 
     Parameters
     ----------
     out_dir : path
         The folder (created when missing).
     resume : bool
-        Keep an existing store (its spec is checked when the study opens it).
+        Keep the existing store (its spec is checked when the study opens it); a folder
+        without a store is refused.
     overwrite : bool
-        Remove the files of a previous study or sweep (only the names in
-        :data:`OUR_FILES` and ``run_*.npz``; other files are left alone).
+        Remove the files of a previous study or sweep: those its manifest lists, the
+        store and the worst runs (``run_*.npz``); other files are left alone. A
+        non-empty folder that is not wipservo's (no store, no manifest) is refused.
     what : str
         The flag, for messages.
 
     Raises
     ------
     ValueError
-        A non-empty folder without ``resume`` or ``overwrite``, or both flags.
+        A non-empty folder without ``resume`` or ``overwrite``, both flags, ``resume``
+        without a store, ``overwrite`` of a folder wipservo did not write, or another
+        live writer (:class:`wipservo.experiments.outdir.FolderLockedError`).
     OutputError
         An unwritable folder (before the first run).
+
+    Notes
+    -----
+    The folder's lock (:mod:`wipservo.experiments.outdir`) is held from here to the end
+    of the study (:func:`finish_out_dir`) or of the process; the atomic writer's
+    temporary files left by a killed process are removed.
     """
     from .._atomic import ensure_writable_dir
+    from . import outdir
 
     if resume and overwrite:
         raise ValueError("--resume and --overwrite: give at most one")
@@ -84,17 +93,56 @@ def prepare_out_dir(out_dir: str | Path, *, resume: bool, overwrite: bool,
     if d.exists() and not d.is_dir():
         raise OutputError(20, f"{what} {str(d)!r}: is a file, expected a folder")
     entries = sorted(p.name for p in d.iterdir()) if d.is_dir() else []
-    if entries and not (resume or overwrite):
-        kind = ("holds a study store (runs.sqlite)" if STORE_NAME in entries
-                else f"is not empty ({len(entries)} entries)")
+    has_store = STORE_NAME in entries
+    manifest = outdir.read_manifest(d) if d.is_dir() else None
+    if resume and not has_store:
+        raise ValueError(f"--resume: {what} {str(d)!r} holds no run store ({STORE_NAME}): "
+                         "nothing to continue; allowed: the --out of a stopped study or "
+                         "sweep, or leave out --resume")
+    mine = [n for n in entries if n not in (outdir.LOCK_NAME, outdir.MANIFEST_NAME)
+            and not outdir._TEMP.match(n)]  # noqa: SLF001
+    if mine and not (resume or overwrite):
+        kind = ("holds a study store (runs.sqlite)" if has_store
+                else f"is not empty ({len(mine)} entries)")
         raise ValueError(f"{what} {str(d)!r}: {kind}; allowed: an empty folder, "
                          "--resume (continue that study) or --overwrite (replace it)")
+    if overwrite and mine and not has_store and manifest is None:
+        raise ValueError(f"--overwrite: {what} {str(d)!r} is not a wipservo output folder "
+                         f"(no {STORE_NAME}, no {outdir.MANIFEST_NAME}), and --overwrite "
+                         "deletes only files wipservo wrote; allowed: an empty or new folder")
     ensure_writable_dir(d, what)
-    if overwrite:
-        for name in entries:
-            if _ours(name) and (d / name).is_file():
-                (d / name).unlink()
+    outdir.acquire_lock(d, what)
+    try:
+        outdir.clean_temporaries(d)
+        if overwrite:
+            listed = set(manifest["files"]) if manifest is not None else set(OUR_FILES)
+            for name in entries:
+                if (name in listed or name.startswith(STORE_NAME) or _worst_run(name)) \
+                        and (d / name).is_file() and not (d / name).is_symlink():
+                    (d / name).unlink()
+        outdir.record_outputs(d, [STORE_NAME])
+    except BaseException:
+        outdir.release_lock(d)
+        raise
     return d
+
+
+def finish_out_dir(out_dir: str | Path, names: Iterable[str] = ()) -> None:
+    """Record the files written into the folder's manifest and release its lock."""
+    from . import outdir
+
+    d = Path(out_dir)
+    flat = [STORE_NAME]
+    for n in names:
+        flat.extend([n] if isinstance(n, str) else [str(x) for x in n])
+    try:
+        outdir.record_outputs(d, flat)
+    finally:
+        outdir.release_lock(d)
+
+
+def _worst_run(name: str) -> bool:
+    return name.startswith("run_") and name.endswith(".npz")
 
 
 def clear_worst_runs(out_dir: str | Path) -> None:
@@ -102,6 +150,70 @@ def clear_worst_runs(out_dir: str | Path) -> None:
     for p in Path(out_dir).glob("run_*.npz"):
         if p.is_file():
             p.unlink()
+
+
+class StoreDamagedError(ValueError):
+    """A run store that SQLite cannot read, or that is not a wipservo store."""
+
+
+def _full(exc: BaseException) -> bool:
+    return ("disk is full" in str(exc) or "database or disk is full" in str(exc)
+            or (isinstance(exc, OSError) and exc.errno == errno.ENOSPC))
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if n < 1000 or unit == "TB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} TB"  # pragma: no cover
+
+
+def _readable_runs(path: Path) -> int | None:
+    """How many run rows of a damaged store can still be read (None: none at all)."""
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    except sqlite3.Error:
+        return None
+    n = 0
+    try:
+        for (text,) in conn.execute("SELECT row_json FROM runs ORDER BY idx"):
+            json.loads(text)
+            n += 1
+    except (sqlite3.Error, ValueError):
+        pass
+    finally:
+        conn.close()
+    return n
+
+
+def damaged(path: Path, exc: BaseException) -> StoreDamagedError:
+    """The one-line error of a damaged store: the file, what SQLite says, the remedy."""
+    what = str(exc).strip() or type(exc).__name__
+    if "not a database" in what:
+        what = "not an SQLite database (truncated, overwritten or another file)"
+    n = _readable_runs(path)
+    rescue = (f"{n} committed runs are still readable (`sqlite3 {path} .recover` saves "
+              "them), " if n else "")
+    return StoreDamagedError(f"{path}: damaged run store ({what}); {rescue}allowed: "
+                             "--overwrite (start the study again) or another --out")
+
+
+def _full_error(path: Path, exc: BaseException, done: int, todo: int) -> OutputError:
+    """The one-line error of a full disk under the store: path, free, needed, remedy."""
+    import shutil
+
+    try:
+        size = sum(p.stat().st_size for p in path.parent.glob(path.name + "*"))
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        size, free = 0, 0
+    per_run = size / done if done else 4096.0
+    need = per_run * todo + 2 * 4096 * 1024  # the rows, and the WAL's checkpoint room
+    return OutputError(errno.ENOSPC, f"cannot write {str(path)!r}: no space left on the "
+                       f"device ({_size(free)} free; the remaining {todo} runs need about "
+                       f"{_size(need)}); the {done} committed runs are kept: free space "
+                       "and run the same command with --resume")
 
 
 class RunStore:
@@ -121,6 +233,12 @@ class RunStore:
     ------
     StoreMismatchError
         The file holds another study (the message names the differing fields).
+    StoreDamagedError
+        The file is damaged (SQLite's ``quick_check`` fails, or it is no SQLite
+        database) or not a wipservo store; the message names the file, what is wrong,
+        how many runs are still readable and the remedy.
+    OutputError
+        The disk is full (the message names the space needed).
     """
 
     def __init__(self, path: str | Path, spec: Mapping[str, Any], *, kind: str = "study",
@@ -128,8 +246,65 @@ class RunStore:
         from .. import __version__
 
         self.path = Path(path)
-        self._conn = sqlite3.connect(str(self.path), timeout=30.0)
+        #: Runs still to commit (for the full-disk estimate; set by the study).
+        self.expected = 0
+        existed = self.path.is_file() and self.path.stat().st_size > 0
+        try:
+            self._conn = sqlite3.connect(str(self.path), timeout=30.0)
+        except sqlite3.Error as exc:
+            raise damaged(self.path, exc) from None
+        try:
+            meta = self._open(spec, kind, seed, existed, __version__)
+        except StoreDamagedError:
+            self._conn.close()
+            raise
+        except sqlite3.DatabaseError as exc:
+            self._conn.close()
+            if _full(exc):
+                raise _full_error(self.path, exc, 0, 0) from None
+            raise damaged(self.path, exc) from None
+        if meta is None:
+            return
+        canon = _canonical(spec)
+        if meta.get("format") != STORE_FORMAT:
+            self.close()
+            raise StoreMismatchError(f"{self.path}: format {meta.get('format')!r}, "
+                                     f"allowed {STORE_FORMAT!r}")
+        if meta.get("kind") != kind:
+            self.close()
+            raise StoreMismatchError(f"--resume: {self.path} holds a {meta.get('kind')}, "
+                                     f"not a {kind}; allowed: the same command, or "
+                                     "--overwrite")
+        if meta.get("spec") != canon:
+            try:
+                old = json.loads(meta.get("spec") or "")
+            except ValueError:
+                self.close()
+                raise StoreDamagedError(f"{self.path}: damaged run store (its spec is not "
+                                        "JSON); allowed: --overwrite") from None
+            new = json.loads(canon)
+            old = old if isinstance(old, dict) else {}
+            diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+            self.close()
+            shown = ", ".join(f"{k} = {old.get(k)!r} (stored) vs {new.get(k)!r}"
+                              for k in diff[:3])
+            raise StoreMismatchError(f"--resume: {self.path} holds another {kind}: {shown}; "
+                                     "allowed: the same spec, or --overwrite")
+
+    def _open(self, spec: Mapping[str, Any], kind: str, seed: int, existed: bool,
+              version: str) -> dict[str, str] | None:
+        """Set up (a new file: None) or check (an existing file: its meta) the database."""
         c = self._conn
+        if existed:
+            problems = [str(r[0]) for r in c.execute("PRAGMA quick_check(3)").fetchall()]
+            if problems != ["ok"]:
+                raise sqlite3.DatabaseError("quick_check: " + "; ".join(problems))
+            tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master "
+                                              "WHERE type = 'table'")}
+            if not {"meta", "runs"} <= tables:
+                raise StoreDamagedError(f"{self.path}: not a wipservo run store (an SQLite "
+                                        f"database with the tables {sorted(tables)}); "
+                                        "allowed: --overwrite (replace it) or another --out")
         c.execute("PRAGMA journal_mode=WAL")
         c.execute("PRAGMA synchronous=NORMAL")
         with c:
@@ -139,30 +314,17 @@ class RunStore:
                       "success INTEGER NOT NULL, values_json TEXT NOT NULL, "
                       "row_json TEXT NOT NULL)")
         meta = dict(c.execute("SELECT key, value FROM meta").fetchall())
-        canon = _canonical(spec)
         if not meta:
+            if existed and len(self):
+                raise StoreDamagedError(f"{self.path}: damaged run store (runs without "
+                                        "their meta table); allowed: --overwrite")
             with c:
                 c.executemany("INSERT INTO meta VALUES (?, ?)", [
                     ("format", STORE_FORMAT), ("kind", kind),
-                    ("package_version", __version__), ("seed", str(seed)),
-                    ("spec", canon)])
-            return
-        if meta.get("format") != STORE_FORMAT:
-            self.close()
-            raise StoreMismatchError(f"{self.path}: format {meta.get('format')!r}, "
-                                     f"allowed {STORE_FORMAT!r}")
-        if meta.get("kind") != kind:
-            self.close()
-            raise StoreMismatchError(f"{self.path}: holds a {meta.get('kind')}, not a {kind}")
-        if meta.get("spec") != canon:
-            old = json.loads(meta["spec"])
-            new = json.loads(canon)
-            diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-            self.close()
-            shown = ", ".join(f"{k} = {old.get(k)!r} (stored) vs {new.get(k)!r}"
-                              for k in diff[:3])
-            raise StoreMismatchError(f"--resume: {self.path} holds another {kind}: {shown}; "
-                                     "allowed: the same spec, or --overwrite")
+                    ("package_version", version), ("seed", str(seed)),
+                    ("spec", _canonical(spec))])
+            return None
+        return meta
 
     # ------------------------------------------------------------------ access
     def done(self) -> set[int]:
@@ -170,19 +332,57 @@ class RunStore:
         return {int(r[0]) for r in self._conn.execute("SELECT idx FROM runs")}
 
     def add(self, rows: Iterable[Mapping[str, Any]]) -> int:
-        """Commit finished run rows in one transaction; how many."""
+        """Commit finished run rows in one transaction; how many.
+
+        Raises
+        ------
+        OutputError
+            The disk is full (the message names the store, the space free and about
+            how much the remaining runs need; the committed runs are kept).
+        """
         data = [(int(r["index"]), str(r["seed"]), str(r["status"]), str(r["outcome"]),
                  int(bool(r["success"])), _canonical(r.get("values", {})), _canonical(r))
                 for r in rows]
-        with self._conn:
-            self._conn.executemany("INSERT OR REPLACE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?)",
-                                   data)
+        try:
+            with self._conn:
+                self._conn.executemany(
+                    "INSERT OR REPLACE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?)", data)
+        except (sqlite3.Error, OSError) as exc:
+            if _full(exc):
+                done = len(self)
+                raise _full_error(self.path, exc, done,
+                                  max(len(data), self.expected - done)) from None
+            if isinstance(exc, sqlite3.DatabaseError):
+                raise damaged(self.path, exc) from None
+            raise
         return len(data)
 
     def rows(self) -> list[dict[str, Any]]:
-        """Every committed run row, by index."""
-        return [json.loads(r[0]) for r in
-                self._conn.execute("SELECT row_json FROM runs ORDER BY idx")]
+        """Every committed run row, by index.
+
+        Raises
+        ------
+        StoreDamagedError
+            A row that is not a JSON run row of its index (names the file and the row).
+        """
+        out = []
+        try:
+            cur = self._conn.execute("SELECT idx, row_json FROM runs ORDER BY idx")
+            for idx, text in cur:
+                try:
+                    row = json.loads(text)
+                except (TypeError, ValueError):
+                    row = None
+                if not isinstance(row, dict) or row.get("index") != idx or not all(
+                        k in row for k in ("seed", "status", "outcome", "success")):
+                    raise StoreDamagedError(
+                        f"{self.path}: damaged run store (row {idx} is not a run row); "
+                        f"{len(out)} runs before it are readable; allowed: --overwrite "
+                        "(start again) or another --out")
+                out.append(row)
+        except sqlite3.DatabaseError as exc:
+            raise damaged(self.path, exc) from None
+        return out
 
     def meta(self) -> dict[str, str]:
         """The ``meta`` table."""
@@ -207,14 +407,41 @@ class RunStore:
 
 
 def read_store(path: str | Path) -> tuple[dict[str, str], list[dict[str, Any]]]:
-    """``(meta, rows)`` of a store file, read-only."""
+    """``(meta, rows)`` of a store file, read-only.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    StoreDamagedError
+        The file is damaged or not a run store.
+    """
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"{str(p)!r} not found (not a run store)")
-    conn = sqlite3.connect(f"file:{p}?mode=ro", uri=True)
+    try:
+        conn = sqlite3.connect(f"file:{p}?mode=ro", uri=True)
+    except sqlite3.Error as exc:
+        raise damaged(p, exc) from None
     try:
         meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
         rows = [json.loads(r[0]) for r in conn.execute("SELECT row_json FROM runs ORDER BY idx")]
+    except (sqlite3.DatabaseError, ValueError) as exc:
+        raise damaged(p, exc) from None
     finally:
         conn.close()
     return meta, rows
+
+
+def resume_hint(out_dir: str | Path | None, kind: str = "study") -> str:
+    """How to continue a stopped study or sweep (for the message of a lost worker)."""
+    if out_dir is None:
+        return (f"the {kind} had no --out, so nothing was kept: run it again (with --out "
+                f"DIR a stopped {kind} continues with --resume)")
+    path = Path(out_dir) / STORE_NAME
+    try:
+        n = len(read_store(path)[1])
+    except (OSError, ValueError):
+        n = 0
+    return (f"{n} runs are committed in {path}: the same command with --resume continues "
+            f"the {kind}")

@@ -1118,6 +1118,8 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
 
     t0 = time.perf_counter()
     n_runs = check_int("study", "n_runs", n_runs, low=1)
+    if n_runs > 10**7:  # before the seeds are spawned (issue 23)
+        raise ValueError(f"study.n_runs = {n_runs}: more than the cap of 10000000 runs")
     seed = check_int("study", "seed", seed, low=0)
     if seed > 2**64 - 1:
         raise ValueError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^64 - 1]")
@@ -1159,12 +1161,15 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
            "theta_tol": theta_tol}
     store = None
     if out_dir is not None:
-        from .store import STORE_NAME, RunStore, clear_worst_runs, prepare_out_dir
+        from .execute import check_address
+        from .store import STORE_NAME, RunStore, clear_worst_runs, finish_out_dir, prepare_out_dir
 
+        check_address(scheduler, address)  # a handshake, before anything is written
         d = prepare_out_dir(out_dir, resume=resume, overwrite=overwrite)
         store = RunStore(d / STORE_NAME, _study_spec(scenario, plant, n_runs, seed, dists,
                                                       base, engine, theta_tol),
                          kind="study", seed=seed)
+        store.expected = n_runs
         clear_worst_runs(d)
     try:
         runs = run_jobs(ctx, jobs, store=store, scheduler=scheduler, n_jobs=n_jobs,
@@ -1192,6 +1197,7 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
         study.files["store"] = "runs.sqlite"
         study.wall_time_s = time.perf_counter() - t0
         study.save(d, figure=figure, export=export)
+        finish_out_dir(d, [*study.files.values(), *saved])  # manifest; unlock
     study.wall_time_s = time.perf_counter() - t0
     return study
 

@@ -50,6 +50,8 @@ __all__ = ["parse_grid", "run_sweep", "SweepResult", "PSEUDO_AXES", "plot_sweep"
 PSEUDO_AXES = {"start.rhodot0": ("rhodot0_offset", "rad/s", ("balance",
                                                              "constant_velocity"))}
 MAX_POINTS = 1_000_000
+#: Runs of a sweep at most (points x runs per point), as for a study.
+MAX_RUNS = 10**7
 
 
 def _axis_values(spec: str, where: str) -> list[float]:
@@ -64,6 +66,9 @@ def _axis_values(spec: str, where: str) -> list[float]:
                          "(N an integer >= 1)") from None
     if n < 1 or not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"{where} = {spec!r}: N must be >= 1 and START, STOP finite")
+    if n > MAX_POINTS:
+        raise ValueError(f"{where} = {spec!r}: N = {n} is more than the cap of {MAX_POINTS} "
+                         "grid points")
     return [float(v) for v in np.linspace(lo, hi, n)]
 
 
@@ -223,6 +228,11 @@ chunk_size, export, figure
     dists = st.parse_perturbations(perturbations)
     st._check_applicable(scenario, plant, list(dists))
     axes = list(grid)
+    n_points = math.prod(len(grid[a]) for a in axes)
+    if n_points * runs_per_point > MAX_RUNS:
+        raise ValueError(f"--grid x --runs-per-point: {n_points} points x {runs_per_point} "
+                         f"= {n_points * runs_per_point} runs, more than the cap of "
+                         f"{MAX_RUNS} runs of a sweep")
     points = [dict(zip(axes, combo, strict=True))
               for combo in itertools.product(*(grid[a] for a in axes))]
     tables = [_point_base(base, p) for p in points]
@@ -252,7 +262,10 @@ chunk_size, export, figure
            "theta_tol": theta_tol}
     store = None
     if out_dir is not None:
-        from .store import STORE_NAME, RunStore, prepare_out_dir
+        from .execute import check_address
+        from .store import STORE_NAME, RunStore, finish_out_dir, prepare_out_dir
+
+        check_address(scheduler, address)  # a handshake, before anything is written
 
         d = prepare_out_dir(out_dir, resume=resume, overwrite=overwrite)
         spec = {"format": "wipservo-sweep-1", "scenario": scenario, "plant": plant,
@@ -260,6 +273,7 @@ chunk_size, export, figure
                 "perturbations": {k: v.describe() for k, v in dists.items()},
                 "base": jsonable(base), "engine": engine, "theta_tol": theta_tol}
         store = RunStore(d / STORE_NAME, spec, kind="sweep", seed=seed)
+        store.expected = len(jobs)
     try:
         runs = st.run_jobs(ctx, jobs, store=store, scheduler=scheduler, n_jobs=n_jobs,
                            address=address, chunk_size=chunk_size, progress=progress,
@@ -285,6 +299,7 @@ chunk_size, export, figure
         res.files["sweep_json"] = "sweep.json"
         res.wall_time_s = time.perf_counter() - t0
         write_json(d / "sweep.json", res.to_dict())
+        finish_out_dir(d, res.files.values())  # manifest; unlock
     res.wall_time_s = time.perf_counter() - t0
     return res
 

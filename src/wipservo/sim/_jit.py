@@ -12,21 +12,19 @@ the last bit for about 0.5 % of arguments).
 Kernels: :func:`run_episode_kernel` (one recorded episode) and :func:`run_batch_kernel`
 (episodes in parallel, ``prange`` over the lanes, summaries only).
 
-The on-disk cache (``cache=True``) is stamped with a digest of every compiled source
-(:func:`_install_cache_locator`); a corrupted cache file is detected on load, removed
-and rebuilt with one warning (:func:`call_kernel`). Where the package directory is not
+The on-disk cache (``cache=True``) is stamped with a digest of every source of the
+package (:func:`_install_cache_locator`) and its entries are verified on load
+(:mod:`wipservo.sim._cache`): a damaged cache file is removed and rebuilt with one log
+line. Where the package directory is not
 writable numba keeps the cache in its user-wide directory (``NUMBA_CACHE_DIR``
 overrides both).
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import pickle
-import sys
-import warnings
 from typing import Any
 
 import numpy as np
@@ -43,6 +41,7 @@ from ..dynamics import trig as _trig
 from ..dynamics import wip as _wip
 from ..vision import _kernels as _vk
 from ..vision import render as _render
+from . import _cache
 from . import episode as _episode
 from . import imaging as _imaging
 from . import rng as _rng
@@ -166,62 +165,34 @@ _THIS_FILE = os.path.abspath(__file__)
 
 
 def _dependency_digest() -> bytes:
-    """sha256 over the sources of every module whose functions the kernels compile."""
-    h = hashlib.sha256()
-    mods = sorted({fn.__module__ for fn in JITABLE_FUNCTIONS} | {__name__})
-    for name in mods:
-        path = getattr(sys.modules[name], "__file__", None)
-        if path and os.path.exists(path):
-            with open(path, "rb") as fh:
-                h.update(fh.read())
-    h.update(np.__version__.encode())
-    return h.digest()
+    """sha256 over every source of the package and the library versions
+    (:func:`wipservo.sim._cache.dependency_digest`)."""
+    return _cache.dependency_digest()
 
 
 def _install_cache_locator() -> None:
-    """Make numba's on-disk cache of these kernels depend on all compiled sources.
+    """Stamp the cache of this file's kernels with :func:`_dependency_digest`.
 
-    numba keys a cached kernel on its own file only; the physics and control functions
-    it inlines live in other files. This prepends a locator (numba's documented
-    extension point, ``CacheImpl._locator_classes``) that behaves like the default ones
-    for this file but stamps the cache with a digest of every dependency, so editing,
-    e.g., ``dynamics/wip.py`` recompiles instead of loading a stale kernel.
+    numba keys a cached kernel on its own file only; the kernels inline functions and
+    freeze constants (the layout's offsets, parameter tables) from the whole package, so
+    editing any of its files recompiles instead of loading a stale kernel
+    (:mod:`wipservo.sim._cache`).
     """
-    try:
-        from numba.core import caching
-    except ImportError:  # pragma: no cover - numba internals moved
-        return
-    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
-    if impl is None or not hasattr(impl, "_locator_classes"):  # pragma: no cover
-        return
-    if any(getattr(c, "_wipservo", False) for c in impl._locator_classes):
-        return
-    defaults = list(impl._locator_classes)
-    digest = _dependency_digest()
-
-    class _DependencyStampedLocator:
-        _wipservo = True
-
-        @classmethod
-        def from_function(cls, py_func, py_file):  # noqa: ANN001, ANN206 - numba API
-            if os.path.abspath(py_file) != _THIS_FILE:
-                return None
-            for base in defaults:
-                loc = base.from_function(py_func, py_file)
-                if loc is not None:
-                    stamp = loc.get_source_stamp()
-                    loc.get_source_stamp = lambda stamp=stamp: (stamp, digest)
-                    return loc
-            return None
-
-    impl._locator_classes = [_DependencyStampedLocator] + defaults
+    _cache.install_cache_locator(_THIS_FILE, _dependency_digest())
 
 
 _install_cache_locator()
 
+
+def _cjit(**options: Any) -> Any:
+    """``numba.njit(**options)`` whose on-disk cache verifies its entries
+    (:class:`wipservo.sim._cache.CheckedCache`)."""
+    return lambda fn: _cache.checked(njit(**options)(fn))
+
+
 #: Errors a damaged cache file raises while numba loads it.
 _CACHE_ERRORS = (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError,
-                 ImportError, IndexError, KeyError, OSError)
+                 ImportError, IndexError, KeyError, OSError, RuntimeError)
 
 
 def call_kernel(kernel: Any, *args: Any) -> Any:
@@ -240,9 +211,8 @@ def call_kernel(kernel: Any, *args: Any) -> Any:
         cache = getattr(kernel, "_cache", None)
         if cache is None or not _is_cache_error(exc):
             raise
-        path = getattr(getattr(cache, "_cache_path", None), "__str__", lambda: "?")()
-        warnings.warn(f"wipservo: the compiled-kernel cache in {path} was damaged "
-                      f"({type(exc).__name__}); rebuilding it", RuntimeWarning, stacklevel=2)
+        path = getattr(cache, "_cache_path", "?")
+        _cache.warn_rebuild(f"in {path}", type(exc).__name__)
         _purge_cache(cache)
         return kernel(*args)
 
@@ -282,7 +252,7 @@ def _purge_cache(cache: Any) -> None:
 # costs an atomic incref/decref pair (measured: 270 -> 69 ns per unicycle step, 340 ->
 # 180 ns per balance step). Nothing in the tick allocates; the drivers allocate the
 # record arrays (and the batch's unrecorded scratch rows) in Python.
-@njit(cache=True, error_model="numpy", _nrt=False)
+@_cjit(cache=True, error_model="numpy", _nrt=False)
 def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
     """One recorded episode with the built-in components; its end status code."""
     return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, None)
@@ -317,18 +287,19 @@ class _Lazy:
     def dispatcher(self) -> Any:
         """The compiled dispatcher (built on first use; a damaged cache is rebuilt)."""
         if self._dispatcher is None:
+            # njit(sig) would compile (load) before the verified cache is in place
+            disp = _cjit(**self.options)(self.fn)
             try:
-                self._dispatcher = njit(self.sig, **self.options)(self.fn)
+                disp.compile(self.sig)
             except _CACHE_ERRORS as exc:
                 if not _is_cache_error(exc):
                     raise
-                warnings.warn(f"wipservo: the compiled-kernel cache of {self.fn.__name__} "
-                              f"was damaged ({type(exc).__name__}); rebuilding it",
-                              RuntimeWarning, stacklevel=3)
-                disp = njit(**{k: v for k, v in self.options.items() if k != "cache"})(
-                    self.fn)
+                _cache.warn_rebuild(f"of {self.fn.__name__}", type(exc).__name__)
                 _purge_cache(disp._cache)  # noqa: SLF001 - numba's cache object
-                self._dispatcher = njit(self.sig, **self.options)(self.fn)
+                disp = _cjit(**self.options)(self.fn)
+                disp.compile(self.sig)
+            disp.disable_compile()
+            self._dispatcher = disp
         return self._dispatcher
 
     def __call__(self, *args: Any) -> Any:
@@ -382,7 +353,7 @@ def run_episode_kernel_hooks(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, 
     return call_kernel(run_episode_kernel_ctrl_cam, P, I, X, rec, frames, ctrl, cam)
 
 
-@njit(cache=True, parallel=True, error_model="numpy", _nrt=False)
+@_cjit(cache=True, parallel=True, error_model="numpy", _nrt=False)
 def _batch_parallel(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in prange(n):
@@ -390,7 +361,7 @@ def _batch_parallel(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
                              None, None, None, None)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@_cjit(cache=True, error_model="numpy", _nrt=False)
 def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in range(n):
@@ -454,13 +425,13 @@ def camera_kernel(name: str | None):  # noqa: ANN201
 
 
 # --------------------------------------------------------------------------- camera
-@njit(cache=True, error_model="numpy")
+@_cjit(cache=True, error_model="numpy")
 def render_frame_kernel(P, X, img, noise):  # noqa: ANN001, ANN201
     """:func:`wipservo.sim.imaging.render_frame` compiled (the whole image)."""
     _imaging.render_frame(P, X, img, noise)
 
 
-@njit(cache=True, error_model="numpy")
+@_cjit(cache=True, error_model="numpy")
 def roi_detect_image_kernel(P, X, img, out):  # noqa: ANN001, ANN201
     """:func:`wipservo.sim.imaging.roi_detect_image` compiled."""
     _imaging.roi_detect_image(P, X, img, out)

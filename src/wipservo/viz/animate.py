@@ -539,10 +539,13 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
                            "'conda install ffmpeg'); write a .gif instead")
     duration = float(result.t[-1] - result.t[0])
     speed = _auto_speed(duration) if speed is None else float(speed)
+    if not (speed > 0 and math.isfinite(speed)):
+        raise ValueError(f"speed = {speed!r}: must be a positive finite number")
+    n = math.floor(duration * fps / speed + 1e-9) + 1  # before the frame times exist
+    if n > max_frames:
+        raise ValueError(f"{n} frames at --fps {fps:g}, --speed {speed:g} exceed the cap "
+                         f"of {max_frames} frames: raise --speed or lower --fps")
     idx = frame_indices(result.t, fps, speed)
-    if len(idx) > max_frames:
-        raise ValueError(f"{len(idx)} frames at fps = {fps:g}, speed = {speed:g} exceed "
-                         f"max_frames = {max_frames}: raise speed or lower fps")
     path.parent.mkdir(parents=True, exist_ok=True)
     if figsize is None:
         figsize = (14.0, 4.4) if _has_camera_frames(result) else (10.0, 4.4)

@@ -198,10 +198,18 @@ def execute(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]
 
 
 def _exit_reason(procs: Sequence[Any]) -> str:
+    import time
+
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end and not any(p.exitcode for p in procs):
+        for p in procs:
+            p.join(timeout=0.05)  # reap the dead one (its exit code)
     codes = sorted({p.exitcode for p in procs if p.exitcode not in (None, 0)})
     if not codes:
         return "a worker process ended unexpectedly"
     sig = [-c for c in codes if c < 0]
+    if len(sig) > 1 and 15 in sig:  # the pool ends the others with SIGTERM
+        sig.remove(15)
     if sig:
         import signal
 
@@ -236,8 +244,8 @@ def _execute_pool(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str,
                 yield rows
         except BrokenProcessPool:
             procs = procs or list((getattr(ex, "_processes", None) or {}).values())
+            reason = _exit_reason(procs)  # before the others are ended (SIGTERM)
             _stop_pool(ex)
-            reason = _exit_reason(procs)
             lost += 1
             if lost > 1:
                 raise WorkerLostError(f"{reason}, twice; {len(pending)} of {len(chunks)} "

@@ -56,7 +56,35 @@ def _files(tmp: Path) -> dict[str, str]:
     out["other.npz"] = str(tmp / "other.npz")
     (tmp / "afile").write_text("x")
     out["afile"] = str(tmp / "afile")
+    # issue 23: a decompression bomb (a PNG header of 30000 x 30000 px, 1 kB on disk)
+    (tmp / "bomb.png").write_bytes(_png_header(30000, 30000))
+    out["bomb.png"] = str(tmp / "bomb.png")
+    # a folder of the user's (no store, no manifest), a store replaced by another file
+    (tmp / "users").mkdir()
+    (tmp / "users" / "runs.csv").write_text("the user's own table\n")
+    out["users"] = str(tmp / "users")
+    (tmp / "pngstore").mkdir()
+    (tmp / "pngstore" / "runs.sqlite").write_bytes(_png_header(8, 8))
+    out["pngstore"] = str(tmp / "pngstore")
+    # a saved run (for animate)
+    res = invoke(*BAL, "--engine", "python", "--out", str(tmp / "run"))
+    assert res.exit_code == 0, res.output
+    out["run.npz"] = str(next((tmp / "run").glob("*.npz")))
     return out
+
+
+def _png_header(w: int, h: int) -> bytes:
+    """A PNG signature, an IHDR chunk of ``w`` x ``h`` 8-bit RGB and an empty IEND."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr)
+            + chunk(b"IDAT", zlib.compress(b"\x00" * 64)) + chunk(b"IEND", b""))
 
 
 # (class, arguments with {file} placeholders, exit code, words the message must contain)
@@ -131,6 +159,28 @@ BAD_INPUT = [
     ("output", STUDY + ("--out", "{afile}"), "--out"),
     ("output", ("reproduce", "--quick", "--out", "{afile}"), "--out"),
     ("output", ("animate", "{other.npz}", "--out", "{afile}/x.gif"), "--out"),
+    # issue 23: sizes capped before anything is allocated (the flag and the cap named)
+    ("cap", ("study", "--scenario", "balance", "--runs", "10000000000"), "--runs"),
+    ("cap", ("study", "--scenario", "balance", "--runs", "10000001"), "10 000 000"),
+    ("cap", ("sweep", "balance", "--grid", "options.rho0=0:0.1:1000000000"), "options.rho0"),
+    ("cap", ("sweep", "balance", "--grid", "options.rho0=0:0.1:1000", "--grid",
+             "start.rhodot0=0:1:1000", "--runs-per-point", "100"), "--runs-per-point"),
+    ("cap", ("characterize", "--samples", "1000000000"), "--samples"),
+    ("cap", ("animate", "{run.npz}", "--speed", "1e-9"), "--speed"),
+    ("cap", ("detect", "{bomb.png}"), "30000 x 30000 px"),
+    # issue 23: --address checked (a handshake) before anything is written
+    ("address", STUDY + ("--scheduler", "dask", "--address", "tcp://127.0.0.1:1"),
+     "connection refused"),
+    ("address", STUDY + ("--address", "tcp://127.0.0.1:1"), "--scheduler dask"),
+    ("address", STUDY + ("--scheduler", "dask", "--address", "127.0.0.1:8786"),
+     "tcp://HOST:PORT"),
+    ("address", ("sweep", "balance", "--grid", "options.rho0=0:0.1:2", "--scheduler",
+                 "dask", "--address", "tcp://127.0.0.1:99999"), "port"),
+    # issue 23: the output folder and its store
+    ("folder", STUDY + ("--out", "{tmp}/never", "--resume"), "holds no run store"),
+    ("folder", STUDY + ("--out", "{users}", "--overwrite"), "not a wipservo output folder"),
+    ("folder", STUDY + ("--out", "{users}"), "not empty"),
+    ("store", STUDY + ("--out", "{pngstore}", "--resume"), "not an SQLite database"),
 ]
 
 
@@ -167,9 +217,22 @@ def test_table_has_the_cases_of_the_issue() -> None:
                          ids=[f"{c[0]}-{i}" for i, c in enumerate(BAD_INPUT)])
 def test_bad_input_exit_2_one_line(cls: str, args: tuple[str, ...], word: str,
                                    files: dict[str, str]) -> None:
+    before = _snapshot(files["tmp"])
     res = invoke(*_fill(args, files))
     assert res.exit_code == 2, (res.exit_code, res.output)
     _assert_one_line(res, word.replace("{tmp}", files["tmp"]))
+    after = _snapshot(files["tmp"])
+    assert {k: v for k, v in after.items() if k in before} == before  # nothing lost
+    assert not [k for k in after if k not in before and not k.endswith("/")], after
+
+
+def _snapshot(root: str) -> dict[str, bytes | None]:
+    """Every file under ``root`` with its bytes (folders end with "/")."""
+    out: dict[str, bytes | None] = {}
+    for p in sorted(Path(root).rglob("*")):
+        key = str(p.relative_to(root)) + ("/" if p.is_dir() else "")
+        out[key] = None if p.is_dir() else p.read_bytes()
+    return out
 
 
 def test_engine_compiled_with_an_interpreted_only_component_is_exit_2(monkeypatch) -> None:

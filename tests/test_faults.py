@@ -440,6 +440,11 @@ def test_leftover_temporaries_are_cleaned_on_the_next_start(good_study, tmp_path
 
 
 # ----------------------------------------------------------------------------- Ctrl-C
+def _own_group_default_sigint() -> None:
+    os.setpgrp()
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_under_dask_is_exit_130_and_quiet(tmp_path: Path) -> None:
     pytest.importorskip("dask.distributed")
     out = tmp_path / "out"
@@ -447,10 +452,10 @@ def test_ctrl_c_under_dask_is_exit_130_and_quiet(tmp_path: Path) -> None:
             "--no-progress", "--set", "options.duration=1", "--engine", "python",
             "--scheduler", "dask", "--jobs", "2", "--chunk-size", "2", "--out", str(out)]
     for _attempt in range(3):
-        # Ctrl-C as from a terminal (tests/test_study_store.py: the default disposition)
+        # Ctrl-C as from a terminal: SIGINT to the whole process group (the workers
+        # too), with the default disposition (tests/test_study_store.py)
         p = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                             text=True,
-                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                             text=True, preexec_fn=_own_group_default_sigint)
         deadline = time.time() + 300
         n = 0
         while time.time() < deadline and p.poll() is None and n < 4:
@@ -462,7 +467,7 @@ def test_ctrl_c_under_dask_is_exit_130_and_quiet(tmp_path: Path) -> None:
         if p.poll() is not None:
             err = p.communicate()[1]
             pytest.fail(f"the study ended before Ctrl-C: {p.returncode} {err}")
-        p.send_signal(signal.SIGINT)
+        os.killpg(p.pid, signal.SIGINT)
         _, err = p.communicate(timeout=120)
         if p.returncode == 0:  # pragma: no cover - it finished first on a busy machine
             continue

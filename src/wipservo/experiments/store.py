@@ -99,6 +99,8 @@ def prepare_out_dir(out_dir: str | Path, *, resume: bool, overwrite: bool,
         raise ValueError(f"--resume: {what} {str(d)!r} holds no run store ({STORE_NAME}): "
                          "nothing to continue; allowed: the --out of a stopped study or "
                          "sweep, or leave out --resume")
+    if resume:
+        check_store_file(d / STORE_NAME)  # damage is named before anything is written
     mine = [n for n in entries if n not in (outdir.LOCK_NAME, outdir.MANIFEST_NAME)
             and not outdir._TEMP.match(n)]  # noqa: SLF001
     if mine and not (resume or overwrite):
@@ -197,6 +199,29 @@ def damaged(path: Path, exc: BaseException) -> StoreDamagedError:
               "them), " if n else "")
     return StoreDamagedError(f"{path}: damaged run store ({what}); {rescue}allowed: "
                              "--overwrite (start the study again) or another --out")
+
+
+def check_store_file(path: Path) -> None:
+    """Raise :class:`StoreDamagedError` for a store file SQLite finds damaged
+    (``quick_check``) or that is not a wipservo store (read-only; nothing written)."""
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    except sqlite3.Error as exc:
+        raise damaged(path, exc) from None
+    try:
+        problems = [str(r[0]) for r in conn.execute("PRAGMA quick_check(3)").fetchall()]
+        if problems != ["ok"]:
+            raise sqlite3.DatabaseError("quick_check: " + "; ".join(problems))
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master "
+                                             "WHERE type = 'table'")}
+    except sqlite3.DatabaseError as exc:
+        conn.close()
+        raise damaged(path, exc) from None
+    conn.close()
+    if not {"meta", "runs"} <= tables:
+        raise StoreDamagedError(f"{path}: not a wipservo run store (an SQLite database "
+                                f"with the tables {sorted(tables)}); allowed: --overwrite "
+                                "(replace it) or another --out")
 
 
 def _full_error(path: Path, exc: BaseException, done: int, todo: int) -> OutputError:

@@ -427,16 +427,19 @@ def test_two_concurrent_overwrites_leave_one_whole_study(good_study, tmp_path) -
 
 def test_leftover_temporaries_are_cleaned_on_the_next_start(good_study, tmp_path) -> None:
     out = _copy(good_study, tmp_path / "out")
-    left = [".run_0001.k2j3h4.tmp.npz", ".study.a8b9c0.tmp.json", ".runs.zz11.tmp.csv",
-            ".wipservo-write-test.q1w2e3"]
+    left = [".run_0001.k2j3h4ab.tmp.npz", ".study.a8b9c0_x.tmp.json",
+            ".runs.zz11zz11.tmp.csv", ".wipservo-write-test.q1w2e3r4",
+            ".wipservo-manifest.abcdefgh.tmp.json"]
     for n in left:
         (out / n).write_bytes(b"half")
-    (out / ".my_notes").write_text("mine")
+    mine = [".my_notes", ".config.backup.tmp", ".study.json.tmp", "x.abcdefgh.tmp.npz"]
+    for n in mine:
+        (out / n).write_text("mine")
     res = invoke(*STUDY, "--out", out, "--resume")
     assert res.exit_code == 0, res.output
     names = {p.name for p in out.iterdir()}
     assert not names & set(left)
-    assert (out / ".my_notes").read_text() == "mine"
+    assert all((out / n).read_text() == "mine" for n in mine)
 
 
 # ----------------------------------------------------------------------------- Ctrl-C

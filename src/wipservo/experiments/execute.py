@@ -273,7 +273,9 @@ def _execute_dask(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str,
         with _sigint_ignored():  # the workers inherit it: Ctrl-C reaches the parent only
             cluster = LocalCluster(n_workers=min(n_jobs, len(chunks)), threads_per_worker=1,
                                    processes=True, host="127.0.0.1", dashboard_address=None,
-                                   silence_logs=40)
+                                   silence_logs=50)  # CRITICAL: a worker's errors
+        # reach the client as the chunk's exception; at a shutdown a worker would log
+        # its lost heartbeat (ERROR) with a traceback
         client = Client(cluster)
     else:
         check_address("dask", address)

@@ -39,9 +39,12 @@ __all__ = ["MANIFEST_NAME", "LOCK_NAME", "acquire_lock", "release_lock", "read_m
 MANIFEST_NAME = ".wipservo-manifest.json"
 LOCK_NAME = ".wipservo.lock"
 MANIFEST_FORMAT = "wipservo-out-1"
-#: Hidden temporaries of the atomic writer (``_atomic._temp_name``) and its write probe.
-_TEMP = re.compile(r"^\.(?:[A-Za-z0-9_.-]+\.[A-Za-z0-9_]+\.tmp(?:\.[A-Za-z0-9]+)?"
-                   r"|wipservo-write-test\.[A-Za-z0-9_]+|wipservo\.lock\.[0-9]+\.tmp)$")
+#: Hidden temporaries of the atomic writer (``_atomic._temp_name``: ``.STEM.`` and
+#: mkstemp's 8 characters, ``.tmp.SUFFIX``) for the files a study or sweep writes, its
+#: write probe, and numba-style ``NAME.tmp.UID`` leftovers of those names. Nothing else.
+_TEMP = re.compile(r"^\.(?:(?:study|runs|sweep|run_[0-9]+|wipservo-manifest)"
+                   r"\.[a-z0-9_]{8}\.tmp(?:\.[a-z]+)?"
+                   r"|wipservo-write-test\.[a-z0-9_]{8})$")
 _held: dict[str, str] = {}
 
 

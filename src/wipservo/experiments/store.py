@@ -154,8 +154,9 @@ def clear_worst_runs(out_dir: str | Path) -> None:
             p.unlink()
 
 
-class StoreDamagedError(ValueError):
-    """A run store that SQLite cannot read, or that is not a wipservo store."""
+class StoreDamagedError(ValueError, sqlite3.DatabaseError):
+    """A run store that SQLite cannot read, or that is not a wipservo store (bad input,
+    exit 2; still a :class:`sqlite3.DatabaseError` for callers that catch those)."""
 
 
 def _full(exc: BaseException) -> bool:
@@ -405,6 +406,8 @@ class RunStore:
                         f"{len(out)} runs before it are readable; allowed: --overwrite "
                         "(start again) or another --out")
                 out.append(row)
+        except StoreDamagedError:
+            raise
         except sqlite3.DatabaseError as exc:
             raise damaged(self.path, exc) from None
         return out

@@ -544,7 +544,7 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
     n = math.floor(duration * fps / speed + 1e-9) + 1  # before the frame times exist
     if n > max_frames:
         raise ValueError(f"{n} frames at --fps {fps:g}, --speed {speed:g} exceed the cap "
-                         f"of {max_frames} frames: raise --speed or lower --fps")
+                         f"max_frames = {max_frames}: raise --speed or lower --fps")
     idx = frame_indices(result.t, fps, speed)
     path.parent.mkdir(parents=True, exist_ok=True)
     if figsize is None:

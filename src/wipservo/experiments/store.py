@@ -230,16 +230,19 @@ def _full_error(path: Path, exc: BaseException, done: int, todo: int) -> OutputE
     import shutil
 
     try:
-        size = sum(p.stat().st_size for p in path.parent.glob(path.name + "*"))
+        size = sum(p.stat().st_size for p in (path, path.with_name(path.name + "-wal"))
+                   if p.exists())
         free = shutil.disk_usage(path.parent).free
     except OSError:
         size, free = 0, 0
     per_run = size / done if done else 4096.0
-    need = per_run * todo + 2 * 4096 * 1024  # the rows, and the WAL's checkpoint room
+    wal_room = 1000 * 4096  # SQLite checkpoints its write-ahead log at 1000 pages
+    need = per_run * todo + wal_room
     return OutputError(errno.ENOSPC, f"cannot write {str(path)!r}: no space left on the "
                        f"device ({_size(free)} free; the remaining {todo} runs need about "
-                       f"{_size(need)}); the {done} committed runs are kept: free space "
-                       "and run the same command with --resume")
+                       f"{_size(need)} with the write-ahead log's room); the {done} "
+                       "committed runs are kept: free space and run the same command "
+                       "with --resume")
 
 
 class RunStore:

@@ -104,7 +104,8 @@ def _check_scenario_name(name: str, names: tuple[str, ...]) -> None:
 @cli.command(epilog=EXIT_CODES_EPILOG)
 @click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", "name", help="Scenario name: balance, constant_velocity, "
-              "pitch_correction, feature_errors, annulus.")
+              "pitch_correction, feature_errors, annulus, or a shipped scenario file "
+              "(wipservo scenarios lists them).")
 @click.option("--plant", type=click.Choice(["kinematic", "lqr", "pfl", "both"]),
               help="Plant (kinematic unicycle, LQR- or PFL-balanced WIP; both for balance).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False),
@@ -127,9 +128,11 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
     from ..experiments._engine import use_engine
     from ..experiments.scenarios import SCENARIO_NAMES, ScenarioSpec, load_scenario, run_scenario
     from ..experiments.schema import merge_sets
+    from .scenarios_cmd import resolve_scenario_arg
 
     if (scenario_file is None) == (name is None):
         raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
+    scenario_file, name = resolve_scenario_arg(scenario_file, name, SCENARIO_NAMES)
     if name is not None:
         _check_scenario_name(name, SCENARIO_NAMES)
     if out_dir is not None:
@@ -248,6 +251,9 @@ cli.add_command(_characterize_cmd)
 from .detect_cmd import detect as _detect_cmd  # noqa: E402
 
 cli.add_command(_detect_cmd)
+from .scenarios_cmd import scenarios as _scenarios_cmd  # noqa: E402
+
+cli.add_command(_scenarios_cmd)
 
 
 def _log_to_stderr() -> None:

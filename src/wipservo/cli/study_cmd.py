@@ -103,9 +103,11 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
     from ..experiments.schema import SCENARIO_TABLES, merge_sets
     from ..experiments.study import STUDY_SCENARIOS, StudySpec, load_study_file, run_study
     from .main import _check_scenario_name, _parse_set
+    from .scenarios_cmd import resolve_scenario_arg
 
     if (scenario_file is None) == (name is None):
         raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
+    scenario_file, name = resolve_scenario_arg(scenario_file, name, STUDY_SCENARIOS)
     if name is not None:
         _check_scenario_name(name, STUDY_SCENARIOS)
     if out_dir is not None:

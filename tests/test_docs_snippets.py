@@ -67,6 +67,7 @@ SKIP: dict[str, str] = {
     r"--address tcp://": "needs a running Dask scheduler",
     r"--scheduler dask": "starts a Dask LocalCluster (slow); tests/test_study_store.py runs it",
     r"^(\.venv/bin/)?mkdocs ": ".ci/run builds the documentation (mkdocs build --strict)",
+    "docs/index.md:18": "the same command as README.md:24 (wipservo reproduce, run --quick)",
 }
 
 #: "file:line" -> reason: fails today (strict xfail, names the issue).
@@ -153,8 +154,10 @@ def _shorten(cmd: str) -> str:
 
 
 def _skip_reason(s: Snippet) -> str | None:
+    code = re.sub(r"^\.venv/bin/", "", s.code)
     for key, why in SKIP.items():
-        if key == s.id or (not re.match(r"^[\w/.-]+\.md:\d+$", key) and re.search(key, s.code)):
+        if key == s.id or (not re.match(r"^[\w/.-]+\.md:\d+$", key)
+                           and (re.search(key, s.code) or re.search(key, code))):
             return why
     return None
 
@@ -267,7 +270,8 @@ def test_inline_set_is_accepted(snippet, tmp_path):
     tables = {s.split("=", 1)[0].rsplit(".", 1)[0] for s in sets}
     scenario = "balance" if "options" in tables else "annulus"
     dur = "options.duration=0.2" if scenario == "balance" else "task.duration=0.2"
-    plant = "lqr" if scenario == "balance" else "kinematic"
+    # the MuJoCo plant and camera need a balancing robot
+    plant = "lqr" if scenario == "balance" or "plant." in snippet.code else "kinematic"
     if "mujoco" in snippet.code:
         pytest.importorskip("mujoco")
     args = ["run", "--scenario", scenario, "--plant", plant,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -83,8 +84,13 @@ def test_run_by_shipped_name_equals_run_of_the_file(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_wheel_carries_the_files_and_runs_the_task(tmp_path):
     """Build the wheel, install it in a fresh venv, run from outside the repository."""
+    # from a clean copy of the source tree: a stale build/ must not supply the files
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "dist", "site", "*.egg-info", "__pycache__", ".*_cache",
+        "results", "out", "*.nbi", "*.nbc"))
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w",
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w",
                     str(wheels)], check=True, capture_output=True, text=True)
     (whl,) = wheels.glob("wipservo-*.whl")
     names = set(zipfile.ZipFile(whl).namelist())

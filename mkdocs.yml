@@ -1,7 +1,5 @@
 site_name: wipservo
 site_description: Vision-based velocity and pose control of a wheeled inverted pendulum
-repo_url: https://github.com/wipservo/wipservo
-edit_uri: ""
 docs_dir: docs
 site_dir: site
 strict: true

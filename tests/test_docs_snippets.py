@@ -72,7 +72,6 @@ SKIP: dict[str, str] = {
 
 #: "file:line" -> reason: fails today (strict xfail, names the issue).
 KNOWN_FAILURES: dict[str, str] = {}
-_GUARD = "issue 19: servo.guard is missing from experiments/schema.py (unknown key, exit 2)"
 
 
 @dataclass(frozen=True)
@@ -142,9 +141,6 @@ def collect() -> list[Snippet]:
 
 
 SNIPPETS = collect()
-for _s in SNIPPETS:
-    if _s.kind == "set" and "servo.guard=" in _s.code:
-        KNOWN_FAILURES[_s.id] = _GUARD
 
 
 def _shorten(cmd: str) -> str:

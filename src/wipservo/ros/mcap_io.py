@@ -199,8 +199,14 @@ def _write_records(out: _Out, res: SimResult, ns_prefix: str, fp: str, every: in
 
 
 def _measured(res: SimResult, idx: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """(times, {state name: measured series}) of the run's sensor outputs: record columns
-    ``<state>_meas`` (info) at the kept records; else the frames' ``rho_meas``."""
+    """(times, {state name: measured series}) of the run's sensor outputs: the record's
+    measured state (``SimResult.measured``: what the balance controller read, at the kept
+    records; the first rows are nan before the first control tick), else info columns
+    ``<state>_meas``, else the frames' ``rho_meas``."""
+    if res.measured is not None and len(res.measured):
+        names = res.state_names
+        rec = {n: res.measured[idx, names.index(n)] for n in MEASURED_STATES if n in names}
+        return res.t[idx], rec
     rec = {k[:-5]: res.info[k][idx] for k in res.info if k.endswith("_meas")
            and k[:-5] in MEASURED_STATES}
     if rec:

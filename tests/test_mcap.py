@@ -162,7 +162,7 @@ def test_annulus_run_mcap_topics_counts_times_values(annulus):
     nf = len(res.frames["t"])
     assert nf > 100 and len(res.t) > 100
     assert set(topics) == {"/tf", "/tf_static", "/markers", "/imu", "/imu/measured",
-                           "/joint_states",
+                           "/joint_states", "/odom/measured",
                            "/odom", "/cmd_vel", "/servo/mode", "/camera/detections",
                            "/camera/camera_info", "/camera/annotations"}
     assert topics["/cmd_vel"][0][1] == "geometry_msgs/msg/Twist"
@@ -182,10 +182,10 @@ def test_annulus_run_mcap_topics_counts_times_values(annulus):
     for i in range(5):
         np.testing.assert_array_equal(det[:, i, 0], res.frames[f"h{i}"])
         np.testing.assert_array_equal(det[:, i, 3], res.frames[f"nc{i}"])
-    # the measured pitch the vision used, at frame rate
+    # the measured pitch the controllers read, at the record rate
     meas = [m[2] for m in topics["/imu/measured"]]
     np.testing.assert_allclose([2 * math.atan2(q.orientation.y, q.orientation.w)
-                                for q in meas], res.frames["rho_meas"], atol=1e-15)
+                                for q in meas], res["rho_meas"], atol=1e-15)
     # the camera: optical axis along the body's x, image x to the right (-y), 3/4 up
     (static,) = [m[2] for m in topics["/tf_static"]]
     (cam,) = static.transforms
@@ -207,7 +207,7 @@ def test_balance_run_mcap(balance):
     res, path, counts = balance
     topics = read(path)
     assert set(topics) == {"/tf", "/markers", "/imu", "/joint_states", "/odom", "/cmd_vel",
-                           "/wheel_torque_cmd"}
+                           "/wheel_torque_cmd", "/imu/measured", "/odom/measured"}
     assert counts == {k: len(v) for k, v in topics.items()}
     _check_times(topics, res.t)
     imu = _check_pose(topics, res)
@@ -233,7 +233,7 @@ def test_saved_npz_converts_and_matches_run_mcap(annulus, tmp_path, caplog):
     out = tmp_path / "conv.mcap"
     r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out))
     assert r.exit_code == 0, r.output
-    assert "messages on 12 topics" in r.output
+    assert "messages on 13 topics" in r.output
     with caplog.at_level(logging.INFO, logger="wipservo"):
         r = invoke("mcap", str(d / "annulus_kinematic.npz"), "--out", str(out), "--images")
     assert r.exit_code == 0 and "/camera/image" not in read(out)
@@ -382,15 +382,16 @@ def _to_dict(obj):
 
 
 def test_measured_record_columns(balance, tmp_path):
-    """Sensor outputs recorded as info columns <state>_meas reach imu/measured and
+    """The record's measured state (what the controllers read) reaches imu/measured and
     odom/measured at the record rate."""
     import dataclasses
 
     res = balance[0]
     rng = np.random.default_rng(1)
-    meas = {f"{k}_meas": res[k] + 0.01 * rng.standard_normal(len(res.t))
+    measured = res.states + 0.01 * rng.standard_normal(res.states.shape)
+    meas = {f"{k}_meas": measured[:, res.state_names.index(k)]
             for k in ("rho", "rhodot", "v", "omega")}
-    noisy = dataclasses.replace(res, info={**res.info, **meas})
+    noisy = dataclasses.replace(res, measured=measured)
     write_mcap(noisy, tmp_path / "m.mcap")
     topics = read(tmp_path / "m.mcap")
     imu = [m[2] for m in topics["/imu/measured"]]

@@ -58,7 +58,10 @@ K_RHO_KV3 = 0.34
 #: PFL does not fall but has not settled within 5 s (|rho| = 0.051 rad at 4-5 s: its
 #: slow outer velocity pole); with the simulator's default fall limit 0.6 rad both
 #: recover from every rho0 up to 0.59 rad (the limit itself).
-ROA_RECORDED = {"lqr": 1.19, "pfl": 1.19}
+#: Since the plant checks its wheels' contact (issue 18): the LQR's recovery from 0.81 rad
+#: would lift a wheel at 0.19 s (normal force < 0), so its region within the rigid model
+#: is 0.80 rad (1.19 rad when the lift went unnoticed); the PFL's stays 1.19 rad.
+ROA_RECORDED = {"lqr": 0.80, "pfl": 1.19}
 
 SCENARIOS: dict[str, dict[str, Any]] = {
     "balance": {"rho0": 0.1, "duration": 10.0, "v_d": 0.0, "omega_d": 0.0,

@@ -94,7 +94,8 @@ def test_region_of_attraction_locked(plant):
     recover and the point two steps above must not (the scan stops at the first failure).
     """
     roa = ROA_RECORDED[plant]
-    assert roa == pytest.approx(1.19)
+    # the LQR's recovery from 0.81 rad would lift a wheel (the rigid model's limit)
+    assert roa == pytest.approx({"lqr": 0.80, "pfl": 1.19}[plant])
     assert recovers(plant, round(roa - 0.01, 2))
     assert not recovers(plant, round(roa + 0.02, 2))
 
@@ -109,7 +110,7 @@ def test_balance_claims_quick():
     # regression lock of the computed statuses under the default design (see the
     # criteria in balance_claims); a change here is a change of behaviour, not a target
     assert status == {"C1": "reproduced", "C2": "reproduced", "C3": "partial",
-                      "C4": "not_reproduced", "C5": "not_reproduced", "C6": "not_reproduced"}
+                      "C4": "not_reproduced", "C5": "not_reproduced", "C6": "partial"}
     c3 = claims[2]["measured"]
     assert abs(c3["pfl"]["mean_rho_last5"]) < 1e-3 < c3["pfl_friction"]["mean_rho_last5"]
     table = claims_table_markdown(claims)
@@ -186,12 +187,16 @@ def test_criteria_c5_c6_on_constructed_inputs():
                 "lqr_A_friction": a_f, "lqr_B_friction": b_f, "lqr_C": c, "lqr_C_friction": c}
 
     assert criterion_c6(e(0.0, 0.01, 0.1, 0.1, 0.1, 0.1))[0] == "reproduced"
-    # the measured pattern: PFL worse than (A) with friction, better than nobody else
-    assert criterion_c6(e(0.0, 0.18, 0.0, 0.0, 0.0, 0.08))[0] == "not_reproduced"
-    assert criterion_c6(e(0.0, 0.05, 0.0, 0.0, 0.0, 0.08))[0] == "partial"
-    # below the literal (C) alone no longer counts, nor a difference within 1e-3 m/s
-    assert criterion_c6(e(0.0, 0.18, 0.0, 0.0, 0.0, 0.08, c=0.5))[0] == "not_reproduced"
-    assert criterion_c6(e(0.0, 0.0, 5e-4, 5e-4, 5e-4, 5e-4))[0] == "not_reproduced"
+    # the measured pattern: better than the paper's LQR (C) in both conditions, worse than
+    # the tracking (A) with friction: partial, and it says against which
+    st, checks, holds = criterion_c6(e(0.0, 0.18, 0.0, 0.0, 0.0, 0.08))
+    assert st == "partial" and "paper's LQR (C) only" in holds
+    assert checks["pfl_below_lqr_C"] and not checks["pfl_below_lqr_A_friction"]
+    # the paper's comparison failing in one condition: partial on the others, not "paper"
+    st, _, holds = criterion_c6(e(0.0, 0.6, 0.1, 0.1, 0.7, 0.7))
+    assert st == "partial" and "some" in holds
+    # nothing holds, within 1e-3 m/s
+    assert criterion_c6(e(0.0, 0.0, 5e-4, 5e-4, 5e-4, 5e-4, c=5e-4))[0] == "not_reproduced"
 
 
 @pytest.mark.parametrize("plant", ["lqr", "pfl"])
@@ -200,5 +205,8 @@ def test_region_of_attraction_scan_on_a_coarse_grid(plant):
     cheap 0.3 rad grid: 0.3, 0.6 and 0.9 rad recover, 1.2 rad (> the recorded 1.19) does
     not. A scan shifted by one grid step reports 0.6 / 0.9 or 1.2 / 1.5 instead."""
     roa = region_of_attraction(plant, grid=0.3)
-    assert roa["roa"] == pytest.approx(0.9) and roa["first_failure"] == pytest.approx(1.2)
+    # the LQR at 0.9 rad would lift a wheel (its region is 0.80 rad within the model)
+    expect = {"lqr": (0.6, 0.9), "pfl": (0.9, 1.2)}[plant]
+    assert roa["roa"] == pytest.approx(expect[0])
+    assert roa["first_failure"] == pytest.approx(expect[1])
     assert roa["grid"] == 0.3 and roa["horizon"] == 5.0

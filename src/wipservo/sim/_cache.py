@@ -47,7 +47,10 @@ def dependency_digest(root: Path = _PACKAGE_ROOT) -> bytes:
 
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
-        if "__pycache__" in p.parts:
+        rel = p.relative_to(root).parts
+        # package data (the shipped scenarios and examples, linked in from the source
+        # tree) is no code a kernel uses
+        if "__pycache__" in rel or rel[0] == "data":
             continue
         h.update(p.relative_to(root).as_posix().encode() + b"\0")
         h.update(p.read_bytes())

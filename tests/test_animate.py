@@ -153,12 +153,42 @@ def test_errors(balance_run, tmp_path):
         anim.animate_run(balance_run, tmp_path / "x.avi")
     with pytest.raises(ValueError, match="max_frames"):
         anim.animate_run(balance_run, tmp_path / "x.gif", fps=25, max_frames=10)
-    if anim.ffmpeg_available():
-        path = anim.animate_run(balance_run, tmp_path / "x.mp4", fps=5, dpi=40)
-        assert path.stat().st_size > 0
-    else:
-        with pytest.raises(RuntimeError, match="ffmpeg"):
-            anim.animate_run(balance_run, tmp_path / "x.mp4")
+
+
+
+def test_mp4_through_imageio_ffmpeg(balance_run, tmp_path):
+    """The wheel's ffmpeg writes an MP4 (no system ffmpeg needed): an ISO-BMFF file whose
+    first box is ftyp, with an moov box, that decodes to the expected frames."""
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    assert anim.ffmpeg_exe() == imageio_ffmpeg.get_ffmpeg_exe()
+    path = anim.animate_run(balance_run, tmp_path / "x.mp4", fps=5, dpi=41)  # odd -> even
+    data = path.read_bytes()
+    assert data[4:8] == b"ftyp"
+    boxes, pos = [], 0
+    while pos + 8 <= len(data):  # top-level boxes: 32-bit size, 4-byte type
+        size = int.from_bytes(data[pos:pos + 4], "big")
+        boxes.append(data[pos + 4:pos + 8])
+        if size < 8:
+            break
+        pos += size
+    assert pos == len(data) and b"moov" in boxes and b"mdat" in boxes
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    frames = list(reader)
+    n = len(anim.frame_times(float(balance_run.t[0]), float(balance_run.t[-1]), 5, 1.0))
+    assert len(frames) == n
+    w, h = meta["size"]
+    assert w % 2 == 0 and h % 2 == 0 and len(frames[0]) == w * h * 3
+    assert len({bytes(f) for f in frames}) > 1  # the robot moves
+
+
+def test_mp4_without_ffmpeg_names_the_extra(balance_run, tmp_path, monkeypatch):
+    from wipservo._optional import MissingDependencyError
+
+    monkeypatch.setattr(anim, "ffmpeg_exe", lambda: None)
+    with pytest.raises(MissingDependencyError, match=r"pip install 'wipservo\[video\]'"):
+        anim.animate_run(balance_run, tmp_path / "x.mp4")
+    assert not list(tmp_path.iterdir())
 
 
 def test_animate_from_npz(balance_run, tmp_path):

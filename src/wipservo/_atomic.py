@@ -5,6 +5,11 @@ place with :func:`os.replace`, so that a process killed half-way leaves either t
 file or the new one, never a truncated one. An ``OSError`` while writing (disk full,
 permission denied, a file where a folder belongs) becomes :class:`OutputError`, one line
 that names the file; the temporary file is removed and files written before stay valid.
+
+Files get the mode a plain ``open(path, "w")`` would give them, ``0o666 & ~umask``
+(``-rw-r--r--`` under the usual umask 022), not the ``0o600`` of the temporary file:
+results are for sharing. The umask is read without changing it (``/proc/self/status`` on
+Linux; elsewhere once, at import, when no other thread runs yet).
 """
 
 from __future__ import annotations
@@ -19,7 +24,51 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["OutputError", "atomic_path", "write_text", "write_json", "save_npz",
-           "save_figure", "ensure_writable_dir", "ensure_writable_file"]
+           "save_figure", "ensure_writable_dir", "ensure_writable_file", "current_umask",
+           "file_mode", "create_shared_file"]
+
+
+def _umask_once() -> int:
+    mask = os.umask(0o022)  # at import: no other thread of this package runs yet
+    os.umask(mask)
+    return mask
+
+
+_UMASK_AT_IMPORT = _umask_once()
+
+
+def current_umask() -> int:
+    """The process's file-mode creation mask, read without changing it.
+
+    Linux: the ``Umask:`` line of ``/proc/self/status`` (so a later ``os.umask`` call is
+    seen); elsewhere the mask at import of this module.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    return _UMASK_AT_IMPORT
+
+
+def file_mode() -> int:
+    """The mode of a new output file: ``0o666 & ~umask``."""
+    return 0o666 & ~current_umask()
+
+
+def create_shared_file(path: str | Path) -> Path:
+    """Create ``path`` empty (if missing) with the umask's mode, for a writer that opens
+    an existing file itself (the SQLite run store): ``os.open(..., 0o666)`` lets the
+    kernel apply the umask, as ``open(path, "w")`` would."""
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except FileExistsError:
+        return p
+    os.close(fd)
+    return p
 
 
 class OutputError(OSError):
@@ -76,6 +125,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise OutputError(exc.errno, f"cannot write {str(path)!r}: {_reason(exc)}") from None
     try:
         yield tmp
+        os.chmod(tmp, file_mode())  # mkstemp made it 0o600; the writer may have replaced it
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)

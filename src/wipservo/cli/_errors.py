@@ -80,8 +80,11 @@ def _debug_requested(kwargs: dict[str, Any]) -> bool:
 
 def _bad_input(exc: BaseException) -> str | None:
     """The one-line message of a user error, or ``None`` for an internal error."""
+    from .._optional import MissingDependencyError
     from ..sim.compiled import NotCompilableError
 
+    if isinstance(exc, MissingDependencyError):
+        return str(exc)
     if isinstance(exc, NotCompilableError):
         return f"--engine compiled: {exc} (use --engine auto or python)"
     if isinstance(exc, KeyError):

@@ -203,7 +203,8 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
 @cli.command(epilog=EXIT_CODES_EPILOG)
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("--out", "out_path", type=click.Path(dir_okay=False),
-              help="Output .gif (or .mp4 with ffmpeg); default: RUN_FILE with .gif.")
+              help="Output .gif, or .mp4 (needs the video extra: pip install "
+              "'wipservo[video]'); default: RUN_FILE with .gif.")
 @click.option("--fps", default=25, show_default=True, type=click.IntRange(1, 120),
               help="Frames per second.")
 @click.option("--speed", type=click.FloatRange(min=0.0, min_open=True),

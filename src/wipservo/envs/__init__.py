@@ -16,13 +16,9 @@ Needs the optional dependency gymnasium: ``pip install "wipservo[gym]"``.
 
 from __future__ import annotations
 
-try:
-    import gymnasium as _gym
-except ImportError as _exc:  # pragma: no cover - depends on the environment
-    raise ImportError(
-        "wipservo.envs needs gymnasium (>= 1.0), an optional dependency: "
-        "pip install 'wipservo[gym]'"
-    ) from _exc
+from .._optional import require
+
+_gym = require("gymnasium", "wipservo.envs (gymnasium >= 1.0)")
 
 from .wip_env import (
     BALANCE_OBS_NAMES,

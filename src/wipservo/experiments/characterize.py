@@ -188,8 +188,9 @@ class CharacterizeResult:
 
     def to_dataframe(self) -> Any:
         """The rows as a :class:`pandas.DataFrame`."""
-        import pandas as pd
+        from .._optional import require
 
+        pd = require("pandas", "CharacterizeResult.to_dataframe")
         return pd.DataFrame(self.rows, columns=list(TABLE_COLUMNS))
 
     def to_dict(self) -> dict[str, Any]:

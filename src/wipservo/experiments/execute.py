@@ -207,11 +207,10 @@ def execute(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]
 def _execute_dask(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]],
                   n_jobs: int, address: str | None,
                   on_start: Callable[[str], None] | None) -> Iterator[list[dict[str, Any]]]:
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise ValueError("scheduler = 'dask': dask.distributed is not installed; "
-                         "pip install 'wipservo[dask]'") from None
+    from .._optional import require
+
+    dd = require("dask.distributed", "scheduler = 'dask'")
+    Client, LocalCluster, as_completed = dd.Client, dd.LocalCluster, dd.as_completed
     cluster = None
     if address is None:
         cluster = LocalCluster(n_workers=n_jobs, threads_per_worker=1, processes=True,

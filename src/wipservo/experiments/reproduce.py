@@ -13,28 +13,19 @@ from .. import __version__
 from .._atomic import save_figure, write_json, write_text
 from .annulus_claims import annulus_claims
 from .claims import jsonable, validate_claim_dict
+from .report_html import (
+    CLAIM_FIGURES,
+    FIGURES,
+    HEADLINE,
+    _flat,
+    _fmt,
+    headline,
+    render_report_html,
+)
 
 __all__ = ["reproduce", "render_report", "render_report_html", "claims_table", "task_table",
            "FIGURES", "HEADLINE", "CLAIM_FIGURES", "provenance"]
 
-FIGURES = {
-    "fig2.png": "Fig. 2: pitch rho(t) and speed v(t) of both controllers with zero input "
-                "(rho0 = 0.1 rad)",
-    "fig3.png": "Fig. 3: pitch rho(t) under v_d = 0.5 m/s, omega_d = 1 rad/s",
-    "fig4.png": "Fig. 4: pitch correction, side view and camera view",
-    "fig5.png": "Fig. 5: feature coordinates of a balancing LQR robot (raw, corrected, h only)",
-    "fig6.png": "Fig. 6: annulus task, kinematic unicycle",
-    "fig7.png": "Fig. 7: annulus task, LQR-balanced WIP",
-    "fig8.png": "Fig. 8: annulus task, PFL-balanced WIP",
-    "fig_annulus_overlay.png": "All three plants on the annulus task",
-}
-#: The figures each claim is judged on (report.html shows them next to the claim).
-CLAIM_FIGURES: dict[str, tuple[str, ...]] = {
-    "C1": ("fig2.png",), "C2": ("fig3.png",), "C3": ("fig3.png",), "C4": ("fig3.png",),
-    "C5": ("fig3.png",), "C6": ("fig3.png",), "C7": ("fig5.png",),
-    "C8": ("fig4.png", "fig5.png"), "C9": ("fig6.png",), "C10": ("fig7.png",),
-    "C11": ("fig7.png",), "C12": ("fig8.png",), "C13": ("fig_annulus_overlay.png",),
-}
 
 
 def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
@@ -284,59 +275,6 @@ def _paper_numbers_md(rows: Mapping[str, Mapping[str, Any]]) -> list[str]:
     return lines
 
 
-def _fmt(v: Any) -> str:
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    if v is None:
-        return "n/a"
-    if isinstance(v, list):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
-
-
-def _flat(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
-    items: list[tuple[str, Any]] = []
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            items += _flat(v, key + ".")
-        else:
-            items.append((key, v))
-    return items
-
-
-# measured values shown in the claims table, per claim (flattened key paths)
-HEADLINE: dict[str, tuple[str, ...]] = {
-    "C1": ("pfl.rho_rms_1_T", "lqr.rho_rms_1_T", "pfl.undershoot", "lqr.undershoot",
-           "pfl.final_x", "lqr.final_x"),
-    "C2": ("pfl.max_abs_rhodot", "lqr.max_abs_rhodot", "pfl.max_abs_rho", "lqr.max_abs_rho"),
-    "C3": ("pfl.mean_rho_last5", "pfl_friction.mean_rho_last5"),
-    "C4": ("lqr.mean_rho_last5", "lqr.std_rho_last5", "lqr.min_rho"),
-    "C5": ("lqr.mean_abs_rho", "pfl.mean_abs_rho"),
-    "C6": ("abs_v_error.pfl", "abs_v_error.lqr_A", "abs_v_error.lqr_B",
-           "abs_v_error.pfl_friction", "abs_v_error.lqr_A_friction",
-           "abs_v_error.lqr_B_friction"),
-    "C7": ("max_range_raw_n", "max_range_corrected_n", "max_range_raw_h"),
-    "C8": ("max_abs_h_raw_minus_corrected", "ratio_raw_n_range_to_h_diff"),
-    "C9": ("completion_time", "rotations", "spiral_legs", "final_e_r", "final_e_theta"),
-    "C10": ("path_deviation_m", "rms_diff_e_r_m"),
-    "C11": ("t_kinematic", "t_lqr", "ratio"),
-    "C12": ("path_deviation_m.pfl", "path_deviation_m.lqr", "rms_rho.pfl", "rms_rho.lqr",
-            "completion_time.pfl", "completion_time.lqr"),
-    "C13": ("min_dots_in_image.kinematic", "min_dots_in_image.lqr", "min_dots_in_image.pfl",
-            "max_abs_beta.kinematic", "max_abs_beta.lqr", "max_abs_beta.pfl", "half_fov_h"),
-}
-
-
-def headline(c: Mapping[str, Any], limit: int = 6) -> str:
-    """The headline measured values of a claim (:data:`HEADLINE`, else the first few)."""
-    flat = dict(_flat(c["measured"]))
-    keys = [k for k in HEADLINE.get(c["id"], ()) if k in flat]
-    if not keys:
-        keys = [k for k in flat if not k.startswith("sensitivity")][:limit]
-    return "; ".join(f"{k} = {_fmt(flat[k])}" for k in keys)
 
 
 def claims_table(claims: list[Mapping[str, Any]]) -> str:
@@ -430,117 +368,3 @@ def render_report(metrics: Mapping[str, Any]) -> str:
     for f in metrics["figures"]:
         lines += [f"### {FIGURES.get(f, f)}", "", f"![{f}]({f})", ""]
     return "\n".join(lines)
-
-
-def _h(v: Any) -> str:
-    import html
-
-    return html.escape(_fmt(v))
-
-
-def _measured_html(measured: Mapping[str, Any]) -> str:
-    """A claim's measured values as small tables: one per group (a dict of dicts becomes
-    rows x columns, e.g. plant x metric), scalars in a two-column table."""
-    import html
-
-    parts: list[str] = []
-    scalars = [(k, v) for k, v in measured.items() if not isinstance(v, Mapping)]
-    if scalars:
-        parts.append("<table class='m'>" + "".join(
-            f"<tr><th>{html.escape(k)}</th><td>{_h(v)}</td></tr>" for k, v in scalars)
-            + "</table>")
-    for key, v in measured.items():
-        if not isinstance(v, Mapping):
-            continue
-        sub = [x for x in v.values() if isinstance(x, Mapping)]
-        if sub and len(sub) == len(v) and all(
-                not any(isinstance(y, Mapping) for y in x.values()) for x in sub):
-            cols: list[str] = []
-            for x in sub:
-                cols += [c for c in x if c not in cols]
-            head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
-            body = "".join(
-                f"<tr><th>{html.escape(r)}</th>"
-                + "".join(f"<td>{_h(x.get(c))}</td>" for c in cols) + "</tr>"
-                for r, x in v.items())
-            parts.append(f"<p class='g'>{html.escape(key)}</p><table class='m'>"
-                         f"<tr><th></th>{head}</tr>{body}</table>")
-        else:
-            rows = "".join(f"<tr><th>{html.escape(k)}</th><td>{_h(x)}</td></tr>"
-                           for k, x in _flat(v))
-            parts.append(f"<p class='g'>{html.escape(key)}</p><table class='m'>{rows}</table>")
-    return "\n".join(parts)
-
-
-def render_report_html(metrics: Mapping[str, Any]) -> str:
-    """``report.html`` from the same data as ``report.md``: the claims table first, then
-    each claim with its criterion, its measured values as small tables and its figures
-    (:data:`CLAIM_FIGURES`) beside it, the task tables, and the provenance."""
-    import html
-
-    claims = metrics["claims"]
-    prov = metrics.get("provenance") or {}
-    esc = html.escape
-    out = ["<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-           "<title>wipservo reproduction report</title><style>",
-           "body{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}",
-           "table{border-collapse:collapse;margin:.3em 0}td,th{border:1px solid #ccc;"
-           "padding:2px 6px;font-size:90%;text-align:left}",
-           ".reproduced{color:#060}.partial{color:#a60}.not_reproduced{color:#a00}",
-           ".claim{display:flex;gap:1em;border-top:1px solid #999;padding:.5em 0}",
-           ".claim>div{flex:1}.claim img{max-width:560px}p.g{margin:.4em 0 0;"
-           "font-weight:bold}</style></head><body>",
-           "<h1>wipservo: reproduction of Gans &amp; Hutchinson (IROS 2006)</h1>",
-           "<h2>Claims</h2><table><tr><th>id</th><th>claim (paper)</th><th>status</th>"
-           "<th>measured</th></tr>"]
-    for c in claims:
-        out.append(f"<tr><td><a href='#{c['id']}'>{c['id']}</a></td><td>{esc(c['claim'])}"
-                   f"</td><td class='{c['status']}'><b>{c['status']}</b></td>"
-                   f"<td>{esc(headline(c))}</td></tr>")
-    out.append("</table>")
-    out.append("<h2>Claim details</h2>")
-    figs = set(metrics.get("figures", []))
-    for c in claims:
-        out.append(f"<div class='claim' id='{c['id']}'><div><h3>{c['id']}: "
-                   f"<span class='{c['status']}'>{c['status']}</span></h3>"
-                   f"<p><i>Paper:</i> {esc(c['claim'])}</p>"
-                   f"<p><i>Criterion:</i> {esc(c['criterion'])}</p>"
-                   f"{_measured_html(c['measured'])}</div><div>")
-        for f in CLAIM_FIGURES.get(c["id"], ()):
-            if f in figs:
-                out.append(f"<figure><img src='{f}' alt='{esc(FIGURES.get(f, f))}'>"
-                           f"<figcaption>{esc(FIGURES.get(f, f))}</figcaption></figure>")
-        out.append("</div></div>")
-    out.append("<h2>Annulus task metrics</h2>")
-    tm = metrics["task_metrics"]
-    keys = ("status", "completion_time", "switches", "max_abs_beta", "half_fov_h", "r_min",
-            "r_max", "annulus_violation_m", "min_dots_in_image", "fov_kept", "max_abs_rho",
-            "rms_rho", "final_e_r", "final_e_theta")
-    out.append("<table><tr><th>plant</th>" + "".join(f"<th>{k}</th>" for k in keys) + "</tr>")
-    for plant, m in tm.items():
-        out.append(f"<tr><th>{plant}</th>" + "".join(f"<td>{_h(m.get(k))}</td>" for k in keys)
-                   + "</tr>")
-    out.append("</table>")
-    pn = metrics["lqr_sensitivity"].get("paper_numbers")
-    if pn:
-        out.append("<h2>What the paper's numbers need (task sensitivity)</h2>")
-        cols = ("status", "completion_time", "ratio_to_kinematic", "final_mode",
-                "annulus_violation_m", "min_dots_in_image", "max_abs_beta")
-        out.append("<table><tr><th>run</th>" + "".join(f"<th>{k}</th>" for k in cols)
-                   + "</tr>")
-        for name, r in pn.items():
-            out.append(f"<tr><th>{esc(name)}</th>"
-                       + "".join(f"<td>{_h(r.get(k))}</td>" for k in cols) + "</tr>")
-        out.append("</table>")
-    shown = {f for c in claims for f in CLAIM_FIGURES.get(c["id"], ())}
-    rest = [f for f in metrics.get("figures", []) if f not in shown]
-    if rest:
-        out.append("<h2>Other figures</h2>")
-        out += [f"<figure><img src='{f}' alt='{esc(FIGURES.get(f, f))}'><figcaption>"
-                f"{esc(FIGURES.get(f, f))}</figcaption></figure>" for f in rest]
-    out.append("<h2>Provenance</h2><table>")
-    out += [f"<tr><th>{esc(k)}</th><td>{_h(v)}</td></tr>" for k, v in prov.items()]
-    out.append(f"<tr><th>quick mode</th><td>{_h(metrics['quick'])}</td></tr>")
-    out.append(f"<tr><th>wall time [s]</th><td>{metrics['wall_time_s']:.1f}</td></tr>")
-    out.append("</table></body></html>")
-    return "\n".join(out)

@@ -28,7 +28,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from .._atomic import OutputError
+from .._atomic import OutputError, create_shared_file
 
 __all__ = ["STORE_NAME", "STORE_FORMAT", "RunStore", "StoreMismatchError", "OUR_FILES",
            "prepare_out_dir", "clear_worst_runs", "read_store"]
@@ -128,6 +128,9 @@ class RunStore:
         from .. import __version__
 
         self.path = Path(path)
+        # SQLite would create the file 0o644 & ~umask; its -wal and -shm files copy the
+        # database file's mode, so creating it with the umask's mode covers all three
+        create_shared_file(self.path)
         self._conn = sqlite3.connect(str(self.path), timeout=30.0)
         c = self._conn
         c.execute("PRAGMA journal_mode=WAL")

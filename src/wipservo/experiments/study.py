@@ -880,11 +880,9 @@ _INT_METRICS = ("switches", "min_dots_in_image")
 
 def runs_dataframe(runs: Sequence[Mapping[str, Any]]) -> Any:
     """Typed :class:`pandas.DataFrame` of run rows (:meth:`StudyResult.to_dataframe`)."""
-    try:
-        import pandas as pd
-    except ImportError:
-        raise ValueError("to_dataframe: pandas is not installed; pip install "
-                         "'wipservo[data]'") from None
+    from .._optional import require
+
+    pd = require("pandas", "the run table as a DataFrame (to_dataframe, --export parquet)")
     n = len(runs)
     cols: dict[str, Any] = {
         "index": pd.array([int(r["index"]) for r in runs], dtype="int64"),
@@ -927,11 +925,9 @@ def runs_dataframe(runs: Sequence[Mapping[str, Any]]) -> Any:
 
 def write_parquet(df: Any, path: str | Path) -> Path:
     """Write a DataFrame to ``path`` as Parquet (pyarrow), atomically."""
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        raise ValueError("export = 'parquet': pyarrow is not installed; pip install "
-                         "'wipservo[data]'") from None
+    from .._optional import require
+
+    require("pyarrow", "export = 'parquet'")
     path = Path(path)
     with atomic_path(path) as tmp:
         df.to_parquet(tmp, engine="pyarrow", index=False)

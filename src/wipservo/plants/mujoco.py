@@ -76,14 +76,11 @@ _default_gl()
 
 
 def require_mujoco() -> Any:
-    """Import and return the ``mujoco`` module, or raise ``ImportError`` (one line)."""
-    try:
-        import mujoco
-    except ImportError:
-        raise ImportError("plant.model = 'mujoco' needs the mujoco package; allowed: "
-                          "pip install 'wipservo[mujoco]', or plant.model = 'analytic'"
-                          ) from None
-    return mujoco
+    """Import and return the ``mujoco`` module, or raise
+    :class:`~wipservo._optional.MissingDependencyError` (an ``ImportError``, one line)."""
+    from .._optional import require
+
+    return require("mujoco", "plant.model = 'mujoco' (or use plant.model = 'analytic')")
 
 
 @dataclass(frozen=True)

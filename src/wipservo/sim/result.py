@@ -133,10 +133,9 @@ class SimResult:
 
     def to_dataframe(self) -> Any:
         """The per-step columns as a pandas DataFrame (needs pandas installed)."""
-        try:
-            import pandas as pd
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ImportError("SimResult.to_dataframe needs pandas: pip install pandas") from exc
+        from .._optional import require
+
+        pd = require("pandas", "SimResult.to_dataframe")
         return pd.DataFrame(self.columns())
 
     def summary(self) -> dict[str, Any]:

@@ -37,12 +37,11 @@ class Blob:
 
 
 def _cv2() -> Any:
-    try:
-        import cv2
-    except ImportError as exc:  # pragma: no cover - declared dependency of [vision]
-        raise ImportError("the OpenCV detector needs opencv-python-headless: "
-                          "pip install 'wipservo[vision]'") from exc
-    return cv2
+    """The ``cv2`` module, or :class:`~wipservo._optional.MissingDependencyError`."""
+    from .._optional import require
+
+    return require("cv2", "the OpenCV detector (wipservo detect, camera.detector = "
+                   "'opencv')")
 
 
 def find_blobs(img: np.ndarray, threshold: float | None = None, min_area: float = 3.0

@@ -1,7 +1,8 @@
 """Animations of a run: top view of the trajectory and a side view of the pitching body.
 
-:func:`animate_run` writes a GIF (with Pillow, always available) or an MP4 (with ffmpeg,
-when it is on the ``PATH``) of a :class:`~wipservo.sim.SimResult`. The left panel is the
+:func:`animate_run` writes a GIF (with Pillow, always available) or an MP4 (H.264, with
+the ffmpeg binary of the ``imageio-ffmpeg`` wheel, ``pip install 'wipservo[video]'``, else
+an ``ffmpeg`` on the ``PATH``) of a :class:`~wipservo.sim.SimResult`. The left panel is the
 top view: the whole path faintly, the path travelled so far, the robot's pose and, for
 the annulus task (``result.meta["task"]``), the landmark, the annulus and the goal. The
 right panel is the side view of the robot, forward to the right: wheel with a spoke
@@ -42,7 +43,8 @@ from ..sim.result import SimResult
 from .annulus_plots import PLANT_STYLE, draw_scene
 
 __all__ = ["animate_run", "animate_from_npz", "frame_times", "frame_indices",
-           "RobotSideView", "CameraPanel", "ffmpeg_available", "AUTO_VIDEO_SECONDS"]
+           "RobotSideView", "CameraPanel", "ffmpeg_available", "ffmpeg_exe",
+           "AUTO_VIDEO_SECONDS"]
 
 #: With ``speed=None`` a run longer than this plays in this many seconds of video.
 AUTO_VIDEO_SECONDS = 20.0
@@ -104,9 +106,27 @@ def _auto_speed(duration: float) -> float:
     return 1.0 if duration <= AUTO_VIDEO_SECONDS else duration / AUTO_VIDEO_SECONDS
 
 
+def ffmpeg_exe() -> str | None:
+    """The ffmpeg executable for MP4 output: ``imageio_ffmpeg.get_ffmpeg_exe()`` (the
+    binary the ``imageio-ffmpeg`` wheel ships) when installed, else ``ffmpeg`` on the
+    ``PATH`` (or matplotlib's ``animation.ffmpeg_path``), else ``None``."""
+    import shutil
+
+    import matplotlib
+
+    try:
+        import imageio_ffmpeg
+
+        return str(imageio_ffmpeg.get_ffmpeg_exe())
+    except (ImportError, RuntimeError):  # not installed, or its binary is missing
+        pass
+    return shutil.which(str(matplotlib.rcParams["animation.ffmpeg_path"])) or shutil.which(
+        "ffmpeg")
+
+
 def ffmpeg_available() -> bool:
-    """True when matplotlib finds an ffmpeg executable (MP4 output)."""
-    return bool(animation.writers.is_available("ffmpeg"))
+    """True when an ffmpeg executable is found (:func:`ffmpeg_exe`; MP4 output)."""
+    return ffmpeg_exe() is not None
 
 
 # --------------------------------------------------------------------------- drawing
@@ -523,8 +543,9 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
     ------
     ValueError
         On an unknown suffix, an empty result, bad ``fps``/``speed`` or too many frames.
-    RuntimeError
-        For ``.mp4`` when ffmpeg is not installed.
+    MissingDependencyError
+        For ``.mp4`` when neither imageio-ffmpeg nor a system ffmpeg is installed (an
+        ``ImportError`` naming ``pip install 'wipservo[video]'``).
     """
     from PIL import Image
 
@@ -534,9 +555,12 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
         raise ValueError(f"path = {str(path)!r}: the suffix must be .gif or .mp4")
     if len(result.t) == 0:
         raise ValueError("result: the run has no records to animate")
-    if suffix == ".mp4" and not ffmpeg_available():
-        raise RuntimeError("MP4 output needs ffmpeg on the PATH (e.g. 'apt install ffmpeg' or "
-                           "'conda install ffmpeg'); write a .gif instead")
+    exe = ffmpeg_exe() if suffix == ".mp4" else None
+    if suffix == ".mp4" and exe is None:
+        from .._optional import MissingDependencyError
+
+        raise MissingDependencyError("imageio_ffmpeg", "MP4 output (or write a .gif, or put "
+                                     "ffmpeg on the PATH)")
     duration = float(result.t[-1] - result.t[0])
     speed = _auto_speed(duration) if speed is None else float(speed)
     idx = frame_indices(result.t, fps, speed)
@@ -556,12 +580,19 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
                 colors=256, method=Image.Quantize.FASTOCTREE))
         _write_gif(frames, path, fps)
         return path
+    import matplotlib
+
     rf = _RunFigure(result, figsize, dpi, title, blit=False)
-    writer = animation.FFMpegWriter(fps=fps, codec="h264", extra_args=["-pix_fmt", "yuv420p"])
-    with atomic_path(path) as tmp, writer.saving(rf.fig, str(tmp), dpi):
-        for k, i in enumerate(idx):
-            rf.update(int(i), last=k == last)
-            writer.grab_frame()
+    with matplotlib.rc_context({"animation.ffmpeg_path": exe}):
+        # the frame size must be even for yuv420p: round the canvas down to even pixels
+        w, h = rf.fig.get_size_inches() * dpi
+        rf.fig.set_size_inches((int(w) // 2 * 2) / dpi, (int(h) // 2 * 2) / dpi)
+        writer = animation.FFMpegWriter(fps=fps, codec="h264",
+                                        extra_args=["-pix_fmt", "yuv420p"])
+        with atomic_path(path) as tmp, writer.saving(rf.fig, str(tmp), dpi):
+            for k, i in enumerate(idx):
+                rf.update(int(i), last=k == last)
+                writer.grab_frame()
     return path
 
 

@@ -10,7 +10,6 @@ file is written, not only at import).
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -134,9 +135,14 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
         _check_scenario_name(name, SCENARIO_NAMES)
     if out_dir is not None:
         ensure_writable_dir(out_dir, "--out")
+    from ._progress import Stages, fmt_metric
+
     spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "")
     merge_sets(spec.tables, _parse_set(sets, spec.scenario))
-    with use_engine(engine):
+    what = f"running {spec.scenario}" + (f" [{plant}]" if plant else "") + (
+        f", writing {out_dir}/" if out_dir else "")
+    with use_engine(engine), Stages() as stages:
+        stages(what)
         summary = run_scenario(spec, plant=plant, out_dir=out_dir)
     results = summary.get("results") or {}
     status = worst_status([r["status"] for r in results.values()]) if results else (
@@ -153,7 +159,7 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
         click.echo(f"{spec.scenario} [{plants}]: {status}  {message}")
         for key in ("completion_time", "switches", "max_abs_beta", "max_abs_rho", "rms_rho"):
             if key in summary.get("metrics", {}):
-                click.echo(f"  {key:<18s} {summary['metrics'][key]}")
+                click.echo(f"  {key:<18s} {fmt_metric(key, summary['metrics'][key])}")
         if out_dir:
             click.echo(f"  files in {out_dir}/")
     sys.stdout.flush()
@@ -179,22 +185,17 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
     from ..experiments._engine import use_engine
     from ..experiments.reproduce import claims_table
     from ..experiments.reproduce import reproduce as run_all
+    from ._progress import Stages
 
     ensure_writable_dir(out_dir, "--out")
-    with use_engine(engine), click.progressbar(length=100, label="reproducing", file=sys.stderr,
-                           show_eta=False, item_show_func=lambda s: s) as bar:
-        stage = {"n": 0}
+    if extended:
+        from .._optional import require
 
-        def progress(text: str) -> None:
-            stage["n"] += 1
-            bar.update(min(12, 100 - bar.pos), text)
-
-        if extended:
-            from ..plants.mujoco import require_mujoco
-
-            require_mujoco()
-        metrics = run_all(out_dir, quick=quick, progress=progress, extended=extended)
-        bar.update(100 - bar.pos, "done")
+        require("mujoco", "--extended (the paper scenarios on the MuJoCo plant)")
+    # one start and one finishing line per stage; the last finishing line comes when the
+    # last stage (--extended's included) and the report are done
+    with use_engine(engine), Stages("reproduce: ") as stages:
+        metrics = run_all(out_dir, quick=quick, progress=stages, extended=extended)
     click.echo(claims_table(metrics["claims"]))
     click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json, report.md and "
                f"report.html to {out_dir}/ in {metrics['wall_time_s']:.1f} s")
@@ -212,15 +213,33 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
 @handle_errors
 def animate(run_file: str, out_path: str | None, fps: int, speed: float | None) -> None:
     """Animate a saved run (.npz from --out): top view and side view of the body."""
+    from tqdm import tqdm
+
     from .._atomic import ensure_writable_file
     from ..viz.animate import animate_from_npz
 
     target = Path(out_path) if out_path else Path(run_file).with_suffix(".gif")
     ensure_writable_file(target, "--out" if out_path else "output")
+    bar: Any = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, desc=f"wipservo: rendering {target.name}", unit="frame",
+                       file=sys.stderr, leave=False, mininterval=0.5,
+                       disable=not sys.stderr.isatty())
+        bar.update(done - bar.n)
+
+    t0 = time.perf_counter()
     try:
-        path = animate_from_npz(run_file, out_path, fps=fps, speed=speed)
-    except RuntimeError as exc:  # e.g. no ffmpeg for .mp4
+        path = animate_from_npz(run_file, out_path, fps=fps, speed=speed, progress=progress)
+    except RuntimeError as exc:  # e.g. ffmpeg failed
         raise ValueError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    n = bar.total if bar is not None else 0
+    click.echo(f"wipservo: rendered {n} frames in {time.perf_counter() - t0:.1f} s", err=True)
     click.echo(f"wrote {path}")
 
 

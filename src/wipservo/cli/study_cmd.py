@@ -59,6 +59,18 @@ def store_options(f: Any) -> Any:
     return f
 
 
+def require_store_extras(scheduler: str | None, export: tuple[str, ...]) -> None:
+    """Before any run: the optional packages ``--scheduler dask`` and ``--export parquet``
+    need (exit 2 naming the pip line, not a failure after the study ran)."""
+    from .._optional import require
+
+    if scheduler == "dask":
+        require("dask.distributed", "--scheduler dask")
+    if "parquet" in export:
+        require("pandas", "--export parquet")
+        require("pyarrow", "--export parquet")
+
+
 @click.command("study", epilog=EXIT_CODES_EPILOG)
 @click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", "name", help="Scenario name: annulus, balance, constant_velocity.")
@@ -102,6 +114,8 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
     from ..experiments._engine import default_engine
     from ..experiments.schema import SCENARIO_TABLES, merge_sets
     from ..experiments.study import STUDY_SCENARIOS, StudySpec, load_study_file, run_study
+
+    require_store_extras(scheduler, export)
     from .main import _check_scenario_name, _parse_set
 
     if (scenario_file is None) == (name is None):

@@ -13,7 +13,7 @@ import sys
 import click
 
 from ._errors import EXIT_CODES_EPILOG, handle_errors
-from .study_cmd import parse_perturb_flags, store_options
+from .study_cmd import parse_perturb_flags, require_store_extras, store_options
 
 __all__ = ["sweep"]
 
@@ -67,6 +67,8 @@ def sweep(scenario: str, grid_items: tuple[str, ...], plant: str | None,
     from ..experiments.sweep import parse_grid, run_sweep
     from ..params._validate import check_unknown_keys
     from .main import _check_scenario_name, _parse_set
+
+    require_store_extras(scheduler, export)
 
     tables: dict = {}
     sw: dict = {}

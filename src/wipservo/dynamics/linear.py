@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..params import WIPParams
 from .wip import generalized_forces
 
-__all__ = ["linearize", "LINEAR_STATE_NAMES", "LINEAR_INPUT_NAMES"]
+__all__ = ["linearize", "linearize_ss", "LINEAR_STATE_NAMES", "LINEAR_INPUT_NAMES"]
 
 LINEAR_STATE_NAMES = ("theta_rw", "dtheta_rw", "theta_lw", "dtheta_lw", "rho", "drho")
 LINEAR_INPUT_NAMES = ("tau_rw", "tau_lw")
@@ -37,6 +39,43 @@ def linearize(p: WIPParams) -> tuple[np.ndarray, np.ndarray]:
     if p.ground_damping or p.motor_damping:
         A[:, [1, 3, 5]] += _damping_columns(p)
     return A, B
+
+
+def linearize_ss(p: WIPParams, outputs: str = "state") -> Any:
+    """The linearization (:func:`linearize`) as a python-control ``StateSpace``.
+
+    States ``theta_rw, dtheta_rw, theta_lw, dtheta_lw, rho, drho`` [rad, rad/s] and inputs
+    ``tau_rw, tau_lw`` [N m] are named (:data:`LINEAR_STATE_NAMES`,
+    :data:`LINEAR_INPUT_NAMES`), so ``control.lqr(sys, Q, R)`` and interconnections by
+    name work on it. Needs python-control (``pip install 'wipservo[control]'``).
+
+    Parameters
+    ----------
+    p : WIPParams
+        Robot parameters.
+    outputs : {"state"}
+        The outputs: the full state (C = I, D = 0), named like the states.
+
+    Returns
+    -------
+    control.StateSpace
+        Continuous time, name ``"wip_linear"``.
+
+    Raises
+    ------
+    MissingDependencyError
+        Without python-control.
+    """
+    from .._optional import require
+
+    if outputs != "state":
+        raise ValueError(f"outputs = {outputs!r}: allowed 'state'")
+    ct = require("control", "linearize_ss (a python-control StateSpace)")
+    A, B = linearize(p)
+    n, m = B.shape
+    return ct.ss(A, B, np.eye(n), np.zeros((n, m)), name="wip_linear",
+                 states=list(LINEAR_STATE_NAMES), inputs=list(LINEAR_INPUT_NAMES),
+                 outputs=list(LINEAR_STATE_NAMES))
 
 
 def _damping_columns(p: WIPParams) -> np.ndarray:

@@ -20,7 +20,7 @@ from .._optional import require
 
 _gym = require("gymnasium", "wipservo.envs (gymnasium >= 1.0)")
 
-from .wip_env import (
+from .wip_env import (  # noqa: E402 - after the gymnasium check
     BALANCE_OBS_NAMES,
     WIPBalanceEnv,
     WIPServoEnv,

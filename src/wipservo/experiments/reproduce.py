@@ -40,7 +40,8 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
     quick : bool
         Skip the display-only sensitivity runs (the claim statuses use the same runs).
     progress : callable, optional
-        Called with a short text before each stage.
+        Called with a short text when each stage starts (the previous one has ended then;
+        the last stage, writing the report, ends when this function returns).
     extended : bool
         Also run the paper's scenarios on the MuJoCo plant (:func:`mujoco_extension`):
         task-table rows ``lqr (mujoco)``, ``pfl (mujoco)``, the overlays
@@ -75,6 +76,7 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
     t = time.perf_counter()
     task_claims, results, sensitivity = annulus_claims(quick, progress=say)
     claims += task_claims
+    say("annulus figures (Figs. 6-8, the overlay) and runs")
     for fig, plant in (("fig6.png", "kinematic"), ("fig7.png", "lqr"), ("fig8.png", "pfl")):
         f = plot_annulus_run(results[plant], title=FIGURES[fig])
         save_figure(f, out / fig, dpi=110)
@@ -115,6 +117,7 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
         + (["fig7_mujoco.png", "fig8_mujoco.png", "fig_rendered_overlay.png",
             "characterize/characterize.png"] if extended else []),
     }
+    say("metrics.json, report.md and report.html")
     metrics = jsonable(metrics)
     write_json(out / "metrics.json", metrics)
     write_text(out / "report.md", render_report(metrics))

@@ -224,14 +224,53 @@ _CACHE_ERRORS = (pickle.UnpicklingError, EOFError, ValueError, TypeError, Attrib
                  ImportError, IndexError, KeyError, OSError)
 
 
+def is_cold(kernel: Any) -> bool:
+    """True when ``kernel`` is neither compiled in this process nor in its on-disk cache
+    (its first call compiles, about a minute for the closed loop). Cheap: it reads the
+    cache's small index file (numba returns no entries when the source stamp changed)."""
+    try:
+        if isinstance(kernel, _Lazy):
+            if kernel._dispatcher is not None:  # noqa: SLF001
+                return False
+            probe = njit(**kernel.options)(kernel.fn)  # no signature: compiles nothing
+        else:
+            if kernel.signatures:
+                return False
+            probe = kernel
+        cache_file = getattr(getattr(probe, "_cache", None), "_cache_file", None)
+        if cache_file is None:
+            return not getattr(probe, "signatures", True)
+        return not cache_file._load_index()  # noqa: SLF001 - numba's cache index
+    except Exception:  # noqa: BLE001 - numba internals moved: say nothing
+        return False
+
+
+_compile_announced = False
+
+
 def call_kernel(kernel: Any, *args: Any) -> Any:
     """Call a cached kernel; a damaged cache entry is removed, rebuilt, and warned about.
 
     numba loads a cached kernel at its first call with new argument types; a truncated
     or corrupted index or data file then raises (``UnpicklingError``, ``EOFError``, ...)
     on every call until someone deletes it. Here the kernel's cache is flushed and the
-    call compiles afresh (and saves a good entry).
+    call compiles afresh (and saves a good entry). The first cold kernel of a process
+    (:func:`is_cold`) is announced on the ``wipservo`` logger (the command line prints it
+    on stderr), and so is the compile time when it returns.
     """
+    global _compile_announced
+    if not _compile_announced and is_cold(kernel):
+        import logging
+        import time
+
+        _compile_announced = True
+        log = logging.getLogger("wipservo")
+        log.info("compiling the closed loop (once; cached afterwards, about a minute)...")
+        t0 = time.perf_counter()
+        try:
+            return call_kernel(kernel, *args)
+        finally:
+            log.info(f"compiled (and ran the first episode) in {time.perf_counter() - t0:.1f} s")
     if isinstance(kernel, _Lazy):
         kernel = kernel.dispatcher
     try:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -509,7 +509,8 @@ def _write_gif(frames: list[Any], path: Path, fps: float) -> None:
 
 def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
                 speed: float | None = None, max_frames: int = 1000, dpi: float = 80,
-                figsize: tuple[float, float] | None = None, title: str | None = None) -> Path:
+                figsize: tuple[float, float] | None = None, title: str | None = None,
+                progress: Callable[[int, int], None] | None = None) -> Path:
     """Write an animation of a run (GIF, or MP4 when ffmpeg is available).
 
     Parameters
@@ -533,6 +534,8 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
         Figure size [in]; default (10, 4.4), or (14, 4.4) with the camera panel.
     title : str, optional
         Figure title (default: scenario and plant from ``result.meta``).
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each rendered frame.
 
     Returns
     -------
@@ -576,6 +579,8 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
         frames = []
         for k, i in enumerate(idx):
             rf.update(int(i), last=k == last)
+            if progress is not None:
+                progress(k + 1, len(idx))
             frames.append(Image.fromarray(rf.render(), "RGB").quantize(
                 colors=256, method=Image.Quantize.FASTOCTREE))
         _write_gif(frames, path, fps)
@@ -593,11 +598,14 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
             for k, i in enumerate(idx):
                 rf.update(int(i), last=k == last)
                 writer.grab_frame()
+                if progress is not None:
+                    progress(k + 1, len(idx))
     return path
 
 
 def animate_from_npz(npz_path: str | Path, out_path: str | Path | None = None,
-                     fps: float = 25, speed: float | None = None) -> Path:
+                     fps: float = 25, speed: float | None = None,
+                     progress: Callable[[int, int], None] | None = None) -> Path:
     """Animate a run saved with :meth:`SimResult.save` (the ``wipservo animate`` command).
 
     Parameters
@@ -610,6 +618,8 @@ def animate_from_npz(npz_path: str | Path, out_path: str | Path | None = None,
         Video frames per second.
     speed : float, optional
         Simulated seconds per second of video (see :func:`animate_run`).
+    progress : callable, optional
+        ``progress(done, total)`` after each frame (see :func:`animate_run`).
 
     Returns
     -------
@@ -635,4 +645,4 @@ def animate_from_npz(npz_path: str | Path, out_path: str | Path | None = None,
                          "--out write (e.g. annulus_pfl.npz, balance_lqr.npz, "
                          "run_0003.npz)") from None
     out = npz_path.with_suffix(".gif") if out_path is None else Path(out_path)
-    return animate_run(result, out, fps=fps, speed=speed)
+    return animate_run(result, out, fps=fps, speed=speed, progress=progress)

@@ -308,8 +308,30 @@ def _field(res: SweepResult, a: str, b: str, key: str) -> tuple[np.ndarray, np.n
     return xa, xb, z
 
 
+#: Units of the common sweep axes (the axis labels); other keys are labelled "[SI]".
+AXIS_UNITS = {"task.r0": "m", "task.theta0": "rad", "task.theta0_deg": "deg",
+              "task.beta0": "rad", "task.beta0_deg": "deg", "options.rho0": "rad",
+              "start.rho0": "rad", "start.rhodot0": "rad/s", "options.duration": "s",
+              "servo.v0": "m/s", "servo.omega0": "rad/s", "servo.r_star": "m",
+              "servo.r_min": "m", "servo.r_max": "m", "sim.dt": "s", "sim.control_dt": "s",
+              "sensors.pixel_std": "px", "camera.pixel_std": "px",
+              "robot.torque_limit": "N m", "robot.body_mass": "kg",
+              "robot.ground_damping": "N m s/rad", "physics.friction": "-",
+              "physics.slope": "rad", "options.v_d": "m/s", "options.omega_d": "rad/s"}
+
+
+def axis_label(key: str) -> str:
+    """``key [unit]`` for a sweep axis (:data:`AXIS_UNITS`)."""
+    return f"{key} [{AXIS_UNITS.get(key, 'SI')}]"
+
+
 def plot_sweep(res: SweepResult, path: str | Path) -> Path:
     """The sweep's heatmap (module docstring) as a PNG (Agg, atomic)."""
+    return save_figure(sweep_figure(res), Path(path), dpi=110)
+
+
+def sweep_figure(res: SweepResult) -> Any:
+    """The sweep's heatmap (module docstring) on an Agg canvas."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -322,7 +344,7 @@ def plot_sweep(res: SweepResult, path: str | Path) -> Path:
         th, r, succ = _field(res, theta_key, "task.r0", "success_rate")
         _, _, ct = _field(res, theta_key, "task.r0", "median_completion_time")
         thr = np.deg2rad(th) if theta_key.endswith("_deg") else th
-        for k, (z, lab, cmap) in enumerate(((succ, "success rate", "RdYlGn"),
+        for k, (z, lab, cmap) in enumerate(((succ, "success rate [-]", "RdYlGn"),
                                             (ct, "median completion time [s]", "viridis"))):
             ax = fig.add_subplot(1, 2, k + 1, projection="polar")
             e = _edges(thr)  # wedges: each cell's arc in 16 straight pieces
@@ -331,9 +353,23 @@ def plot_sweep(res: SweepResult, path: str | Path) -> Path:
             zf = np.repeat(z, 16, axis=1)
             m = ax.pcolormesh(fine, _edges(r), np.ma.masked_invalid(zf), cmap=cmap,
                               shading="flat", **({"vmin": 0, "vmax": 1} if k == 0 else {}))
-            ax.set_title(lab, fontsize=10)
+            ax.set_title(f"{lab.split(' [')[0]} over the start pose", fontsize=10, pad=14)
             ax.set_rorigin(0)
-            fig.colorbar(m, ax=ax, shrink=0.7, pad=0.1)
+            # a few radial labels, small, on a clear ray with a background: they
+            # overlapped the wedges and each other
+            from matplotlib.ticker import MaxNLocator
+
+            r_hi = float(_edges(r)[-1])
+            ticks = [v for v in MaxNLocator(4).tick_values(0.0, r_hi) if 0.0 < v <= r_hi]
+            ax.set_rticks(ticks)
+            ax.set_yticklabels([f"{v:g} m" for v in ticks], fontsize=7,
+                               bbox={"boxstyle": "round,pad=0.1", "fc": "white",
+                                     "ec": "none", "alpha": 0.8})
+            ax.set_rlabel_position(float(np.rad2deg(thr.min())) - 35.0)
+            ax.tick_params(axis="x", labelsize=8)
+            ax.set_xlabel(f"theta0 [deg] (angle); {axis_label('task.r0')} (radius)",
+                          fontsize=8)
+            fig.colorbar(m, ax=ax, shrink=0.7, pad=0.12, label=lab)
         fig.suptitle(f"start pose (r0, theta0): {title}", fontsize=10)
     elif len(axes) == 2:
         fig = Figure(figsize=(6.4, 4.8))
@@ -343,9 +379,10 @@ def plot_sweep(res: SweepResult, path: str | Path) -> Path:
         m = ax.pcolormesh(_edges(xa), _edges(xb), np.ma.masked_invalid(z), cmap="RdYlGn",
                           vmin=0, vmax=1, shading="flat")
         roa = res.scenario != "annulus" and set(axes) == {"options.rho0", "start.rhodot0"}
-        fig.colorbar(m, ax=ax, label="fraction that stays up" if roa else "success rate")
-        ax.set_xlabel(axes[0])
-        ax.set_ylabel(axes[1])
+        fig.colorbar(m, ax=ax, label="fraction that stays up [-]" if roa else
+                     "success rate [-]")
+        ax.set_xlabel(axis_label(axes[0]))
+        ax.set_ylabel(axis_label(axes[1]))
         ax.set_title(("region of attraction: " if roa else "") + title, fontsize=9)
     else:
         fig = Figure(figsize=(6.4, 4.0))
@@ -354,12 +391,12 @@ def plot_sweep(res: SweepResult, path: str | Path) -> Path:
         pts = res.points()
         if len(axes) == 1:
             ax.plot([p[axes[0]] for p in pts], [p["success_rate"] for p in pts], "o-")
-            ax.set_xlabel(axes[0])
+            ax.set_xlabel(axis_label(axes[0]))
         else:
             ax.plot(range(len(pts)), [p["success_rate"] for p in pts], "o")
-            ax.set_xlabel("grid point")
+            ax.set_xlabel("grid point [index]")
         ax.set_ylim(-0.05, 1.05)
-        ax.set_ylabel("success rate")
+        ax.set_ylabel("success rate [-]")
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    return save_figure(fig, Path(path), dpi=110)
+    return fig

@@ -12,7 +12,15 @@ from matplotlib.figure import Figure
 
 from ..sim.result import SimResult
 
-__all__ = ["plot_annulus_run", "plot_annulus_overlay", "draw_scene", "PLANT_STYLE"]
+__all__ = ["plot_annulus_run", "plot_annulus_overlay", "draw_scene", "PLANT_STYLE",
+           "legend_below"]
+
+
+def legend_below(ax: Axes, ncol: int = 2, fontsize: float = 7) -> None:
+    """The axes' legend under its x label, outside the data area (it hides nothing;
+    ``tight_layout`` makes room for it)."""
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=ncol, fontsize=fontsize,
+              frameon=False)
 
 PLANT_STYLE = {"kinematic": ("tab:gray", "kinematic unicycle"),
                "lqr": ("tab:blue", "LQR-balanced WIP"),
@@ -70,7 +78,7 @@ def plot_annulus_run(res: SimResult, title: str | None = None) -> Figure:
     sp = task["servo"]
     kind = res.meta.get("plant_kind", "")
     color, label = PLANT_STYLE.get(kind, ("k", kind))
-    fig = Figure(figsize=(14, 4.8))
+    fig = Figure(figsize=(14, 5.8))
     FigureCanvasAgg(fig)  # Agg canvas, independent of the pyplot backend
     ax, bx, cx = fig.subplots(1, 3, width_ratios=[1.1, 1, 1])
     draw_scene(ax, task, res.states[0])
@@ -92,7 +100,7 @@ def plot_annulus_run(res: SimResult, title: str | None = None) -> Figure:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("(a) trajectory (top view)")
-    ax.legend(loc="lower left", fontsize=7)
+    legend_below(ax)
     t, er, eth = _errors(res, task)
     out = _outside(er + sp["r_star"], sp["r_min"], sp["r_max"])
     bx.plot(t, er, color=color, label=r"$e_r = r - r^*$")
@@ -104,14 +112,14 @@ def plot_annulus_run(res: SimResult, title: str | None = None) -> Figure:
     bx.set_xlabel("t [s]")
     bx.set_ylabel(r"$e_r$ [m]")
     bx.set_title(f"(b) range error (r* = {sp['r_star']:g} m)")
-    bx.legend(fontsize=7)
+    legend_below(bx, ncol=1)
     cx.plot(t, eth, color=color, label=r"$e_\theta = \mathrm{wrap}(\theta - \theta^*)$")
     cx.axhline(0, color="0.7", lw=0.8)
     _shade_outside(cx, t, out, "outside the annulus")
     cx.set_xlabel("t [s]")
     cx.set_ylabel(r"$e_\theta$ [rad]")
     cx.set_title(f"(c) angular error; status {res.status}, t = {res.t_end:.2f} s")
-    cx.legend(fontsize=7)
+    legend_below(cx, ncol=1)
     fig.suptitle(title or f"Annulus task: {label}")
     fig.tight_layout()
     return fig
@@ -121,7 +129,7 @@ def plot_annulus_overlay(results: Mapping[str, SimResult]) -> Figure:
     """All plants on one top view, and their e_r, e_theta on shared axes."""
     first = next(iter(results.values()))
     task = first.meta["task"]
-    fig = Figure(figsize=(15, 4.6))
+    fig = Figure(figsize=(15, 5.6))
     FigureCanvasAgg(fig)
     ax, bx, cx = fig.subplots(1, 3)
     draw_scene(ax, task, first.states[0])
@@ -137,13 +145,13 @@ def plot_annulus_overlay(results: Mapping[str, SimResult]) -> Figure:
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(fontsize=7, loc="lower left")
+    legend_below(ax)
     ax.set_title("trajectories")
     for a, name in ((bx, r"$e_r$ [m]"), (cx, r"$e_\theta$ [rad]")):
         a.axhline(0, color="0.7", lw=0.8)
         a.set_xlabel("t [s]")
         a.set_ylabel(name)
-        a.legend(fontsize=8)
+        legend_below(a, fontsize=8)
     bx.set_title("range error")
     cx.set_title("angular position error")
     fig.tight_layout()

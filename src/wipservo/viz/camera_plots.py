@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from .._atomic import save_figure
 
-__all__ = ["plot_centroid_errors", "plot_error_distribution"]
+__all__ = ["plot_centroid_errors", "centroid_errors_figure", "plot_error_distribution"]
 
 _AXIS_STYLE = {"h": ("tab:blue", "o"), "n": ("tab:orange", "s")}
 _PANELS = (("range", "range_m", "range [m]", 1.0),
@@ -38,9 +38,15 @@ def _arr(rows: list[dict[str, Any]], key: str) -> np.ndarray:
 
 def plot_centroid_errors(result: Any, path: str | Path, detector: str = "opencv") -> Path:
     """Bias +- spread per axis vs range, pitch rate and exposure (one PNG)."""
+    return save_figure(centroid_errors_figure(result, detector), path, dpi=110)
+
+
+def centroid_errors_figure(result: Any, detector: str = "opencv") -> Figure:
+    """The figure of :func:`plot_centroid_errors`; one legend under the panels (it sat
+    on the data of the first panel)."""
     rows = result.rows
     cfg = result.config
-    fig = Figure(figsize=(15, 4.6))
+    fig = Figure(figsize=(15, 5.4))
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 3)
     fixed = {"range": f"rho_dot = 0, exposure {1e3 * cfg.image.exposure:g} ms",
@@ -91,18 +97,26 @@ def plot_centroid_errors(result: Any, path: str | Path, detector: str = "opencv"
                     tw.plot(_arr(ff, key) * scale, _arr(ff, "detection_rate"),
                             color="tab:green", ls="-.", lw=1, alpha=0.6)
             tw.set_ylim(0.0, 1.05)
-            tw.set_ylabel(f"detection rate ({detector} thin, ROI wide)", color="tab:green")
+            tw.set_ylabel(f"detection rate [-] ({detector} thin, ROI wide)",
+                          color="tab:green")
         ax.axhline(0.0, color="0.8", lw=0.8, zorder=0)
         ax.set_xlabel(label)
         ax.set_ylabel("centroid error [px]")
         ax.set_title(f"vs {label.split(' [')[0]}\n({fixed[sweep]})", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper left")
+    handles: dict[str, Any] = {}
+    for ax in axes:  # every entry once (the exposure panel adds the fixed-flux curve)
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="lower center",
+                   ncol=min(4, len(handles)), fontsize=8, frameon=False)
     fig.suptitle(f"Rendered camera: detected ({detector}) minus true projection of the dot "
                  f"centres, {cfg.samples} images x 5 dots per point (seed {cfg.seed})",
                  fontsize=10)
-    fig.tight_layout()
-    return save_figure(fig, path, dpi=110)
+    n_rows = math.ceil(len(handles) / 4) if handles else 0
+    fig.tight_layout(rect=(0.0, 0.035 * n_rows + 0.01, 1.0, 1.0))
+    return fig
 
 
 def _pick_cell(result: Any) -> Any:

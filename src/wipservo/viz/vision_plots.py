@@ -97,7 +97,7 @@ def plot_fig4(
     d = fig4_data(rho, distance, camera, robot, landmark_size, method)
     cam: CameraParams = d["camera"]
     rob: WIPParams = d["robot"]
-    fig = Figure(figsize=(12, 4.8))
+    fig = Figure(figsize=(12, 5.6))
     FigureCanvasAgg(fig)  # Agg canvas, independent of the pyplot backend; no plt.show
     ax_a, ax_b = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.25, 1.0]})
 
@@ -130,7 +130,8 @@ def plot_fig4(
     ax_a.set_xlabel("forward x_b [m]")
     ax_a.set_ylabel("height z [m]")
     ax_a.set_title(f"(a) side view, rho = {rho:.3f} rad, camera at {cam.mount_height:.2f} m")
-    ax_a.legend(loc="upper left", fontsize=8)
+    ax_a.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8,
+                frameon=False)  # under the axes: it hid the robot
 
     # (b) camera view ------------------------------------------------------------
     (h0, h1), (n0, n1) = cam.h_limits, cam.n_limits
@@ -150,6 +151,7 @@ def plot_fig4(
     ax_b.set_xlabel("h [px] (right)")
     ax_b.set_ylabel("n [px] (down)")
     ax_b.set_title(f"(b) camera view, lambda = {cam.focal_px:g} px")
-    ax_b.legend(loc="lower right", fontsize=8)
+    ax_b.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8,
+                frameon=False)
     fig.tight_layout()
     return fig

@@ -40,7 +40,7 @@ def _cv2() -> Any:
     """The ``cv2`` module, or :class:`~wipservo._optional.MissingDependencyError`."""
     from .._optional import require
 
-    return require("cv2", "the OpenCV detector (wipservo detect, camera.detector = "
+    return require("cv2", "the OpenCV detector (wipservo detect, camera.image.detector = "
                    "'opencv')")
 
 

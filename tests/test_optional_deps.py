@@ -51,6 +51,13 @@ def test_reproduce_extended_without_mujoco_exits_2(tmp_path):
     assert "mujoco" in _one_line(r, "mujoco", "mujoco")
 
 
+def test_reproduce_screenshots_without_playwright_exits_2(tmp_path):
+    r = _run(CLI.format(hide=_hide("playwright", "playwright.sync_api"),
+                        argv=["wipservo", "reproduce", "--screenshots", "--out", "o"]),
+             tmp_path)
+    _one_line(r, "playwright", "report")
+
+
 @pytest.mark.parametrize(("mods", "flags", "package", "extra"), [
     (("dask", "dask.distributed", "distributed"), ["--scheduler", "dask"], "dask", "dask"),
     (("pyarrow",), ["--export", "parquet"], "pyarrow", "data"),

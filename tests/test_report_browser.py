@@ -115,3 +115,25 @@ def test_check_report_sees_sideways_scrolling(tmp_path):
     (c,) = check_report(html, widths=(1280,), screenshots=False)
     assert c.scroll_width > c.width == 1280 and not c.ok and c.screenshot is None
     assert [(s, n > 0) for s, _, n, _ in c.images] == [("a.png", True), ("missing.png", False)]
+
+
+def test_reproduce_screenshots_flag(tmp_path, monkeypatch):
+    """``wipservo reproduce --screenshots`` saves report_<width>.png beside the report."""
+    _browser_or_fail()
+    from click.testing import CliRunner
+
+    import wipservo.experiments.reproduce as rp
+    from wipservo.cli.main import cli
+
+    def fake(out_dir, *, quick, progress, extended):
+        progress("the report")
+        _report(Path(out_dir))
+        return {"claims": [], "figures": list(FIGURES), "wall_time_s": 1.0}
+
+    monkeypatch.setattr(rp, "reproduce", fake)
+    res = CliRunner().invoke(cli, ["reproduce", "--out", str(tmp_path), "--screenshots"],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    for w in (1024, 1280, 1920):
+        assert f"report at {w} px: fits; {tmp_path / f'report_{w}.png'}" in res.stdout
+        assert (tmp_path / f"report_{w}.png").stat().st_size > 10_000

@@ -175,8 +175,13 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
               "extra): task-table rows, fig7_mujoco.png, fig8_mujoco.png, agreement.")
 @click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
               help=_ENGINE_HELP)
+@click.option("--screenshots", is_flag=True,
+              help="Also open report.html in headless Chromium at 1024, 1280 and 1920 px "
+              "and save report_<width>.png beside it (needs the report extra and a "
+              "chromium).")
 @handle_errors
-def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> None:
+def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool,
+              screenshots: bool) -> None:
     """Regenerate the paper figures 2-8, metrics.json, report.md and report.html (claims C1-C13).
 
     Exit code 0 whatever the claims' statuses.
@@ -192,11 +197,29 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
         from .._optional import require
 
         require("mujoco", "--extended (the paper scenarios on the MuJoCo plant)")
+    if screenshots:  # before the work, not after it
+        from .._optional import require
+        from ..experiments.report_check import chromium_path
+
+        require("playwright.sync_api", "--screenshots")
+        if chromium_path() is None:
+            raise ValueError("--screenshots: no Chromium found; allowed: install Debian's "
+                             "chromium (apt-get install chromium) or set $WIPSERVO_CHROMIUM")
     # one start and one finishing line per stage; the last finishing line comes when the
     # last stage (--extended's included) and the report are done
     with use_engine(engine), Stages("reproduce: ") as stages:
         metrics = run_all(out_dir, quick=quick, progress=stages, extended=extended)
+        if screenshots:
+            from ..experiments.report_check import check_report
+
+            stages("report.html in Chromium at 1024, 1280, 1920 px (screenshots)")
+            checks = check_report(Path(out_dir) / "report.html")
     click.echo(claims_table(metrics["claims"]))
+    if screenshots:
+        for c in checks:
+            state = "fits" if c.ok else (f"scrolls sideways ({c.scroll_width} px)"
+                                         if c.scroll_width != c.width else "an image is missing")
+            click.echo(f"report at {c.width} px: {state}; {c.screenshot}")
     click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json, report.md and "
                f"report.html to {out_dir}/ in {metrics['wall_time_s']:.1f} s")
 

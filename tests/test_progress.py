@@ -38,7 +38,8 @@ def test_run_prints_rounded_metrics_and_a_finishing_line():
                      res.stderr, re.M), res.stderr
     js = CliRunner().invoke(cli, ["run", "--scenario", "annulus", "--plant", "kinematic",
                                   "--json", *FAST_KIN], catch_exceptions=False)
-    t = json.loads(js.stdout)["metrics"]["completion_time"]
+    assert "done in" not in js.output  # --json: the output is for a program
+    t = json.loads(js.output)["metrics"]["completion_time"]
     assert m.group(1) == f"{t:.2f}"  # JSON keeps full precision, the text rounds it
 
 

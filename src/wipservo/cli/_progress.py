@@ -28,12 +28,16 @@ class Stages:
         Put before each stage name (e.g. ``"reproduce: "``).
     show_start : bool, optional
         Print the start lines too; default: when stderr is a terminal.
+    quiet : bool
+        Print nothing (``--json``: the output is for a program).
     """
 
-    def __init__(self, prefix: str = "", show_start: bool | None = None) -> None:
+    def __init__(self, prefix: str = "", show_start: bool | None = None,
+                 quiet: bool = False) -> None:
         import sys
 
         self.prefix = prefix
+        self.quiet = bool(quiet)
         self.show_start = sys.stderr.isatty() if show_start is None else bool(show_start)
         self.current: str | None = None
         self.t0 = 0.0
@@ -45,12 +49,12 @@ class Stages:
         self.n += 1
         self.current = text
         self.t0 = time.perf_counter()
-        if self.show_start:
+        if self.show_start and not self.quiet:
             click.echo(f"wipservo: {self.prefix}{text}...", err=True)
 
     def finish(self) -> None:
         """Print the running stage's finishing line."""
-        if self.current is not None:
+        if self.current is not None and not self.quiet:
             dt = time.perf_counter() - self.t0
             click.echo(f"wipservo: {self.prefix}{self.current}: done in {dt:.1f} s", err=True)
             self.current = None

@@ -141,7 +141,7 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
     merge_sets(spec.tables, _parse_set(sets, spec.scenario))
     what = f"running {spec.scenario}" + (f" [{plant}]" if plant else "") + (
         f", writing {out_dir}/" if out_dir else "")
-    with use_engine(engine), Stages() as stages:
+    with use_engine(engine), Stages(quiet=as_json) as stages:
         stages(what)
         summary = run_scenario(spec, plant=plant, out_dir=out_dir)
     results = summary.get("results") or {}

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -144,10 +145,15 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
         _check_scenario_name(name, SCENARIO_NAMES)
     if out_dir is not None:
         ensure_writable_dir(out_dir, "--out")
+    from ._progress import Stages, fmt_metric
+
     spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "")
     merge_sets(spec.tables, _parse_set(sets, spec.scenario))
+    what = f"running {spec.scenario}" + (f" [{plant}]" if plant else "") + (
+        f", writing {out_dir}/" if out_dir else "")
     mcap_dir = mcap_run_dir(mcap_path, out_dir, mcap_images, spec.scenario)
-    with mcap_dir as run_dir, use_engine(engine):
+    with mcap_dir as run_dir, use_engine(engine), Stages(quiet=as_json) as stages:
+        stages(what)
         summary = run_scenario(spec, plant=plant, out_dir=run_dir)
         if mcap_path is not None:
             write_summary_mcap(summary, Path(run_dir), Path(mcap_path), images=mcap_images)
@@ -166,7 +172,7 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
         click.echo(f"{spec.scenario} [{plants}]: {status}  {message}")
         for key in ("completion_time", "switches", "max_abs_beta", "max_abs_rho", "rms_rho"):
             if key in summary.get("metrics", {}):
-                click.echo(f"  {key:<18s} {summary['metrics'][key]}")
+                click.echo(f"  {key:<18s} {fmt_metric(key, summary['metrics'][key])}")
         if out_dir:
             click.echo(f"  files in {out_dir}/")
         if mcap_path:
@@ -184,8 +190,13 @@ def run(scenario_file: str | None, name: str | None, plant: str | None, out_dir:
               "extra): task-table rows, fig7_mujoco.png, fig8_mujoco.png, agreement.")
 @click.option("--engine", type=click.Choice(["auto", "compiled", "python"]),
               help=_ENGINE_HELP)
+@click.option("--screenshots", is_flag=True,
+              help="Also open report.html in headless Chromium at 1024, 1280 and 1920 px "
+              "and save report_<width>.png beside it (needs the report extra and a "
+              "chromium).")
 @handle_errors
-def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> None:
+def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool,
+              screenshots: bool) -> None:
     """Regenerate the paper figures 2-8, metrics.json, report.md and report.html (claims C1-C13).
 
     Exit code 0 whatever the claims' statuses.
@@ -194,23 +205,36 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
     from ..experiments._engine import use_engine
     from ..experiments.reproduce import claims_table
     from ..experiments.reproduce import reproduce as run_all
+    from ._progress import Stages
 
     ensure_writable_dir(out_dir, "--out")
-    with use_engine(engine), click.progressbar(length=100, label="reproducing", file=sys.stderr,
-                           show_eta=False, item_show_func=lambda s: s) as bar:
-        stage = {"n": 0}
+    if extended:
+        from .._optional import require
 
-        def progress(text: str) -> None:
-            stage["n"] += 1
-            bar.update(min(12, 100 - bar.pos), text)
+        require("mujoco", "--extended (the paper scenarios on the MuJoCo plant)")
+    if screenshots:  # before the work, not after it
+        from .._optional import require
+        from ..experiments.report_check import chromium_path
 
-        if extended:
-            from ..plants.mujoco import require_mujoco
+        require("playwright.sync_api", "--screenshots")
+        if chromium_path() is None:
+            raise ValueError("--screenshots: no Chromium found; allowed: install Debian's "
+                             "chromium (apt-get install chromium) or set $WIPSERVO_CHROMIUM")
+    # one start and one finishing line per stage; the last finishing line comes when the
+    # last stage (--extended's included) and the report are done
+    with use_engine(engine), Stages("reproduce: ") as stages:
+        metrics = run_all(out_dir, quick=quick, progress=stages, extended=extended)
+        if screenshots:
+            from ..experiments.report_check import check_report
 
-            require_mujoco()
-        metrics = run_all(out_dir, quick=quick, progress=progress, extended=extended)
-        bar.update(100 - bar.pos, "done")
+            stages("report.html in Chromium at 1024, 1280, 1920 px (screenshots)")
+            checks = check_report(Path(out_dir) / "report.html")
     click.echo(claims_table(metrics["claims"]))
+    if screenshots:
+        for c in checks:
+            state = "fits" if c.ok else (f"scrolls sideways ({c.scroll_width} px)"
+                                         if c.scroll_width != c.width else "an image is missing")
+            click.echo(f"report at {c.width} px: {state}; {c.screenshot}")
     click.echo(f"\nwrote {len(metrics['figures'])} figures, metrics.json, report.md and "
                f"report.html to {out_dir}/ in {metrics['wall_time_s']:.1f} s")
 
@@ -218,7 +242,8 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
 @cli.command(epilog=EXIT_CODES_EPILOG)
 @click.argument("run_file", type=click.Path(dir_okay=False))
 @click.option("--out", "out_path", type=click.Path(dir_okay=False),
-              help="Output .gif (or .mp4 with ffmpeg); default: RUN_FILE with .gif.")
+              help="Output .gif, or .mp4 (needs the video extra: pip install "
+              "'wipservo[video]'); default: RUN_FILE with .gif.")
 @click.option("--fps", default=25, show_default=True, type=click.IntRange(1, 120),
               help="Frames per second.")
 @click.option("--speed", type=click.FloatRange(min=0.0, min_open=True),
@@ -226,15 +251,33 @@ def reproduce(out_dir: str, quick: bool, engine: str | None, extended: bool) -> 
 @handle_errors
 def animate(run_file: str, out_path: str | None, fps: int, speed: float | None) -> None:
     """Animate a saved run (.npz from --out): top view and side view of the body."""
+    from tqdm import tqdm
+
     from .._atomic import ensure_writable_file
     from ..viz.animate import animate_from_npz
 
     target = Path(out_path) if out_path else Path(run_file).with_suffix(".gif")
     ensure_writable_file(target, "--out" if out_path else "output")
+    bar: Any = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=total, desc=f"wipservo: rendering {target.name}", unit="frame",
+                       file=sys.stderr, leave=False, mininterval=0.5,
+                       disable=not sys.stderr.isatty())
+        bar.update(done - bar.n)
+
+    t0 = time.perf_counter()
     try:
-        path = animate_from_npz(run_file, out_path, fps=fps, speed=speed)
-    except RuntimeError as exc:  # e.g. no ffmpeg for .mp4
+        path = animate_from_npz(run_file, out_path, fps=fps, speed=speed, progress=progress)
+    except RuntimeError as exc:  # e.g. ffmpeg failed
         raise ValueError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    n = bar.total if bar is not None else 0
+    click.echo(f"wipservo: rendered {n} frames in {time.perf_counter() - t0:.1f} s", err=True)
     click.echo(f"wrote {path}")
 
 

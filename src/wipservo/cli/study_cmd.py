@@ -59,6 +59,18 @@ def store_options(f: Any) -> Any:
     return f
 
 
+def require_store_extras(scheduler: str | None, export: tuple[str, ...]) -> None:
+    """Before any run: the optional packages ``--scheduler dask`` and ``--export parquet``
+    need (exit 2 naming the pip line, not a failure after the study ran)."""
+    from .._optional import require
+
+    if scheduler == "dask":
+        require("dask.distributed", "--scheduler dask")
+    if "parquet" in export:
+        require("pandas", "--export parquet")
+        require("pyarrow", "--export parquet")
+
+
 @click.command("study", epilog=EXIT_CODES_EPILOG)
 @click.argument("scenario_file", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", "name", help="Scenario name: annulus, balance, constant_velocity.")
@@ -108,6 +120,7 @@ def study(scenario_file: str | None, name: str | None, plant: str | None,
     from .main import _check_scenario_name, _parse_set
     from .scenarios_cmd import resolve_scenario_arg
 
+    require_store_extras(scheduler, export)
     if (scenario_file is None) == (name is None):
         raise ValueError("give a SCENARIO_FILE or --scenario NAME (exactly one)")
     scenario_file, name = resolve_scenario_arg(scenario_file, name, STUDY_SCENARIOS)

@@ -16,15 +16,11 @@ Needs the optional dependency gymnasium: ``pip install "wipservo[gym]"``.
 
 from __future__ import annotations
 
-try:
-    import gymnasium as _gym
-except ImportError as _exc:  # pragma: no cover - depends on the environment
-    raise ImportError(
-        "wipservo.envs needs gymnasium (>= 1.0), an optional dependency: "
-        "pip install 'wipservo[gym]'"
-    ) from _exc
+from .._optional import require
 
-from .wip_env import (
+_gym = require("gymnasium", "wipservo.envs (gymnasium >= 1.0)")
+
+from .wip_env import (  # noqa: E402 - after the gymnasium check
     BALANCE_OBS_NAMES,
     WIPBalanceEnv,
     WIPServoEnv,

@@ -29,7 +29,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from .._atomic import OutputError
+from .._atomic import OutputError, create_shared_file
 
 __all__ = ["STORE_NAME", "STORE_FORMAT", "RunStore", "StoreMismatchError", "OUR_FILES",
            "prepare_out_dir", "finish_out_dir", "clear_worst_runs", "read_store",
@@ -279,6 +279,10 @@ class RunStore:
         self.expected = 0
         existed = self.path.is_file() and self.path.stat().st_size > 0
         try:
+            # SQLite would create the file 0o644 & ~umask; its -wal and -shm files copy
+            # the database file's mode, so creating it with the umask's mode covers all
+            # three
+            create_shared_file(self.path)
             self._conn = sqlite3.connect(str(self.path), timeout=30.0)
         except sqlite3.Error as exc:
             raise damaged(self.path, exc) from None

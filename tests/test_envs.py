@@ -248,6 +248,8 @@ def test_servo_expert_reaches_goal_pfl_random_start():
     policy = env.expert_policy()
     _, rew, term, trunc, info = _episode(env, lambda o, i: policy(o, i))
     assert term and info["status"] == "done"
+    # done means stopped at the goal: the true speed there (it used to end driving through)
+    assert abs(env.state[4]) < env.rest_tolerance[0] and abs(env.state[5]) < 0.04
 
 
 def test_servo_lost_landmark_terminates_with_penalty():

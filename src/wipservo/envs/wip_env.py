@@ -443,7 +443,10 @@ class WIPServoEnv(_SimEnv):
         Action bounds [m/s], [rad/s]; actions are clipped to them.
     goal_tolerance : (float, float, float)
         The episode terminates with status ``done`` once |r - r*| [m], |e_theta| [rad]
-        and |beta| [rad] (true values) are all below these.
+        and |beta| [rad] (true values) are all below these *and* the robot is at rest
+        (``rest_tolerance``): done means stopped at the goal, not driving through it.
+    rest_tolerance : (float, float)
+        Bounds on the true |v| [m/s] and |omega| [rad/s] at ``done``.
     reward_weights : (float, float, float)
         ``(w_r, w_theta, w_beta)`` of the cost (see Notes).
     goal_bonus, failure_penalty : float
@@ -483,6 +486,7 @@ class WIPServoEnv(_SimEnv):
                  start_jitter: tuple[float, float, float] = (0.5, 0.3, 0.1),
                  v_max: float = 1.0, omega_max: float = 1.0,
                  goal_tolerance: tuple[float, float, float] = (0.05, 0.05, 0.05),
+                 rest_tolerance: tuple[float, float] = (0.02, 0.04),
                  reward_weights: tuple[float, float, float] = (1.0, 1.0, 0.1),
                  goal_bonus: float = 100.0, failure_penalty: float = 100.0,
                  render_mode: str | None = None) -> None:
@@ -505,6 +509,7 @@ class WIPServoEnv(_SimEnv):
         self.v_max = _check_positive("v_max", v_max)
         self.omega_max = _check_positive("omega_max", omega_max)
         self.goal_tolerance = tuple(float(x) for x in goal_tolerance)
+        self.rest_tolerance = tuple(float(x) for x in rest_tolerance)
         self.reward_weights = tuple(float(x) for x in reward_weights)
         self.goal_bonus, self.failure_penalty = float(goal_bonus), float(failure_penalty)
         self._init_render(render_mode, self.action_dt)
@@ -616,9 +621,12 @@ class WIPServoEnv(_SimEnv):
         obs, info = self._observe()
         e_r, e_th, beta = info["e_r"], info["e_theta"], info["beta"]
         tr, tt, tb = self.goal_tolerance
-        if status is None and abs(e_r) < tr and abs(e_th) < tt and abs(beta) < tb:
+        s = self._sim.state
+        at_rest = abs(s[S_V]) < self.rest_tolerance[0] and abs(s[S_OMEGA]) < \
+            self.rest_tolerance[1]
+        if status is None and abs(e_r) < tr and abs(e_th) < tt and abs(beta) < tb and at_rest:
             # end the run as the simulator would (final record, status, message)
-            status = self._sim.end("done", f"goal reached at t = {self.t:.2f} s")
+            status = self._sim.end("done", f"goal reached at t = {self.t:.2f} s, at rest")
             info["status"], info["message"] = self._sim.status, self._sim.message
         terminated = status in ("done",) + _END_FAIL
         truncated = not terminated and (self._steps >= self.max_episode_steps

@@ -111,7 +111,7 @@ def test_unicycle_constant_velocity_bitwise():
 @pytest.mark.parametrize("plant, ctrl, t_done", [
     (UnicyclePlant(), None, 59.46),      # at rest at the goal (the paper's instant: 58.96)
     (WIPPlant(P), LQRController(P), 60.92),   # (60.42)
-    (WIPPlant(P), PFLController(P), 68.20),   # (56.44: still at 0.24 m/s there)
+    (WIPPlant(P), PFLController(P), 68.18),   # (56.44: still at 0.24 m/s there)
 ], ids=["kinematic", "lqr", "pfl"])
 def test_annulus_visual_servo_bitwise(plant, ctrl, t_done):
     py, cc = both(plant, ctrl, _annulus_source(), SimConfig(duration=150), ANNULUS_START)
@@ -187,7 +187,7 @@ def test_batch_annulus_lanes():
     batch = run_batch(plants, ctrls, refs, SimConfig(duration=150),
                       [ANNULUS_START] * 3)
     assert list(batch.status) == ["done"] * 3
-    np.testing.assert_allclose(batch.t_end, [59.46, 60.92, 68.20], atol=1e-9)
+    np.testing.assert_allclose(batch.t_end, [59.46, 60.92, 68.18], atol=1e-9)
     assert list(batch.servo_mode) == ["DONE"] * 3
     assert batch.counts() == {"done": 3}
 

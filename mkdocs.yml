@@ -21,6 +21,8 @@ nav:
   - The model (equations.md): equations.md
   - Design: design.md
   - The engine: engine.md
+  - Wheel contact (lift and slip): contact.md
+  - ROS 2 and MCAP: ros2.md
   - Parameter reference: parameters.md
   - API reference:
       - wipservo.params: api/params.md

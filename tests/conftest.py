@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import pytest
 
+# Before any test module imports mujoco: the package picks MuJoCo's offscreen GL backend
+# (egl, else osmesa) at its import, and mujoco fixes its backend when it is imported (glfw,
+# which aborts the process at the first render without a display).
+import wipservo.plants.mujoco  # noqa: F401
+
 #: The execution modes of the one closed loop (wipservo.sim.episode.tick).
 ENGINE_MODES = ("python", "compiled")
 

@@ -14,9 +14,12 @@ from wipservo.dynamics import contact
 from wipservo.dynamics.integrate import wip_rk4_step
 from wipservo.params import WIPParams
 
-mujoco = pytest.importorskip("mujoco")
-
+# the package module first: it picks MuJoCo's offscreen GL backend (egl / osmesa) before
+# mujoco is imported (mujoco fixes its backend at import; glfw would abort a later render
+# in this process without a display)
 from wipservo.plants.mujoco import GroundSpec, MuJoCoPlant  # noqa: E402
+
+mujoco = pytest.importorskip("mujoco")
 
 P = WIPParams()
 U = np.array([-15.0, 15.0])

@@ -95,6 +95,8 @@ def main(argv: list[str]) -> int:
         for topic, r in readers.items():
             for msg in r.take(N=100):
                 idle = False
+                if dds.is_lifecycle(msg):  # the peer went away: no message
+                    continue
                 got += 1
                 ok = dds.accept(topic, msg, types[topic])
                 print(json.dumps({"topic": topic, "ok": ok, "floats": floats(msg),

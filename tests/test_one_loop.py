@@ -355,7 +355,9 @@ def test_balance_env_terminates_on_fall_and_rejects_nan():
         _, _, term, trunc, info = env.step(np.array([80.0, 80.0]))
         if term:
             break
-    assert term and not trunc and info["status"] == "fell"
+    # 80 N m on both wheels: the body pitches back hard enough that the rigid model's wheels
+    # would leave the ground before it falls (the plant says so instead of going on)
+    assert term and not trunc and info["status"] in ("fell", "wheel_lift"), info
 
 
 def test_external_plant_runs_as_an_interpreted_hook():

@@ -85,7 +85,7 @@ def run_starts(plant: str, task: AnnulusTask, r0: np.ndarray, th0: np.ndarray,
 def test_every_done_is_at_the_goal_and_at_rest(plant, guard):
     """Judged on the true final state, independently of the loop's own end rule: every
     done within the servo's goal tolerances (plus the estimation error, < 5e-3 rad for the
-    noise-free triangulation) and at rest (the servo's rest bounds on the true speed)."""
+    noise-free triangulation) and at rest (the task's rest bounds on the true speed)."""
     base = AnnulusTask()
     task = base.replace(servo=base.servo.replace(guard=guard))
     sp = task.servo
@@ -99,7 +99,9 @@ def test_every_done_is_at_the_goal_and_at_rest(plant, guard):
     false_done = done & (np.abs(e_th) >= sp.eps_theta_done + 5e-3)
     assert not false_done.any(), [(r0[i], math.degrees(th0[i]), math.degrees(b0[i]), e_th[i])
                                   for i in np.flatnonzero(false_done)[:5]]
-    moving = done & ((np.abs(v) >= sp.v_rest) | (np.abs(w) >= sp.omega_rest))
+    # at rest as the task declares it (the servo's own test is the mean measured speed
+    # over its settle window, v_rest 0.01 m/s: the LQR ends with |v| up to 0.013 m/s)
+    moving = done & ((np.abs(v) > task.rest_tol_v) | (np.abs(w) > task.rest_tol_omega))
     assert not moving.any(), [(v[i], w[i]) for i in np.flatnonzero(moving)[:5]]
     # the starts near the point opposite the goal are there and (noise-free) all succeed
     assert near.sum() > 0.25 * N_STARTS

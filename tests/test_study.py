@@ -124,7 +124,7 @@ def test_parallel_study_equals_serial():
 def test_breakdowns_sum_to_n_runs_and_ci_matches():
     # a tight time limit: some runs time out, others (tracked image theta under pixel
     # noise and a spread of start positions) end done in time
-    base = {**FAST_KIN, "task": {"duration": 58.0}}
+    base = {**FAST_KIN, "task": {"duration": 59.5}}  # done is at rest: about 59.5 s
     st = run_study("annulus", "kinematic", 8, 0, {"pixel_std": 0.3, "x0_std": 0.3},
                    base=base)
     assert sum(st.breakdown.values()) == st.n_runs == 8

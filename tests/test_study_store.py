@@ -113,7 +113,8 @@ def test_killed_study_resumes_to_the_identical_result(tmp_path: Path, sig: int,
         p = subprocess.Popen([*CLI, *STUDY_ARGS, "--jobs", "2", "--out", str(out)],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                              preexec_fn=_default_sigint)
-        deadline = time.time() + 60
+        # generous: workers may compile their kernels first on a cold, loaded machine
+        deadline = time.time() + 400
         while time.time() < deadline and not (out / STORE_NAME).exists():
             time.sleep(0.05)
         committed = 0

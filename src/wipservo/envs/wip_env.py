@@ -47,7 +47,7 @@ BALANCE_OBS_NAMES = ("rho", "rhodot", "v", "omega", "v_err", "omega_err")
 #: rad, rad/s, m/s, rad/s, m/s, rad/s.
 BALANCE_OBS_HIGH = np.array([math.pi, 50.0, 20.0, 50.0, 40.0, 100.0])
 
-_END_FAIL = ("fell", "diverged", "lost_landmark")
+_END_FAIL = ("fell", "diverged", "lost_landmark", "off_goal", "wheel_lift", "wheel_slip")
 
 
 def state_from_observation(obs: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -385,7 +385,7 @@ class WIPBalanceEnv(_SimEnv):
             a = np.clip(a, -1.0, 1.0) * self.torque_limit
         self._tau[:] = np.clip(a, -self.torque_limit, self.torque_limit)
         status = self._advance()
-        terminated = status in ("fell", "diverged")
+        terminated = status in ("fell", "diverged", "wheel_lift", "wheel_slip")
         truncated = not terminated and (self._steps >= self.max_episode_steps
                                         or status is not None)
         if truncated and self._sim.status is None:  # close the record like a finished run

@@ -423,4 +423,11 @@ class Participant:
         """Up to ``n`` received messages that pass :func:`accept` (the others are logged
         and dropped)."""
         cls = cls or TOPIC_TYPES[ros_name]
-        return [m for m in reader.take(N=n) if accept(ros_name, m, cls, limits)]
+        return [m for m in reader.take(N=n)
+                if not is_lifecycle(m) and accept(ros_name, m, cls, limits)]
+
+
+def is_lifecycle(sample: Any) -> bool:
+    """True for a DDS instance-state notification (Cyclone's ``InvalidSample``: a writer
+    that went away or disposed its instance), which carries no message to validate."""
+    return type(sample).__name__ == "InvalidSample"

@@ -30,7 +30,7 @@ from ..sim import (
     WIPPlant,
     simulate,
 )
-from ..vision import landmark_points, project_points
+from ..vision import landmark_points, project_points, wrap_angle
 from ._engine import default_engine
 from .controllers import make_controller
 from .physics import describe_plant, make_plant, plant_model
@@ -394,7 +394,7 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
     # estimation errors over every frame (each estimate beside its truth), as the episode
     # state sums them (the same sequential sums: a study row equals its replay's)
     ok = np.isfinite(fr["theta_err"]) & np.isfinite(fr["theta_err_true"])
-    d = np.array([_wrap(a - b) for a, b in zip(fr["theta_err"][ok], fr["theta_err_true"][ok],
+    d = np.array([wrap_angle(a - b) for a, b in zip(fr["theta_err"][ok], fr["theta_err_true"][ok],
                                                strict=True)])
     out["theta_est_max_err"] = float(np.max(np.abs(d))) if len(d) else None
     out["theta_est_rms_err"] = _seq_rms(d) if len(d) else None
@@ -413,12 +413,6 @@ def annulus_metrics(res: SimResult, task: AnnulusTask, camera: CameraParams) -> 
 def _seq_rms(x: np.ndarray) -> float:
     """sqrt(mean(x^2)) with the squares summed in order (as the episode state does)."""
     return float(math.sqrt(float(np.cumsum(np.asarray(x) ** 2)[-1]) / len(x)))
-
-
-def _wrap(a: float) -> float:
-    from ..vision import wrap_angle
-
-    return float(wrap_angle(a))
 
 
 def dots_in_image(frames: dict[str, np.ndarray], camera: CameraParams) -> np.ndarray:

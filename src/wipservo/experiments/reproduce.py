@@ -316,8 +316,9 @@ def stopped_time_notes(metrics: Mapping[str, Any]) -> list[str]:
     """What changed with "done means stopped at the goal" (issue 18), from the metrics:
     the paper's instant against the stopped time per plant, and the C12 check it flips."""
     tm = metrics["task_metrics"]
-    lines = ["`done` means at the goal *and at rest* (measured |v| < v_rest, |omega| < "
-             "omega_rest for settle_time, judged on the true state). The paper's instant, "
+    lines = ["`done` means at the goal *and at rest* (the mean measured |v| < v_rest and "
+             "|omega| < omega_rest over a settle_time window inside the tolerances; the "
+             "true state then judged against the task's tolerances). The paper's instant, "
              "the first frame inside the goal tolerances, is kept beside it:", ""]
     for plant, m in tm.items():
         if m.get("goal_time") is not None and m.get("completion_time") is not None:

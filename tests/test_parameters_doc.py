@@ -33,8 +33,13 @@ def test_every_schema_key_and_perturbation_is_listed():
         assert f"## `[{table}]`" in text
         for key, f in fields.items():
             assert f"| `{key}` | {f.allowed().replace('|', chr(92) + '|')} |" in text, (table, key)
+    from wipservo.experiments.assemble import LEGACY_KEYS
+
     for key in PERTURBATIONS:
-        assert f"| `{key}` |" in text
+        if key in LEGACY_KEYS:  # listed as "`old` = `TABLE.KEY`"
+            assert f"`{key}` = `{LEGACY_KEYS[key]}`" in text
+        else:
+            assert f"| `{key}` |" in text
 
 
 def test_reference_follows_its_sources():

@@ -23,35 +23,34 @@ OUT = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
 
 def sources() -> dict[str, Any]:
-    """Everything the reference is generated from, in one place."""
-    from wipservo.control.servo import ServoParams
-    from wipservo.experiments.annulus import AnnulusTask
-    from wipservo.experiments.schema import SCENARIO_TABLES, SYNONYMS, TABLES
+    """Everything the reference is generated from, in one place: the declarations
+    (wipservo.params.declare) behind the schema's tables and the study's keys."""
+    from wipservo.experiments.assemble import LEGACY_KEYS
+    from wipservo.experiments.schema import DECLARING, SCENARIO_TABLES, SYNONYMS, TABLES
     from wipservo.experiments.study import PERTURBATIONS
-    from wipservo.params import CameraParams, LandmarkParams, WIPParams
-    from wipservo.params.image import ImageParams
-    from wipservo.sim import SimConfig, VisionNoise
-    from wipservo.sim.actuators import MotorLag, Push
-    from wipservo.sim.sensors import SensorNoise
 
     return {
         "tables": TABLES,
         "scenario_tables": SCENARIO_TABLES,
         "synonyms": SYNONYMS,
-        # table -> the dataclass whose fields it sets (defaults and docs come from it)
-        "dataclasses": {"robot": WIPParams, "camera": CameraParams,
-                        "camera.image": ImageParams, "landmark": LandmarkParams,
-                        "task": AnnulusTask, "servo": ServoParams, "noise": VisionNoise,
-                        "sim": SimConfig},
-        # components reachable from Python (and through study perturbations) only
-        "python_only": [SensorNoise, MotorLag, Push],
-        "perturbations": PERTURBATIONS,
+        # table -> the dataclass that declares its fields (defaults, units, meanings)
+        "dataclasses": DECLARING,
+        "python_only": [],
+        "perturbations": {k: v for k, v in PERTURBATIONS.items() if k not in LEGACY_KEYS},
+        "legacy": LEGACY_KEYS,
     }
 
 
 # ----------------------------------------------------------------------------- helpers
 def param_docs(cls: type) -> dict[str, str]:
-    """``name -> description`` from the numpydoc ``Parameters`` section of ``cls``."""
+    """``name -> description`` from the declarations of ``cls`` (unit and whether a
+    study may perturb it), else from its numpydoc ``Parameters`` section."""
+    from wipservo.params.declare import declared
+
+    dec = declared(cls)
+    if dec:
+        return {k: _rst(p.doc + (f" [{p.unit}]" if p.unit else "")
+                        + (" (perturbable)" if p.perturb else "")) for k, p in dec.items()}
     doc = inspect.getdoc(cls) or ""
     m = re.search(r"^Parameters\n-+\n(.*?)(?:\n\S[^\n]*\n-+\n|\Z)", doc, re.S | re.M)
     out: dict[str, str] = {}
@@ -131,8 +130,10 @@ def render(src: dict[str, Any]) -> str:
         "Every table of a scenario file (`[robot]`, `[servo]`, ...) and every `--set "
         "TABLE.KEY=VALUE` flag takes the keys below; values are checked against the "
         "*allowed* column before any run (`wipservo.experiments.schema`). Defaults and "
-        "meanings come from the dataclass behind each table (its numpydoc `Parameters` "
-        "section); units are SI, angles in radians unless a name ends in `_deg`.",
+        "meanings come from the one declaration of each field (wipservo.params.declare, "
+        "in the dataclass behind its table); units are SI, angles in radians unless a "
+        "name ends in `_deg`. A *perturbable* key is also a study perturbation "
+        "`TABLE.KEY` (`--perturb`, `[study.perturbations]`) and a sweep axis.",
         "",
     ]
     synonyms = src["synonyms"]
@@ -179,7 +180,11 @@ def render(src: dict[str, Any]) -> str:
         hi = ")" if not k.high_inclusive else "]"
         allowed = "true or false" if k.kind == "bool" else f"{lo}{_fmt(k.low)}, {_fmt(k.high)}{hi}"
         lines.append(f"| `{key}` | {k.group} | {k.kind} | {allowed} | {_cell(k.doc)} |")
-    lines += ["", "## Components set from Python only", ""]
+    lines += ["", "Earlier flat names, still accepted (each draws the same numbers as its "
+              "`TABLE.KEY`): " + ", ".join(f"`{a}` = `{b}`" for a, b in src["legacy"].items())
+              + ".", ""]
+    if src["python_only"]:
+        lines += ["## Components set from Python only", ""]
     for cls in src["python_only"]:
         docs, defs = param_docs(cls), defaults(cls)
         lines += [f"### `{_qual(cls)}`", "", "| field | default | meaning |", "|---|---|---|"]

@@ -19,7 +19,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..errors import InputError
 from ..params._validate import check_real, check_unknown_keys
+from ..params.declare import param, validate
 
 __all__ = ["ServoParams", "SwitchedServoController", "ServoMeasurement", "ServoOutput",
            "servo_law", "MODE_NAMES", "ROT", "SPIRAL", "FINAL", "DONE", "GUARDS",
@@ -57,120 +59,92 @@ N_MEM = 16
 
 @dataclass(frozen=True)
 class ServoParams:
-    """Gains and geometry of the switched controller (defaults: equations.md 6.4).
+    """Gains and geometry of the switched controller (defaults: equations.md 6.4): the
+    ``[servo]`` table, declared once below (``beta_s_deg`` is accepted for ``beta_s``).
 
-    Parameters
-    ----------
-    beta_s : float
-        Spiral bearing [rad] (25 deg); must be below the camera's half field of view.
-    r_min, r_max : float
-        Annulus radii [m].
-    r_star : float
-        Goal distance from the landmark [m], inside the annulus.
-    v0 : float
-        Spiral speed [m/s].
-    omega_max : float
-        Yaw-rate command limit [rad/s].
-    k_beta : float
-        Bearing gain [1/s].
-    k_r : float
-        Radial gain of the final approach [1/s].
-    eps_beta, eps_r, eps_theta : float
-        Switching tolerances: bearing [rad], range [m], angular position [rad].
-    dwell : float
-        Minimum time in a mode before a guard may fire [s] (no chattering on a guard).
-    final : str
-        ``"A"`` radial approach (default) or ``"B"`` h-only two-dot IBVS (5.5).
-    k_ibvs : float
-        Gain of the FINAL variant B [1/s].
-    radius_margin : float
-        Stopping-distance margin [m]: the spirals switch at r_min + margin and
-        r_max - margin, so that a robot with velocity lag (the WIP) stops inside the
-        annulus (the optional remedy of equations.md 6.6; 0 = the paper's controller).
-    eps_theta_done : float
-        DONE tolerance on the angular position error |theta_tilde| [rad]: DONE needs
-        |e_r| < eps_r, |e_beta| < eps_beta *and* |e_theta| < eps_theta_done, and the robot
-        at rest there (``v_rest``, ``omega_rest``, ``settle_time``). A FINAL that
-        converges in r and beta away from theta* re-plans (ROT -> SPIRAL) instead.
-    v_rest, omega_rest : float
-        DONE needs the mean measured speed |v| < v_rest [m/s] and yaw rate |omega| <
-        omega_rest [rad/s] (odometry) over a window inside the goal tolerances ...
-    settle_time : float
-        ... of this length [s]: the robot has stopped at the goal (the FINAL law keeps
-        acting meanwhile, so a stop that overshoots is brought back).
-    guard : {"paper", "predictive"}
-        ``"paper"``: the kinematic switching rules of equations.md 6.4 (the faithful
-        controller). ``"predictive"`` (beyond the paper): the spirals end, and the goal
-        bearing counts as reached, when the *predicted* stopping point of the balancing
-        robot reaches the boundary / theta* (see :func:`servo_law`), and ROT hands over
-        only once the robot has stopped (|v| < v_stop).
-    stop_time : float
-        Predictive guard: stopping distance per unit forward speed, D = stop_time |v| [s],
-        identified from the balance controller's closed loop
-        (:func:`wipservo.experiments.annulus.guard_model`); 0 for the kinematic unicycle.
-    stop_pad : float
-        Predictive guard: fixed radial pad [m] added to D (the inverse-response excursion
-        of the WIP at the start of the next leg, plus a safety pad).
-    v_stop : float
-        Predictive guard: speed [m/s] below which ROT counts the robot as stopped.
-    yaw_lag : float
-        Predictive guard: effective lag [s] of the balance controller's yaw-rate loop
-        (identified like ``stop_time``); the bearing laws act on the predicted bearing
-        beta + yaw_lag * d(beta)/dt (phase lead), so the bearing does not overshoot
-        its target when a rotation stops. 0 for the kinematic unicycle.
+    ``guard = "paper"`` keeps the kinematic switching rules of equations.md 6.4 (the
+    faithful controller); ``"predictive"`` (beyond the paper) ends the spirals, and counts
+    the goal bearing as reached, when the *predicted* stopping point of the balancing
+    robot reaches the boundary / theta* (:func:`servo_law`); ROT then hands over only
+    once the robot has stopped (|v| < v_stop). ``stop_time`` and ``yaw_lag`` are
+    identified from the balance controller's closed loop
+    (:func:`wipservo.experiments.annulus.guard_model`) unless given. DONE needs
+    |e_r| < eps_r, |e_beta| < eps_beta, |e_theta| < eps_theta_done and the robot at rest
+    (mean measured |v| < v_rest, |omega| < omega_rest over settle_time); a FINAL that
+    converges in r and beta away from theta* re-plans (ROT -> SPIRAL).
     """
 
-    beta_s: float = math.radians(25.0)
-    r_min: float = 1.5
-    r_max: float = 4.5
-    r_star: float = 2.5
-    v0: float = 0.4
-    omega_max: float = 1.0
-    k_beta: float = 2.0
-    k_r: float = 0.5
-    eps_beta: float = 0.01
-    eps_r: float = 0.01
-    eps_theta: float = 1e-3
-    dwell: float = 0.0
-    final: str = "A"
-    k_ibvs: float = 0.5
-    radius_margin: float = 0.0
-    eps_theta_done: float = 0.05
-    guard: str = "paper"
-    stop_time: float = 0.0
-    stop_pad: float = 0.0
-    v_stop: float = 0.02
-    yaw_lag: float = 0.0
-    v_rest: float = 0.01
-    omega_rest: float = 0.02
-    settle_time: float = 0.5
+    beta_s: float = param(math.radians(25.0), "spiral bearing (below the camera's half "
+                          "field of view)", "rad", low=0.0, high=math.pi / 2, low_open=True,
+                          high_open=True, perturb=True)
+    r_min: float = param(1.5, "inner annulus radius", "m", low=0.0, high=1e4, low_open=True,
+                         perturb=True)
+    r_max: float = param(4.5, "outer annulus radius (above r_min)", "m", low=0.0, high=1e4,
+                         low_open=True, perturb=True)
+    r_star: float = param(2.5, "goal distance from the landmark, in [r_min, r_max]", "m",
+                          low=0.0, high=1e4, low_open=True, perturb=True)
+    v0: float = param(0.4, "spiral speed", "m/s", low=0.0, high=1e3, low_open=True,
+                      perturb=True)
+    omega_max: float = param(1.0, "yaw-rate command limit", "rad/s", low=0.0, high=1e3,
+                             low_open=True, perturb=True)
+    k_beta: float = param(2.0, "bearing gain", "1/s", low=0.0, high=1e4, low_open=True,
+                          perturb=True)
+    k_r: float = param(0.5, "radial gain of the final approach", "1/s", low=0.0, high=1e4,
+                       low_open=True, perturb=True)
+    eps_beta: float = param(0.01, "bearing switching tolerance", "rad", low=0.0, high=10.0,
+                            low_open=True, perturb=True)
+    eps_r: float = param(0.01, "range switching tolerance", "m", low=0.0, high=100.0,
+                         low_open=True, perturb=True)
+    eps_theta: float = param(1e-3, "angular-position switching tolerance", "rad", low=0.0,
+                             high=10.0, low_open=True, perturb=True)
+    dwell: float = param(0.0, "minimum time in a mode before a guard may fire", "s",
+                         low=0.0, high=1e4, perturb=True)
+    final: str = param("A", "FINAL variant: A radial approach, B h-only two-dot IBVS "
+                       "(equations.md 5.5)", choices=("A", "B"))
+    k_ibvs: float = param(0.5, "gain of the FINAL variant B", "1/s", low=0.0, high=1e4,
+                          low_open=True, perturb=True)
+    radius_margin: float = param(0.0, "stopping-distance margin: the spirals switch at "
+                                 "r_min + margin and r_max - margin (equations.md 6.6; "
+                                 "below half the annulus width)", "m", low=0.0, high=1e3,
+                                 perturb=True)
+    eps_theta_done: float = param(0.05, "DONE tolerance on |theta_tilde|", "rad", low=0.0,
+                                  high=10.0, low_open=True, perturb=True)
+    guard: str = param("paper", "switching rules: paper (equations.md 6.4) or predictive "
+                       "(the predicted stopping point, beyond the paper)",
+                       choices=GUARDS)
+    stop_time: float = param(0.0, "predictive guard: stopping distance per unit speed, "
+                             "D = stop_time |v| (stop_time, stop_pad and yaw_lag all 0: "
+                             "identified from the balance loop; 0 for the unicycle)", "s",
+                             low=0.0, high=1e3, perturb=True)
+    stop_pad: float = param(0.0, "predictive guard: fixed radial pad added to D", "m",
+                            low=0.0, high=1e3, perturb=True)
+    v_stop: float = param(0.02, "predictive guard: speed below which ROT counts the robot "
+                          "as stopped", "m/s", low=0.0, high=1e3, low_open=True,
+                          perturb=True)
+    yaw_lag: float = param(0.0, "predictive guard: effective lag of the yaw-rate loop, "
+                           "for the bearing's phase lead", "s", low=0.0, high=1e3,
+                           perturb=True)
+    v_rest: float = param(0.01, "DONE: mean measured |v| below this over settle_time",
+                          "m/s", low=0.0, high=1e3, low_open=True, perturb=True)
+    omega_rest: float = param(0.02, "DONE: mean measured |omega| below this over "
+                              "settle_time", "rad/s", low=0.0, high=1e3, low_open=True,
+                              perturb=True)
+    settle_time: float = param(0.5, "DONE: length of the rest window inside the goal "
+                               "tolerances", "s", low=0.0, high=1e4, perturb=True)
 
     def __post_init__(self) -> None:
+        validate(self)
         o = "ServoParams"
-        if self.guard not in GUARDS:
-            raise ValueError(f"ServoParams.guard = {self.guard!r}: allowed "
-                             + " or ".join(repr(k) for k in GUARDS))
-        for name in ("eps_theta_done", "v_stop", "v_rest", "omega_rest"):
-            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
-        for name in ("stop_time", "stop_pad", "yaw_lag", "settle_time"):
-            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0,
-                                                      low_inclusive=True))
-        for name in ("v0", "omega_max", "k_beta", "k_r", "eps_beta", "eps_r", "eps_theta",
-                     "r_min", "k_ibvs"):
-            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0))
-        object.__setattr__(self, "beta_s", check_real(o, "beta_s", self.beta_s, low=0.0,
-                                                      high=math.pi / 2, high_inclusive=False))
-        object.__setattr__(self, "dwell", check_real(o, "dwell", self.dwell, low=0.0,
-                                                     low_inclusive=True))
-        object.__setattr__(self, "r_max", check_real(o, "r_max", self.r_max, low=self.r_min))
-        object.__setattr__(self, "r_star", check_real(o, "r_star", self.r_star, low=self.r_min,
-                                                      high=self.r_max, low_inclusive=True))
+        if not self.r_max > self.r_min:
+            raise InputError(f"{o}.r_max = {self.r_max!r}: out of range, allowed "
+                             f"> r_min = {self.r_min:g}")
+        if not self.r_min <= self.r_star <= self.r_max:
+            raise InputError(f"{o}.r_star = {self.r_star!r}: out of range, allowed "
+                             f"in [r_min, r_max] = [{self.r_min:g}, {self.r_max:g}]")
         half = 0.5 * (self.r_max - self.r_min)
-        object.__setattr__(self, "radius_margin", check_real(
-            o, "radius_margin", self.radius_margin, low=0.0, high=half, low_inclusive=True,
-            high_inclusive=False))
-        if self.final not in ("A", "B"):
-            raise ValueError(f"ServoParams.final = {self.final!r}: allowed 'A' or 'B'")
+        if not self.radius_margin < half:
+            raise InputError(f"{o}.radius_margin = {self.radius_margin!r}: out of range, "
+                             f"allowed in [0, {half:g}) (half the annulus width)")
 
     def replace(self, **changes: Any) -> ServoParams:
         """A validated copy with some fields changed."""

@@ -7,25 +7,18 @@ balance controller.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ..control.servo import MODE_NAMES, ServoParams, SwitchedServoController
+from ..control.servo import MODE_NAMES, SwitchedServoController
 from ..dynamics.state import WIPState
-from ..params import CameraParams, ImageParams, WIPParams
-from ..params._validate import check_real, check_unknown_keys
-from ..params.landmark import LandmarkParams
+from ..params import CameraParams, WIPParams
 from ..sim import (
-    GoalTolerance,
     SimConfig,
     SimResult,
-    ThetaTracking,
     UnicyclePlant,
-    VisionNoise,
     VisualServoSource,
     WIPPlant,
     simulate,
@@ -34,6 +27,7 @@ from ..vision import landmark_points, project_points, wrap_angle
 from ._engine import default_engine
 from .controllers import make_controller
 from .physics import describe_plant, make_plant, plant_model
+from .task import AnnulusTask, start_state
 
 __all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in_image",
            "guard_model", "with_guard_model",
@@ -41,126 +35,6 @@ __all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_violation", "dots_in
 
 PLANTS = ("kinematic", "lqr", "pfl")
 N_DOTS = 5  # dots of the landmark (equations.md 5.1)
-
-
-@dataclass(frozen=True)
-class AnnulusTask:
-    """Geometry and options of the annulus task (defaults: equations.md 6.4).
-
-    Parameters
-    ----------
-    landmark : LandmarkParams
-        Landmark at the origin facing theta* = 90 deg by default.
-    r0 : float
-        Start distance from the landmark [m].
-    theta0 : float
-        Start polar angle about the landmark [rad] (-45 deg: the lower right).
-    beta0 : float
-        Start bearing of the landmark from the heading [rad] (0: facing it).
-    servo : ServoParams
-        Switched-controller gains and annulus radii.
-    duration : float
-        Time limit [s]; the run ends ``timeout`` after it.
-    method : str
-        Feature pitch correction ("exact", "first_order", "raw", "h_only").
-    theta_source : str
-        "image" (triangulation, 5.2) or "true" (simulator value, flagged).
-    noise : VisionNoise
-        Camera-pipeline imperfections.
-    lost_timeout : float
-        Seconds the landmark centre may be out of view before ``lost_landmark``.
-    theta_tracking : bool
-        Track the triangulated theta over frames (odometry prediction, mirror-root
-        disambiguation; :class:`~wipservo.sim.visual.ThetaTracking`); ``False`` uses the
-        raw per-frame triangulation, which pixel noise can flip to the mirror solution.
-    image : ImageParams
-        The camera model (``[camera.image]``): projected points (default) or rendered.
-    goal_tol_r, goal_tol_theta, goal_tol_beta : float
-        What ``done`` means, judged on the true state when the servo declares DONE:
-        |r - r*| [m], |theta - theta*| [rad], |beta| [rad] (else ``off_goal``).
-    rest_tol_v, rest_tol_omega : float
-        ... and the true |v| [m/s], |omega| [rad/s] at rest.
-    """
-
-    landmark: LandmarkParams = field(default_factory=LandmarkParams)
-    r0: float = 4.0
-    theta0: float = -math.pi / 4
-    beta0: float = 0.0
-    servo: ServoParams = field(default_factory=ServoParams)
-    duration: float = 150.0
-    method: str = "exact"
-    theta_source: str = "image"
-    noise: VisionNoise = field(default_factory=VisionNoise)
-    lost_timeout: float = 0.0
-    theta_tracking: bool = True
-    image: ImageParams = field(default_factory=ImageParams)
-    goal_tol_r: float = 0.02
-    goal_tol_theta: float = 0.1
-    goal_tol_beta: float = 0.02
-    rest_tol_v: float = 0.02
-    rest_tol_omega: float = 0.04
-
-    def __post_init__(self) -> None:
-        o = "AnnulusTask"
-        if not isinstance(self.theta_tracking, bool):
-            raise ValueError(f"AnnulusTask.theta_tracking = {self.theta_tracking!r}: "
-                             "expected true or false")
-        object.__setattr__(self, "r0", check_real(o, "r0", self.r0, low=0.0))
-        object.__setattr__(self, "theta0", check_real(o, "theta0", self.theta0))
-        object.__setattr__(self, "beta0", check_real(o, "beta0", self.beta0, low=-math.pi,
-                                                     high=math.pi))
-        object.__setattr__(self, "duration", check_real(o, "duration", self.duration,
-                                                        low=0.0))
-        for name in ("goal_tol_r", "goal_tol_theta", "goal_tol_beta", "rest_tol_v",
-                     "rest_tol_omega"):
-            object.__setattr__(self, name, check_real(o, name, getattr(self, name),
-                                                      low=0.0))
-
-    @property
-    def goal_xy(self) -> tuple[float, float]:
-        """Goal position: r* in front of the landmark along its normal [m]."""
-        lx, ly = self.landmark.position_xy
-        f = self.landmark.facing
-        return lx + self.servo.r_star * math.cos(f), ly + self.servo.r_star * math.sin(f)
-
-    def source_options(self) -> dict[str, Any]:
-        """Keyword arguments of :class:`~wipservo.sim.VisualServoSource` for this task."""
-        return {"method": self.method, "theta_source": self.theta_source, "noise": self.noise,
-                "lost_timeout": self.lost_timeout,
-                "theta_tracking": ThetaTracking(enabled=self.theta_tracking),
-                "image": self.image, "goal": self.goal_tolerance}
-
-    @property
-    def goal_tolerance(self) -> GoalTolerance:
-        """The end rule's judge of a DONE (:class:`~wipservo.sim.visual.GoalTolerance`)."""
-        return GoalTolerance(r_star=self.servo.r_star, r=self.goal_tol_r,
-                             theta=self.goal_tol_theta, beta=self.goal_tol_beta,
-                             v=self.rest_tol_v, omega=self.rest_tol_omega)
-
-    def replace(self, **changes: Any) -> AnnulusTask:
-        """A validated copy with some fields changed."""
-        check_unknown_keys("AnnulusTask", changes, {f.name for f in dataclasses.fields(self)})
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-able description (angles in radians)."""
-        return {"landmark": self.landmark.to_dict(), "r0": self.r0, "theta0": self.theta0,
-                "beta0": self.beta0, "servo": self.servo.to_dict(), "duration": self.duration,
-                "method": self.method, "theta_source": self.theta_source,
-                "noise": self.noise.to_dict(), "lost_timeout": self.lost_timeout,
-                "theta_tracking": self.theta_tracking, "goal_tol_r": self.goal_tol_r,
-                "goal_tol_theta": self.goal_tol_theta, "goal_tol_beta": self.goal_tol_beta,
-                "rest_tol_v": self.rest_tol_v, "rest_tol_omega": self.rest_tol_omega, **(
-                    {"image": self.image.to_dict()} if self.image.rendered else {})}
-
-
-def start_state(task: AnnulusTask) -> WIPState:
-    """Initial state at (r0, theta0) about the landmark with bearing beta0, at rest."""
-    lx, ly = task.landmark.position_xy
-    x = lx + task.r0 * math.cos(task.theta0)
-    y = ly + task.r0 * math.sin(task.theta0)
-    psi = task.theta0 + math.pi - task.beta0
-    return WIPState(x=x, y=y, psi=(psi + math.pi) % (2 * math.pi) - math.pi)
 
 
 def run_annulus(plant: str = "pfl", *, robot: WIPParams | None = None,

@@ -77,7 +77,7 @@ _OVERRIDES = {
     "controller_friction", "lqr_weights", "lqr_Q", "lqr_R", "lqr_Q_diag", "lqr_R_diag",
     "lqr_reference", "lqr_discrete",
     "pfl_K1", "pfl_K2", "pfl_k_rho", "pfl_rho_max", "pfl_k_omega", "pfl_mode", "pfl_variant",
-    "fall_limit", "physics",
+    "fall_limit", "physics", "world",
 }
 
 
@@ -150,9 +150,13 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         ``control_dt``, ``fall_limit``, ``params`` (a ``WIPParams``), ``ground_damping``,
         ``controller_friction``, ``physics`` (a ``[plant]`` table,
         :mod:`wipservo.experiments.physics`: ``{"model": "mujoco", ...}``) and the
-        controller options of :func:`make_controller`. Unknown names raise ``ValueError``.
+        controller options of :func:`make_controller`, and ``world``: the
+        ``[sensors]``, ``[actuators]``, ``[disturbance]``, ``[mismatch]`` and ``[start]``
+        tables (:func:`wipservo.experiments.assemble.world_objects`). Unknown names raise
+        ``ValueError``.
     """
-    from .physics import describe_plant, make_plant
+    from .assemble import make_world_plant, sensors_of, world_objects
+    from .physics import describe_plant
 
     o = scenario_options(scenario, friction, overrides)
     plant_p, ctrl_p = scenario_params(o)
@@ -163,10 +167,16 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         ctrl = make_controller(kind, ctrl_p, o)
         meta = {"scenario": scenario, "controller": repr(ctrl),
                 "options": jsonable({k: v for k, v in o.items() if k != "params"})}
-        plant_obj = make_plant(plant_p, o.get("physics"))
-        out[kind] = simulate(plant_obj, ctrl, WIPState(rho=float(o["rho0"])),
-                             reference=(o["v_d"], o["omega_d"]), config=cfg, meta=meta,
-                             engine=default_engine())
+        world = dict(o.get("world") or {})
+        if o.get("physics"):
+            world["plant"] = {**o["physics"], **world.get("plant", {})}
+        w = world_objects(world)
+        plant_obj = make_world_plant(plant_p, w)
+        sensors = sensors_of(ctrl_p, w)
+        out[kind] = simulate(plant_obj, ctrl, w["start"].apply(
+            WIPState(rho=float(o["rho0"])).to_array()), reference=(o["v_d"], o["omega_d"]),
+            config=cfg, meta=meta, engine=default_engine(),
+            **({} if sensors is None else {"sensors": sensors}))
         out[kind].meta["physics"] = describe_plant(plant_obj)
     return out
 

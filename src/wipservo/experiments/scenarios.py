@@ -32,11 +32,12 @@ from ..control.servo import ServoParams
 from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
 from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, VisionNoise
-from .annulus import PLANTS, AnnulusTask, run_annulus
+from .annulus import PLANTS, AnnulusTask
 from .claims import jsonable
 from .controllers import controller_options, controller_tables
 from .schema import (
     SCENARIO_TABLES,
+    WORLD_TABLES,
     check_physics,
     check_robot,
     check_tables,
@@ -207,7 +208,10 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         extra = set(t) - set(SCENARIO_TABLES["annulus"])
         if extra:
             raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
-        res = run_annulus(plant, **build_annulus(spec, plant), physics=physics_table(t))
+        from .assemble import assemble, run_assembled
+
+        # the one assembly: the same tables and seed give a study's or a sweep's bits
+        res = run_assembled(assemble("annulus", plant, t))
         summary = {"scenario": name, "plant": plant, "status": res.status,
                    "message": res.message, "metrics": res.meta["metrics"],
                    "physics": res.meta["physics"]}
@@ -228,8 +232,9 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         if extra:
             raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
         opts = dict(t.get("options", {}))
-        if physics_table(t):
-            opts["physics"] = physics_table(t)
+        world = {k: v for k, v in t.items() if k in WORLD_TABLES or k == "plant"}
+        if world:
+            opts["world"] = world
         lqr_opts, pfl_opts = controller_tables(t)
         opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
         opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})

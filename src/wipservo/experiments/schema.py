@@ -27,11 +27,23 @@ import os
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..params.image import CAMERA_MODELS, DETECTORS
+from ..control.servo import ServoParams
+from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
+from ..params.declare import BIG, Param, declared
+from ..params.world import (
+    ActuatorParams,
+    DisturbanceParams,
+    MismatchParams,
+    PlantParams,
+    StartOffsets,
+)
+from ..sim.config import SimConfig
+from ..sim.sensors import SensorNoise
+from ..sim.visual import VisionNoise
+from .task import AnnulusTask
 
 __all__ = ["Field", "TABLES", "check_tables", "check_table_value", "parse_set_value",
            "check_physics", "record_bytes", "MAX_RECORD_BYTES", "SYNONYMS", "toml_line",
@@ -40,7 +52,7 @@ __all__ = ["Field", "TABLES", "check_tables", "check_table_value", "parse_set_va
 INT64_MAX = 2**63 - 1
 #: Seeds are full 64-bit (they seed a SeedSequence, never an int64 array).
 SEED_MAX = 2**64 - 1
-_BIG = 1e9
+_BIG = BIG
 
 
 def _max_record_bytes() -> int:
@@ -58,44 +70,13 @@ def _max_record_bytes() -> int:
 MAX_RECORD_BYTES = 2 * 2**30
 
 
-@dataclass(frozen=True)
-class Field:
-    """Type and range of one value.
+#: The type and range of one value: the declaration type of every parameter.
+Field = Param
 
-    Parameters
-    ----------
-    kind : {"real", "int", "bool", "str", "reals", "matrix", "pair"}
-        ``reals`` is a list of reals, ``matrix`` a list of equal-length lists of reals,
-        ``pair`` a list of two reals.
-    low, high : float, optional
-        Inclusive bounds (``low_open`` makes the lower one exclusive).
-    choices : tuple of str, optional
-        Allowed words of a ``str`` field.
-    """
 
-    kind: str
-    low: float | None = -_BIG
-    high: float | None = _BIG
-    low_open: bool = False
-    choices: tuple[str, ...] | None = None
-
-    def allowed(self) -> str:
-        """What the field allows, in words."""
-        if self.kind == "table":
-            return "a table"
-        if self.kind == "bool":
-            return "true or false"
-        if self.kind == "str":
-            return ("one of " + ", ".join(self.choices)) if self.choices else "a word"
-        rng = ""
-        if self.low is not None or self.high is not None:
-            lo = "-inf" if self.low is None else f"{self.low:g}"
-            hi = "inf" if self.high is None else f"{self.high:g}"
-            rng = f" in {'(' if self.low_open else '['}{lo}, {hi}]"
-        what = {"real": "a finite number", "int": "an integer",
-                "reals": "a list of finite numbers", "matrix": "a list of lists of numbers",
-                "pair": "a list of two numbers"}[self.kind]
-        return what + rng
+def _table(cls: Any, **extra: Param) -> dict[str, Param]:
+    """A scenario table derived from a dataclass's declarations (plus its synonyms)."""
+    return {**declared(cls), **extra}
 
 
 def _r(low: float | None = -_BIG, high: float | None = _BIG, open_: bool = False) -> Field:
@@ -110,50 +91,14 @@ _INERTIA = _r(0.0, 1e8, True)
 _TIME = _r(0.0, 1e6, True)
 _ANGLE = _r(-1e3, 1e3)
 
-_ROBOT = {
-    "preset": Field("str", choices=("segway_rmp200", "pathak")),
-    "body_mass": _MASS, "wheel_mass": _MASS, "com_height": _LENGTH, "wheel_radius": _LENGTH,
-    "track_width": _LENGTH, "inertia_roll": _INERTIA, "inertia_pitch": _INERTIA,
-    "inertia_yaw": _INERTIA, "wheel_inertia_axle": _INERTIA,
-    "wheel_inertia_diameter": _INERTIA, "gravity": _r(0.0, 100.0, True),
-    "motor_gain": _r(0.0, 1e3, True), "ground_damping": _r(0.0, 1e6),
-    "motor_damping": _r(0.0, 1e6), "torque_limit": _r(0.0, 1e7, True),
-    "body_height": _LENGTH,
-}
-_CAMERA = {"focal_px": _r(0.0, 1e6, True), "width_px": Field("int", 1, 100_000),
-           "height_px": Field("int", 1, 100_000), "cx": _r(0.0, 100_000.0),
-           "cy": _r(0.0, 100_000.0), "mount_height": _LENGTH}
-_LANDMARK = {"position_xy": Field("pair", -1e4, 1e4), "facing": _ANGLE,
-             "facing_deg": _r(-1e5, 1e5), "size": _r(1e-4, 100.0),
-             "height": _r(0.0, 100.0), "dot_radius": _r(1e-4, 10.0),
-             "plate_size": _r(1e-4, 100.0), "dot_reflectance": _r(0.0, 0.999),
-             "form": Field("str", choices=("plate", "spheres"))}
-_TASK = {"r0": _r(0.0, 1e4, True), "theta0": _ANGLE, "theta0_deg": _r(-1e5, 1e5),
-         "beta0": _r(-math.pi, math.pi), "beta0_deg": _r(-180.0, 180.0),
-         "duration": _TIME,
-         "method": Field("str", choices=("exact", "first_order", "raw", "h_only")),
-         "theta_source": Field("str", choices=("image", "true")),
-         "lost_timeout": _r(0.0, 1e6), "theta_tracking": Field("bool"),
-         "allow_outside_annulus": Field("bool"), "goal_tol_r": _r(0.0, 100.0, True),
-         "goal_tol_theta": _r(0.0, math.pi, True), "goal_tol_beta": _r(0.0, math.pi, True),
-         "rest_tol_v": _r(0.0, 100.0, True), "rest_tol_omega": _r(0.0, 100.0, True)}
-_SERVO = {"beta_s": _r(0.0, math.pi / 2), "beta_s_deg": _r(0.0, 90.0),
-          "r_min": _r(0.0, 1e4), "r_max": _r(0.0, 1e4), "r_star": _r(0.0, 1e4),
-          "v0": _r(0.0, 1e3), "omega_max": _r(0.0, 1e3), "k_beta": _r(0.0, 1e4),
-          "k_r": _r(0.0, 1e4), "eps_beta": _r(0.0, 10.0), "eps_r": _r(0.0, 100.0),
-          "eps_theta": _r(0.0, 10.0), "dwell": _r(0.0, 1e4),
-          "final": Field("str", choices=("A", "B")), "k_ibvs": _r(0.0, 1e4),
-          "radius_margin": _r(0.0, 1e3), "eps_theta_done": _r(0.0, 10.0, True),
-          "guard": Field("str", choices=("paper", "predictive")),
-          "stop_time": _r(0.0, 1e3), "stop_pad": _r(0.0, 1e3), "v_stop": _r(0.0, 1e3, True),
-          "yaw_lag": _r(0.0, 1e3), "v_rest": _r(0.0, 1e3, True),
-          "omega_rest": _r(0.0, 1e3, True), "settle_time": _r(0.0, 1e4)}
-_NOISE = {"pixel_std": _r(0.0, 1e4), "range_std": _r(0.0, 1e3), "pitch_std": _r(0.0, 10.0),
-          "dropout": _r(0.0, 1.0), "latency_frames": Field("int", 0, 10_000)}
-_SIM = {"dt": _r(0.0, 1.0, True), "control_dt": _r(0.0, 10.0, True),
-        "frame_dt": _r(0.0, 10.0, True), "duration": _TIME,
-        "fall_limit": _r(0.0, math.pi, True), "record_every": Field("int", 1, 10**9),
-        "seed": Field("int", 0, SEED_MAX)}
+_ROBOT = _table(WIPParams, preset=Field("str", choices=("segway_rmp200", "pathak")))
+_CAMERA = _table(CameraParams)
+_LANDMARK = _table(LandmarkParams, facing_deg=_r(-1e5, 1e5))
+_TASK = _table(AnnulusTask, theta0_deg=_r(-1e5, 1e5), beta0_deg=_r(-180.0, 180.0),
+               allow_outside_annulus=Field("bool", None, None))
+_SERVO = _table(ServoParams, beta_s_deg=_r(0.0, 90.0, True))
+_NOISE = _table(VisionNoise)
+_SIM = _table(SimConfig)
 _CONTROLLER = {"Q": Field("matrix"), "R": Field("matrix"), "Q_diag": Field("reals"),
                "R_diag": Field("reals"), "weights": Field("str", choices=("default", "mild")),
                "reference": Field("str", choices=("integrated", "velocity", "literal")),
@@ -183,28 +128,23 @@ _STUDY = {"n_runs": Field("int", 1, 10**7), "seed": Field("int", 0, SEED_MAX),
           "worst": Field("int", 0, 10**7), "theta_tol": _r(0.0, math.pi),
           "perturbations": Field("table")}
 
-_PLANT = {"model": Field("str", choices=("analytic", "mujoco")),
-          "controller": Field("str", choices=("kinematic", "lqr", "pfl", "both")),
-          "friction": _r(0.0, 100.0, True), "torsional_friction": _r(0.0, 10.0),
-          "rolling_friction": _r(0.0, 10.0), "slope": _r(-0.5, 0.5),
-          "slope_heading": _ANGLE, "bump_height": _r(0.0, 1.0),
-          "bump_spacing": _r(0.01, 100.0), "bump_seed": Field("int", 0, 2**32 - 1),
-          "push_force": _r(-1e5, 1e5), "push_time": _r(0.0, 1e6),
-          "push_duration": _r(0.0, 1e3, True),
-          "push_direction": Field("str", choices=("heading", "lateral")),
-          "integrator": Field("str", choices=("RK4", "implicitfast", "implicit", "Euler")),
-          "substeps": Field("int", 1, 1000), "wheel_width": _r(0.0, 1.0, True)}
-
-_IMAGE = {"model": Field("str", choices=CAMERA_MODELS),
-          "detector": Field("str", choices=DETECTORS),
-          "exposure": _r(0.0, 1.0), "blur_samples": Field("int", 1, 64),
-          "supersample": Field("int", 1, 32), "k1": _r(-1.0, 1.0, True),
-          "k2": _r(-1.0, 1.0, True),
-          "plate_flux": _r(0.0, 1e12, True), "background_level": _r(0.0, 10.0),
-          "read_noise": _r(0.0, 1e6), "gain": _r(0.0, 1e6, True),
-          "shot_noise": Field("bool"), "threshold": _r(0.0, 255.0, True),
-          "margin": _r(0.0, 100.0), "min_area": _r(0.0, 1e6),
-          "centroid_std": _r(0.0, 100.0, True)}
+#: ``[plant]``: the physics, and (legacy spellings, read as ``[disturbance]``) the
+#: slope and push keys.
+_PLANT = _table(PlantParams, controller=Field("str", None, None, choices=(
+    "kinematic", "lqr", "pfl", "both")),
+    **{k: declared(DisturbanceParams)[k] for k in (
+        "slope", "slope_heading", "push_force", "push_time", "push_duration",
+        "push_direction")})
+_IMAGE = _table(ImageParams)
+#: The tables of the real robot and its world (:mod:`wipservo.params.world`); every
+#: field is a study perturbation ``TABLE.KEY``.
+WORLD_TABLES = {"sensors": SensorNoise, "actuators": ActuatorParams,
+                "disturbance": DisturbanceParams, "mismatch": MismatchParams,
+                "start": StartOffsets}
+#: Table -> the dataclass that declares it.
+DECLARING = {"robot": WIPParams, "camera": CameraParams, "camera.image": ImageParams,
+             "landmark": LandmarkParams, "task": AnnulusTask, "servo": ServoParams,
+             "noise": VisionNoise, "sim": SimConfig, "plant": PlantParams, **WORLD_TABLES}
 
 #: Table name -> key -> :class:`Field` (``options`` depends on the scenario).
 TABLES: dict[str, dict[str, Field]] = {
@@ -212,6 +152,7 @@ TABLES: dict[str, dict[str, Field]] = {
     "servo": _SERVO, "noise": _NOISE, "sim": _SIM, "controller": _CONTROLLER,
     "options": {**_BALANCE_OPTIONS, **_PITCH_OPTIONS, **_FEATURE_OPTIONS}, "study": _STUDY,
     "plant": _PLANT, "camera.image": _IMAGE,
+    **{t: _table(c) for t, c in WORLD_TABLES.items()},
     "controller.lqr": {k: v for k, v in _CONTROLLER.items() if k in
                        ("Q", "R", "Q_diag", "R_diag", "weights", "reference", "discrete")},
     "controller.pfl": {k: v for k, v in _CONTROLLER.items() if k in
@@ -225,10 +166,11 @@ _OPTIONS = {"balance": _BALANCE_OPTIONS, "constant_velocity": _BALANCE_OPTIONS,
 #: Tables each scenario takes (``study`` only in study files).
 SCENARIO_TABLES = {
     "annulus": ("robot", "camera", "camera.image", "landmark", "task", "servo", "noise", "sim",
-                "controller", "controller.lqr", "controller.pfl", "plant"),
-    "balance": ("robot", "options", "controller", "controller.lqr", "controller.pfl", "plant"),
+                "controller", "controller.lqr", "controller.pfl", "plant", *WORLD_TABLES),
+    "balance": ("robot", "options", "controller", "controller.lqr", "controller.pfl", "plant",
+                *WORLD_TABLES),
     "constant_velocity": ("robot", "options", "controller", "controller.lqr",
-                          "controller.pfl", "plant"),
+                          "controller.pfl", "plant", *WORLD_TABLES),
     "pitch_correction": ("options",), "feature_errors": ("options",),
 }
 #: (table, key) pairs that name the same value; at most one may be given.
@@ -307,65 +249,14 @@ def _is_real(v: Any) -> bool:
 
 
 def check_table_value(table: str, key: str, value: Any, f: Field, where: str = "") -> Any:
-    """Check one value against its field; return it (lists of reals as floats).
+    """Check one value against its declaration; return it (reals as float).
 
     Raises
     ------
-    ValueError
+    InputError
         One line: ``where``, ``table.key = value (type)``, what the field allows.
     """
-    name = f"{table}.{key}"
-
-    def bad(why: str = "") -> ValueError:
-        shown = repr(value) if not isinstance(value, dict) else "a table"
-        return ValueError(f"{where}{name} = {shown} ({type(value).__name__}): "
-                          f"{why}expected {f.allowed()}")
-
-    if f.kind == "table":
-        if not isinstance(value, dict):
-            raise bad()
-        return value
-    if isinstance(value, dict):
-        raise bad("a table where a value belongs; ")
-    if f.kind == "bool":
-        if not isinstance(value, bool):
-            raise bad()
-        return value
-    if f.kind == "str":
-        if not isinstance(value, str):
-            raise bad()
-        if f.choices and value not in f.choices:
-            raise bad()
-        return value
-    if f.kind in ("real", "int"):
-        if isinstance(value, list):
-            raise bad("a list where a number belongs; ")
-        if f.kind == "int":
-            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-                raise bad()
-        elif not _is_real(value) or not math.isfinite(float(value)):
-            raise bad()
-        x = value
-        if ((f.low is not None and (x < f.low or (f.low_open and x == f.low)))
-                or (f.high is not None and x > f.high)):
-            raise bad("out of range; ")
-        return value
-    # lists
-    if not isinstance(value, list):
-        raise bad()
-    rows = value if f.kind == "matrix" else [value]
-    if f.kind == "matrix" and (not rows or not all(isinstance(r, list) for r in rows)
-                               or len({len(r) for r in rows}) != 1):
-        raise bad()
-    for row in rows:
-        if not row or not all(_is_real(x) and math.isfinite(float(x)) for x in row):
-            raise bad()
-        if any(f.low is not None and x < f.low or f.high is not None and x > f.high
-               for x in row):
-            raise bad("out of range; ")
-    if f.kind == "pair" and len(value) != 2:
-        raise bad()
-    return value
+    return f.check(f"{table}.{key}", value, where)
 
 
 def check_tables(tables: Mapping[str, Any], *, source: str = "<flags>",

@@ -54,13 +54,14 @@ import numpy as np
 from scipy import stats
 
 from .._atomic import atomic_path, save_figure, write_json
-from ..dynamics.state import S_PSI, S_RHO, S_RHODOT, S_X, S_Y, WIPState
-from ..params import WIPParams
+from ..dynamics.state import S_PSI, S_RHO, S_X, S_Y
+from ..errors import InputError
 from ..params._validate import check_int, check_real, check_unknown_keys
-from ..sim import STATUSES, SimConfig, SimResult, UnicyclePlant, VisionNoise, WIPPlant, simulate
-from ..sim.actuators import ActuatedWIPPlant, MotorLag, Push
-from ..sim.sensors import NoisySensors, SensorNoise
+from ..params.declare import Param, declared
+from ..sim import STATUSES, SimResult
+from .assemble import LEGACY_KEYS, assemble, merge_tables, run_assembled, values_to_tables
 from .claims import jsonable
+from .schema import DECLARING, SCENARIO_TABLES
 
 __all__ = ["STUDY_SCENARIOS", "PERTURBATIONS", "SUCCESS_STATUS", "StudySpec", "StudyResult",
            "clopper_pearson", "run_study", "run_one", "sample_run_values", "replay_run",
@@ -90,62 +91,60 @@ class _Key:
     low_inclusive: bool = True
     high_inclusive: bool = True
     doc: str = ""
+    param: Any = None  # the declaration that checks a value (a spread: its own)
+
+    def __post_init__(self) -> None:
+        if self.param is None:
+            object.__setattr__(self, "param", Param(
+                self.kind, None if self.low == -_INF else self.low,
+                None if self.high == _INF else self.high, not self.low_inclusive,
+                not self.high_inclusive, doc=self.doc, perturb=True))
+
+
+#: The table of a perturbation key -> its group (what it applies to).
+_GROUPS = {"noise": "vision", "camera": "vision", "camera.image": "vision",
+           "landmark": "vision", "task": "task", "servo": "servo", "robot": "model",
+           "sim": "sim", "plant": "physics", "sensors": "sensors", "actuators": "actuators",
+           "disturbance": "disturbance", "mismatch": "mismatch", "start": "initial"}
+
+
+def _key_of(table: str, p: Any) -> _Key:
+    unit = f" [{p.unit}]" if p.unit else ""
+    return _Key(_GROUPS[table], p.kind, -_INF if p.low is None else p.low,
+                _INF if p.high is None else p.high, not p.low_open, not p.high_open,
+                p.doc + unit, p)
+
+
+def _perturbation_keys() -> dict[str, _Key]:
+    """Every perturbable declared field as ``TABLE.KEY``, its legacy flat name, and the
+    spreads (derived from the declarations: one range per parameter)."""
+    keys = {f"{t}.{k}": _key_of(t, p) for t, cls in DECLARING.items()
+            for k, p in declared(cls).items() if p.perturb}
+    keys.update({old: keys[new] for old, new in LEGACY_KEYS.items()
+                 if new in keys and not new.startswith(("mismatch.", "start."))})
+    keys.update({
+        "mass_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of body and "
+                             "wheel masses (plant only)"),
+        "inertia_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of the "
+                                "body and wheel inertias (plant only)"),
+        "com_height_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of the "
+                                   "centre-of-mass height (plant only)"),
+        "x0_std": _Key("initial", "real", 0.0, 100.0, doc="start x spread [m]"),
+        "y0_std": _Key("initial", "real", 0.0, 100.0, doc="start y spread [m]"),
+        "psi0_std": _Key("initial", "real", 0.0, 10.0, doc="start heading spread [rad]"),
+        "rho0_std": _Key("initial", "real", 0.0, 1.0, doc="start pitch spread [rad]"),
+    })
+    return keys
 
 
 #: Perturbation keys: group, type, allowed range and meaning.
-PERTURBATIONS: dict[str, _Key] = {
-    # camera pipeline (VisionNoise; annulus only)
-    "pixel_std": _Key("vision", "real", 0.0, doc="pixel noise on h, n [px]"),
-    "range_std": _Key("vision", "real", 0.0, doc="range noise [m]"),
-    "camera_pitch_std": _Key("vision", "real", 0.0, doc="noise of the pitch used for the "
-                             "feature correction [rad]"),
-    "dropout": _Key("vision", "real", 0.0, 1.0, high_inclusive=False,
-                    doc="probability that a dot is missed in a frame"),
-    "latency_frames": _Key("vision", "int", 0, 1000, doc="camera latency [frames]"),
-    # balance sensors (SensorNoise)
-    "imu_pitch_std": _Key("sensors", "real", 0.0, 10.0, doc="tilt-estimate noise [rad]"),
-    "gyro_std": _Key("sensors", "real", 0.0, 10.0, doc="gyro white noise [rad/s]"),
-    "gyro_bias": _Key("sensors", "real", -10.0, 10.0, doc="gyro bias [rad/s]"),
-    "pitch_from_gyro": _Key("sensors", "bool", doc="pitch from the integrated gyro"),
-    "tilt_filter_tau": _Key("sensors", "real", 0.0, 1e6,
-                            doc="complementary-filter time constant [s] (0: pure integral)"),
-    "encoder_counts_per_rev": _Key("sensors", "int", 0, 10**9,
-                                   doc="encoder resolution [counts/rev] (0: ideal)"),
-    "rates_from_encoders": _Key("sensors", "bool", doc="wheel rates from encoder differences"),
-    "odometry_std": _Key("sensors", "real", 0.0, 10.0, doc="wheel-rate noise [rad/s]"),
-    "pitch_bias": _Key("sensors", "real", -1.0, 1.0, doc="tilt-estimate bias [rad]"),
-    "odometry_bias_l": _Key("sensors", "real", -100.0, 100.0,
-                            doc="left wheel-rate bias [rad/s]"),
-    "odometry_bias_r": _Key("sensors", "real", -100.0, 100.0,
-                            doc="right wheel-rate bias [rad/s]"),
-    # actuators
-    "torque_limit": _Key("actuators", "real", 0.0, 1e6, low_inclusive=False,
-                         doc="plant torque limit [N m] (the controller keeps its own)"),
-    "motor_tau": _Key("actuators", "real", 0.0, 10.0, doc="motor time constant [s]"),
-    # disturbances
-    "push_force": _Key("disturbance", "real", -1e5, 1e5,
-                       doc="push along the heading on the body [N]"),
-    "push_time": _Key("disturbance", "real", 0.0, doc="push start [s] (default 1)"),
-    "push_duration": _Key("disturbance", "real", 0.0, 1e3, low_inclusive=False,
-                          doc="push length [s] (default 0.1)"),
-    "push_height": _Key("disturbance", "real", 0.0, 100.0,
-                        doc="push height above the axle [m] (default com_height)"),
-    "slope": _Key("disturbance", "real", -0.5, 0.5, high_inclusive=False,
-                  doc="ground incline [rad]"),
-    "slope_heading": _Key("disturbance", "real", doc="azimuth of the uphill direction [rad]"),
-    # parameter mismatch (spreads)
-    "mass_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of body and "
-                         "wheel masses (plant only)"),
-    "inertia_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of the body "
-                            "and wheel inertias (plant only)"),
-    "com_height_rel_std": _Key("mismatch", "real", 0.0, 0.5, doc="relative std of the "
-                               "centre-of-mass height (plant only)"),
-    # initial spread
-    "x0_std": _Key("initial", "real", 0.0, 100.0, doc="start x spread [m]"),
-    "y0_std": _Key("initial", "real", 0.0, 100.0, doc="start y spread [m]"),
-    "psi0_std": _Key("initial", "real", 0.0, 10.0, doc="start heading spread [rad]"),
-    "rho0_std": _Key("initial", "real", 0.0, 1.0, doc="start pitch spread [rad]"),
-}
+PERTURBATIONS: dict[str, _Key] = _perturbation_keys()
+#: ``TABLE.KEY`` -> the legacy flat name whose random stream it keeps.
+_STREAM_OF = {new: old for old, new in LEGACY_KEYS.items()}
+
+
+def _canonical(key: str) -> str:
+    return LEGACY_KEYS.get(key, key)
 
 _MISMATCH_FIELDS = {
     "mass_rel_std": ("body_mass", "wheel_mass"),
@@ -155,16 +154,6 @@ _MISMATCH_FIELDS = {
 }
 _INITIAL = {"x0_std": ("x0_offset", S_X), "y0_std": ("y0_offset", S_Y),
             "psi0_std": ("psi0_offset", S_PSI), "rho0_std": ("rho0_offset", S_RHO)}
-_VISION_FIELD = {"pixel_std": "pixel_std", "range_std": "range_std",
-                 "camera_pitch_std": "pitch_std", "dropout": "dropout",
-                 "latency_frames": "latency_frames"}
-_SENSOR_FIELD = {"imu_pitch_std": "pitch_std", "gyro_std": "gyro_std",
-                 "gyro_bias": "gyro_bias", "pitch_from_gyro": "pitch_from_gyro",
-                 "tilt_filter_tau": "tilt_filter_tau",
-                 "encoder_counts_per_rev": "encoder_counts_per_rev",
-                 "rates_from_encoders": "rates_from_encoders", "odometry_std": "odometry_std",
-                 "pitch_bias": "pitch_bias", "odometry_bias_l": "odometry_bias_l",
-                 "odometry_bias_r": "odometry_bias_r"}
 _FACTOR_CLIP = (0.5, 1.5)
 _ROW_METRICS = ("t_end", "completion_time", "max_abs_beta", "max_abs_rho", "rms_rho",
                 "switches", "final_e_r", "final_e_theta", "annulus_violation_m",
@@ -267,22 +256,8 @@ class _Dist:
 
 
 def _check_value(key: str, value: Any) -> Any:
-    spec = PERTURBATIONS[key]
-    owner = "perturbations"
-    if spec.kind == "bool":
-        if not isinstance(value, (bool, np.bool_)):
-            raise ValueError(f"{owner}.{key} = {value!r}: expected true or false")
-        return bool(value)
-    low = None if spec.low == -_INF else spec.low
-    high = None if spec.high == _INF else spec.high
-    if spec.kind == "int":
-        v = check_int(owner, key, value, low=int(spec.low))
-        if high is not None and v > high:
-            raise ValueError(f"{owner}.{key} = {value!r}: out of range, allowed integer in "
-                             f"[{int(spec.low)}, {int(high)}]")
-        return v
-    return check_real(owner, key, value, low=low, high=high, low_inclusive=spec.low_inclusive,
-                      high_inclusive=spec.high_inclusive)
+    """One perturbation value, checked by its declaration (the field's own range)."""
+    return PERTURBATIONS[key].param.check(f"perturbations.{key}", value)
 
 
 def _parse_one(key: str, spec: Any) -> _Dist:
@@ -333,18 +308,32 @@ def parse_perturbations(perturbations: Mapping[str, Any] | None) -> dict[str, _D
     """Validate a perturbation mapping (module docstring); unknown keys raise ``ValueError``."""
     p = dict(perturbations or {})
     check_unknown_keys("perturbations", p, set(PERTURBATIONS))
+    seen: dict[str, str] = {}
+    for k in sorted(p):
+        c = _canonical(k)
+        if c in seen:
+            raise InputError(f"perturbations.{k} and perturbations.{seen[c]}: the same "
+                             f"parameter ({c}) given twice; give {c}")
+        seen[c] = k
     return {k: _parse_one(k, p[k]) for k in sorted(p)}
 
 
 def _check_applicable(scenario: str, plant: str, keys: Sequence[str]) -> None:
     for k in keys:
+        c = _canonical(k)
         g = PERTURBATIONS[k].group
+        table = c.rpartition(".")[0] if "." in c else None
         if g == "vision" and scenario != "annulus":
-            raise ValueError(f"perturbations.{k}: camera perturbations apply to the annulus "
+            raise InputError(f"perturbations.{k}: camera perturbations apply to the annulus "
                              f"scenario only, not {scenario!r}")
-        if plant == "kinematic" and (g != "vision" and k not in ("x0_std", "y0_std",
-                                                                  "psi0_std")):
-            raise ValueError(f"perturbations.{k}: does not apply to the kinematic plant "
+        if table is not None and table not in SCENARIO_TABLES[scenario]:
+            raise InputError(f"perturbations.{k}: [{table}] is not a table of the "
+                             f"{scenario} scenario")
+        if plant == "kinematic" and g in ("sensors", "actuators", "disturbance", "mismatch",
+                                          "physics") or (
+                plant == "kinematic" and k in ("rho0_std", "start.rho0_offset",
+                                               "start.rhodot0_offset")):
+            raise InputError(f"perturbations.{k}: does not apply to the kinematic plant "
                              "(no balance loop)")
 
 
@@ -375,7 +364,8 @@ def sample_run_values(dists: Mapping[str, _Dist], child: np.random.SeedSequence
     """
     values: dict[str, Any] = {}
     for key, d in dists.items():
-        values[key] = d.sample(lambda k=key: np.random.default_rng(_stream(child, k)))
+        name = _STREAM_OF.get(_canonical(key), key)  # one stream whichever spelling
+        values[key] = d.sample(lambda k=name: np.random.default_rng(_stream(child, k)))
     for key, fields in _MISMATCH_FIELDS.items():
         if key in values:
             std = values[key]
@@ -394,134 +384,11 @@ def sample_run_values(dists: Mapping[str, _Dist], child: np.random.SeedSequence
 
 
 # --------------------------------------------------------------------------- one run
-def _plant_params(nominal: WIPParams, values: Mapping[str, Any]) -> WIPParams:
-    changes: dict[str, float] = {}
-    for fields in _MISMATCH_FIELDS.values():
-        for f in fields:
-            if f"{f}_factor" in values:
-                changes[f] = getattr(nominal, f) * values[f"{f}_factor"]
-    if "com_height" in changes:
-        changes["com_height"] = min(changes["com_height"], 0.95 * nominal.body_height)
-    if "torque_limit" in values:
-        changes["torque_limit"] = values["torque_limit"]
-    return nominal.replace(**changes) if changes else nominal
-
-
-def _make_plant(nominal: WIPParams, values: Mapping[str, Any],
-                physics: Mapping[str, Any] | None = None) -> Any:
-    p = _plant_params(nominal, values)
-    if physics and any(k != "controller" for k in physics):
-        from .physics import make_plant
-
-        pushes = ()
-        if values.get("push_force"):
-            pushes = (Push(t=values.get("push_time", 1.0), force=values["push_force"],
-                           duration=values.get("push_duration", 0.1),
-                           height=values.get("push_height")),)
-        return make_plant(p, physics, pushes=pushes, slope=values.get("slope"),
-                          slope_heading=values.get("slope_heading"),
-                          motor_tau=values.get("motor_tau", 0.0))
-    keys = ("motor_tau", "push_force", "slope")
-    if not any(k in values for k in keys):
-        return WIPPlant(p)
-    pushes = []
-    if values.get("push_force"):
-        pushes.append(Push(t=values.get("push_time", 1.0), force=values["push_force"],
-                           duration=values.get("push_duration", 0.1),
-                           height=values.get("push_height")))
-    return ActuatedWIPPlant(p, motor=MotorLag(tau=values.get("motor_tau", 0.0)),
-                            pushes=pushes, slope=values.get("slope", 0.0),
-                            slope_heading=values.get("slope_heading", 0.0))
-
-
-def _make_sensors(nominal: WIPParams, values: Mapping[str, Any]) -> NoisySensors | None:
-    fields = {f: values[k] for k, f in _SENSOR_FIELD.items() if k in values}
-    if not fields:
-        return None
-    return NoisySensors.for_robot(nominal, SensorNoise(**fields))
-
-
-#: Start offsets set by sweep axes (``start.rhodot0``), not sampled.
-_SWEEP_OFFSETS = {"rhodot0_offset": S_RHODOT}
-
-
-def _offset_state(s0: np.ndarray, values: Mapping[str, Any]) -> np.ndarray:
-    s = np.array(s0, dtype=float)
-    for name, idx in (*_INITIAL.values(), *_SWEEP_OFFSETS.items()):
-        if name in values:
-            s[idx] += values[name]
-    return s
-
-
 def _build(scenario: str, plant: str, base: Mapping[str, Any], values: Mapping[str, Any],
            sim_seed: int) -> dict[str, Any]:
-    """The components of one run (validates everything; runs nothing)."""
-    from .scenarios import ScenarioSpec, build_annulus
-
-    if scenario not in STUDY_SCENARIOS:
-        raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(STUDY_SCENARIOS)}")
-    if plant not in _PLANTS[scenario]:
-        raise ValueError(f"plant = {plant!r}: allowed {', '.join(_PLANTS[scenario])} for "
-                         f"{scenario}")
-    tables = {k: dict(v) for k, v in base.items()}
-    extra = set(tables) - _BASE_TABLES[scenario]
-    if extra:
-        raise ValueError(f"{scenario} study: tables {sorted(extra)} do not apply "
-                         f"(allowed {', '.join(sorted(_BASE_TABLES[scenario]))})")
-    if scenario == "annulus":
-        from ..sim import VisualServoSource
-        from .annulus import default_servo, start_state, with_guard_model
-        from .controllers import make_controller
-
-        b = build_annulus(ScenarioSpec("annulus", plant, tables))
-        robot, camera, task = b["robot"], b["camera"], b["task"]
-        vis = {f: values[k] for k, f in _VISION_FIELD.items() if k in values}
-        if vis:
-            task = task.replace(noise=VisionNoise(**{**task.noise.to_dict(), **vis}))
-        if task.servo.beta_s >= camera.half_fov_h:
-            raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below "
-                             f"the camera's half field of view {camera.half_fov_h:.4f} rad")
-        config = b["config"].replace(duration=task.duration, seed=sim_seed)
-        task = with_guard_model(task, plant, robot, b["controller_options"], config)
-        ctrl = make_controller(plant, robot, b["controller_options"], config.control_dt)
-        source = VisualServoSource(default_servo(task, camera, robot), camera, task.landmark,
-                                   robot, **task.source_options())
-        if plant == "kinematic":
-            plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
-            sensors = None
-        else:
-            plant_obj = _make_plant(robot, values, tables.get("plant"))
-            sensors = _make_sensors(robot, values)
-        state0 = _offset_state(start_state(task).to_array(), values)
-        meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
-                "camera": camera.to_dict(),
-                "controller_options": jsonable(b["controller_options"])}
-        return {"plant": plant_obj, "controller": ctrl, "reference": source, "config": config,
-                "sensors": sensors, "state0": state0, "meta": meta, "task": task,
-                "camera": camera}
-    from . import balance
-    from .controllers import controller_tables
-
-    opts = dict(tables.get("options", {}))
-    lqr_opts, pfl_opts = controller_tables(tables)  # as ``wipservo run``
-    opts.update({f"lqr_{k}": v for k, v in lqr_opts.items()})
-    opts.update({f"pfl_{k}": v for k, v in pfl_opts.items()})
-    friction = bool(opts.pop("friction", False))
-    if "robot" in tables:
-        opts["params"] = WIPParams.from_dict(tables["robot"])
-    o = balance.scenario_options(scenario, friction, opts)
-    nominal_plant, ctrl_p = balance.scenario_params(o)
-    ctrl = balance.make_controller(plant, ctrl_p, o)
-    config = SimConfig(dt=o["dt"], control_dt=o["control_dt"], duration=o["duration"],
-                       fall_limit=o["fall_limit"], seed=sim_seed)
-    plant_obj = _make_plant(nominal_plant, values, tables.get("plant"))
-    sensors = _make_sensors(ctrl_p, values)
-    state0 = _offset_state(WIPState(rho=float(o["rho0"])).to_array(), values)
-    meta = {"scenario": scenario, "controller": repr(ctrl),
-            "options": jsonable({k: v for k, v in o.items() if k != "params"})}
-    return {"plant": plant_obj, "controller": ctrl, "reference": (o["v_d"], o["omega_d"]),
-            "config": config, "sensors": sensors, "state0": state0, "meta": meta,
-            "options": o}
+    """The components of one run: the base tables with the run's values merged, through
+    the one assembly (:func:`wipservo.experiments.assemble.assemble`)."""
+    return assemble(scenario, plant, merge_tables(base, values_to_tables(values)), sim_seed)
 
 
 def run_one(scenario: str, plant: str, values: Mapping[str, Any] | None = None,
@@ -546,43 +413,13 @@ def run_one(scenario: str, plant: str, values: Mapping[str, Any] | None = None,
     Returns
     -------
     SimResult
-        With ``meta["metrics"]`` (annulus: :func:`~wipservo.experiments.annulus.
-        annulus_metrics`; balance: :func:`~wipservo.experiments.balance.scenario_metrics`)
-        and ``meta["study_values"]``.
+        With ``meta["metrics"]`` and ``meta["study_values"]``
+        (:func:`~wipservo.experiments.assemble.run_assembled`).
     """
     if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+        raise InputError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
     values = dict(values or {})
-    b = _build(scenario, plant, base or {}, values, seed)
-    meta = dict(b["meta"])
-    meta["study_values"] = jsonable(values)
-    if isinstance(b["plant"], ActuatedWIPPlant):
-        meta["actuators"] = b["plant"].describe()
-    if b["sensors"] is not None:
-        meta["sensors"] = b["sensors"].noise.to_dict()
-    kwargs: dict[str, Any] = {"meta": meta}
-    if b["sensors"] is not None:
-        kwargs["sensors"] = b["sensors"]
-    res = simulate(b["plant"], b["controller"], b["state0"], b["reference"], b["config"],
-                   engine=engine, **kwargs)
-    res.meta.setdefault("engine", "python")
-    if scenario == "annulus":
-        from .annulus import annulus_metrics
-
-        res.meta["metrics"] = jsonable(annulus_metrics(res, b["task"], b["camera"]))
-    else:
-        from .balance import scenario_metrics
-
-        o = b["options"]
-        try:
-            m = scenario_metrics(res, v_d=o["v_d"], omega_d=o["omega_d"], rho0=o["rho0"])
-        except (ValueError, IndexError):  # a run too short for the windows
-            m = {"max_abs_rho": float(np.max(np.abs(res["rho"]))) if len(res.t) else None}
-        m = dict(m)
-        m["rms_rho"] = m.get("rho_rms_all")
-        m["completion_time"] = None  # a fixed-duration scenario has no completion time
-        res.meta["metrics"] = jsonable(m)
-    return res
+    return run_assembled(_build(scenario, plant, base or {}, values, seed), engine, values)
 
 
 def _outcome(scenario: str, status: str, metrics: Mapping[str, Any], theta_tol: float) -> str:

@@ -10,6 +10,8 @@ import math
 import numbers
 from typing import Any
 
+from ..errors import InputError
+
 __all__ = ["check_real", "check_int", "check_unknown_keys", "check_positive_or_inf"]
 
 
@@ -45,17 +47,17 @@ def check_real(
     """
     rng = _range_text(low, high, low_inclusive, high_inclusive)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(
+        raise InputError(
             f"{owner}.{name} = {value!r} ({type(value).__name__}): "
             f"expected a finite real number {rng}"
         )
     x = float(value)
     if not math.isfinite(x):
-        raise ValueError(f"{owner}.{name} = {value!r}: expected a finite real number {rng}")
+        raise InputError(f"{owner}.{name} = {value!r}: expected a finite real number {rng}")
     bad_low = low is not None and (x < low or (x == low and not low_inclusive))
     bad_high = high is not None and (x > high or (x == high and not high_inclusive))
     if bad_low or bad_high:
-        raise ValueError(f"{owner}.{name} = {value!r}: out of range, allowed {rng}")
+        raise InputError(f"{owner}.{name} = {value!r}: out of range, allowed {rng}")
     return x
 
 
@@ -65,11 +67,11 @@ def check_int(owner: str, name: str, value: Any, *, low: int = 1) -> int:
     Floats with an integral value (``800.0``) are rejected: sizes are counts.
     """
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(
+        raise InputError(
             f"{owner}.{name} = {value!r} ({type(value).__name__}): expected an integer >= {low}"
         )
     if int(value) < low:
-        raise ValueError(f"{owner}.{name} = {value!r}: out of range, allowed integer >= {low}")
+        raise InputError(f"{owner}.{name} = {value!r}: out of range, allowed integer >= {low}")
     return int(value)
 
 
@@ -77,7 +79,7 @@ def check_unknown_keys(owner: str, given: dict[str, Any], allowed: set[str]) -> 
     """Raise ``ValueError`` naming every key of ``given`` that is not in ``allowed``."""
     unknown = sorted(set(given) - allowed)
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"{owner}: unknown key(s) {', '.join(map(repr, unknown))}; "
             f"allowed: {', '.join(sorted(allowed))}"
         )

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ._validate import check_int, check_real, check_unknown_keys
+from ._validate import check_real, check_unknown_keys
+from .declare import param, validate
 
 __all__ = ["CameraParams"]
 
@@ -21,41 +22,32 @@ class CameraParams:
     Image coordinates (h, n) are pixels from the principal point, h to the right and n
     down (equations.md 0). The optical axis is the body axis x_b' (horizontal at rho = 0).
 
-    Parameters
-    ----------
-    focal_px : float
-        Focal length lambda in pixels (> 0).
-    width_px, height_px : int
-        Image size in pixels (integers >= 1).
-    cx, cy : float or None
-        Principal point in pixel coordinates from the top-left corner; ``None`` puts it at
-        the image centre. Must lie inside the image.
-    mount_height : float
-        Distance of the camera centre from the axle along the body axis [m] (> 0). The
-        default 0.45 m is 3/4 of the default 0.6 m body; :meth:`for_robot` sets 3/4 of any
-        robot's ``body_height``.
+    The ``[camera]`` table, declared once below.
     """
 
-    focal_px: float = 600.0
-    width_px: int = 800
-    height_px: int = 600
-    cx: float | None = None
-    cy: float | None = None
-    mount_height: float = 0.45
+    focal_px: float = param(600.0, "focal length lambda in pixels", "px", low=0.0, high=1e6,
+                            low_open=True, perturb=True)
+    width_px: int = param(800, "image width", "px", low=1, high=100_000)
+    height_px: int = param(600, "image height", "px", low=1, high=100_000)
+    cx: float | None = param(None, "principal point from the left edge (unset: the image "
+                             "centre); inside the image", "px", kind="real", low=0.0,
+                             high=100_000.0, optional=True, perturb=True)
+    cy: float | None = param(None, "principal point from the top edge (unset: the image "
+                             "centre); inside the image", "px", kind="real", low=0.0,
+                             high=100_000.0, optional=True, perturb=True)
+    mount_height: float = param(0.45, "camera centre above the axle along the body axis "
+                                "(default 3/4 of the robot's body_height)", "m", low=1e-4,
+                                high=100.0, perturb=True)
 
     def __post_init__(self) -> None:
+        validate(self)
         set_ = object.__setattr__
-        set_(self, "focal_px", check_real("CameraParams", "focal_px", self.focal_px, low=0.0))
-        set_(self, "width_px", check_int("CameraParams", "width_px", self.width_px))
-        set_(self, "height_px", check_int("CameraParams", "height_px", self.height_px))
         cx = self.width_px / 2.0 if self.cx is None else self.cx
         cy = self.height_px / 2.0 if self.cy is None else self.cy
         set_(self, "cx", check_real("CameraParams", "cx", cx, low=0.0, high=float(self.width_px),
                                     low_inclusive=True))
         set_(self, "cy", check_real("CameraParams", "cy", cy, low=0.0,
                                     high=float(self.height_px), low_inclusive=True))
-        set_(self, "mount_height",
-             check_real("CameraParams", "mount_height", self.mount_height, low=0.0))
 
     @classmethod
     def for_robot(cls, robot: Any, fraction: float = 0.75, **kwargs: Any) -> CameraParams:

@@ -9,7 +9,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ._validate import check_real, check_unknown_keys
+import numpy as np
+
+from ._validate import check_unknown_keys
+from .declare import param, validate
 
 __all__ = ["LandmarkParams", "LANDMARK_FORMS"]
 
@@ -26,72 +29,46 @@ class LandmarkParams:
     horizontally in the direction ``facing`` (the goal direction theta*, CCW from world x);
     the plane tangent is t_L = [-sin(facing), cos(facing), 0] (equations.md 5.1).
 
-    Parameters
-    ----------
-    position_xy : tuple of float
-        World (x, y) of the landmark centre [m].
-    facing : float
-        Direction of the plane normal theta* [rad, CCW from world x]. Any finite value.
-    size : float
-        Side b of the square of corner dots [m] (> 0).
-    height : float or None
-        Height of the landmark centre above the ground [m] (> 0). ``None`` puts it at the
-        camera height at rho = 0, i.e. ``wheel_radius + mount_height`` (see
-        :meth:`resolved_height`).
-    dot_radius : float
-        Radius of each printed dot [m] (> 0; used by the rendered camera).
-    plate_size : float or None
-        Side of the square white plate the dots are printed on [m]; ``None``: ``size +
-        6 dot_radius``.
-    dot_reflectance : float
-        Brightness of a dot relative to the plate, in [0, 1) (the contrast).
-    form : {"plate", "spheres"}
-        What the rendered camera sees (the point model sees the five centres either way):
-        ``"plate"``, dots printed on the front of a white plate (seen edge-on, the dots
-        vanish; from behind, its blank back); ``"spheres"``, five dark balls of radius
-        ``dot_radius`` on a thin frame, seen from every side (a target for a path that
-        goes round it, as the paper's annulus task does: its start lies behind the
-        plane).
+    ``form = "plate"``: dots printed on the front of a white plate (seen edge-on, the
+    dots vanish; from behind, its blank back); ``"spheres"``: five dark balls of radius
+    ``dot_radius`` on a thin frame, seen from every side (a target for a path that goes
+    round it, as the paper's annulus task does: its start lies behind the plane). The
+    point model sees the five centres either way. The ``[landmark]`` table, declared
+    once below (``facing_deg`` is accepted for ``facing``).
     """
 
-    position_xy: tuple[float, float] = (0.0, 0.0)
-    facing: float = math.pi / 2
-    size: float = 0.3
-    height: float | None = None
-    dot_radius: float = 0.02
-    plate_size: float | None = None
-    dot_reflectance: float = 0.1
-    form: str = "plate"
+    position_xy: tuple[float, float] = param((0.0, 0.0), "world (x, y) of the landmark "
+                                             "centre", "m", low=-1e4, high=1e4)
+    facing: float = param(math.pi / 2, "direction of the plane normal theta*, CCW from "
+                          "world x", "rad", low=-1e3, high=1e3, perturb=True)
+    size: float = param(0.3, "side b of the square of corner dots", "m", low=1e-4,
+                        high=100.0, perturb=True)
+    height: float | None = param(None, "height of the landmark centre above the ground "
+                                 "(unset: the camera height at rho = 0, wheel_radius + "
+                                 "mount_height)", "m", kind="real", low=0.0, high=100.0,
+                                 low_open=True, optional=True, perturb=True)
+    dot_radius: float = param(0.02, "radius of each dot (the rendered camera)", "m",
+                              low=1e-4, high=10.0, perturb=True)
+    plate_size: float | None = param(None, "side of the white plate the dots are printed "
+                                     "on (unset: size + 6 dot_radius)", "m", kind="real",
+                                     low=1e-4, high=100.0, optional=True, perturb=True)
+    dot_reflectance: float = param(0.1, "brightness of a dot relative to the plate (the "
+                                   "contrast)", "", low=0.0, high=1.0, high_open=True,
+                                   perturb=True)
+    form: str = param("plate", "what the rendered camera sees: a printed plate or five "
+                      "balls", choices=LANDMARK_FORMS)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        if self.form not in LANDMARK_FORMS:
-            raise ValueError(f"LandmarkParams.form = {self.form!r}: allowed "
-                             f"{', '.join(LANDMARK_FORMS)}")
         pos = self.position_xy
-        if isinstance(pos, (str, bytes)) or not hasattr(pos, "__len__") or len(pos) != 2:
-            raise ValueError(
-                f"LandmarkParams.position_xy = {pos!r}: expected a pair (x, y) of finite reals"
-            )
-        set_(self, "position_xy", (
-            check_real("LandmarkParams", "position_xy[0]", _scalar(pos[0])),
-            check_real("LandmarkParams", "position_xy[1]", _scalar(pos[1])),
-        ))
-        set_(self, "facing", check_real("LandmarkParams", "facing", _scalar(self.facing)))
-        set_(self, "size", check_real("LandmarkParams", "size", _scalar(self.size), low=0.0))
-        if self.height is not None:
-            set_(self, "height",
-                 check_real("LandmarkParams", "height", _scalar(self.height), low=0.0))
-        set_(self, "dot_radius", check_real("LandmarkParams", "dot_radius",
-                                            _scalar(self.dot_radius), low=0.0))
-        if self.plate_size is not None:
-            set_(self, "plate_size", check_real("LandmarkParams", "plate_size",
-                                                _scalar(self.plate_size),
-                                                low=0.0))
-        set_(self, "dot_reflectance", check_real("LandmarkParams", "dot_reflectance",
-                                                 _scalar(self.dot_reflectance), low=0.0,
-                                                 low_inclusive=True, high=1.0,
-                                                 high_inclusive=False))
+        if isinstance(pos, np.ndarray):
+            pos = tuple(pos.tolist())
+        if hasattr(pos, "__len__") and not isinstance(pos, (str, bytes)):
+            set_(self, "position_xy", tuple(_scalar(x) for x in pos))
+        for name in ("facing", "size", "height", "dot_radius", "plate_size",
+                     "dot_reflectance"):
+            set_(self, name, _scalar(getattr(self, name)))
+        validate(self)
 
     @property
     def resolved_plate_size(self) -> float:

@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import check_real, check_unknown_keys
+from ..errors import InputError
+from ._validate import check_unknown_keys
+from .declare import param, validate
 
 __all__ = ["WIPParams", "PARAM_FIELDS", "N_PARAMS"] + [
     "P_MB", "P_MW", "P_L", "P_R", "P_W", "P_IX", "P_IRHO", "P_IZ", "P_JW", "P_KW", "P_G",
@@ -31,72 +33,58 @@ P_BETA, P_BG, P_BM, P_TAU, P_HB = range(11, 16)
 P_MX, P_IP, P_IA, P_IPSI0, P_D = range(16, 21)
 N_PARAMS = 21
 
-_POSITIVE = "positive"
-_NONNEG = "nonnegative"
 
 
 @dataclass(frozen=True)
 class WIPParams:
     """Physical parameters of a wheeled inverted pendulum (SI units).
 
-    Parameters
-    ----------
-    body_mass : float
-        M_b, mass of everything but the wheels [kg].
-    wheel_mass : float
-        M_w, mass of one wheel [kg].
-    com_height : float
-        L, distance from the axle to the body centre of mass [m].
-    wheel_radius : float
-        R [m].
-    track_width : float
-        W, distance between the two wheel contact points [m].
-    inertia_roll, inertia_pitch, inertia_yaw : float
-        I_x, I_rho, I_z, principal inertias of the body about its CoM [kg m^2].
-    wheel_inertia_axle : float
-        J_w, wheel inertia about the axle [kg m^2].
-    wheel_inertia_diameter : float
-        K_w, wheel inertia about a diameter [kg m^2].
-    gravity : float
-        g [m/s^2].
-    motor_gain : float
-        beta, generalized torque per unit command (1 when commands are in N m).
-    ground_damping : float
-        b_g, viscous wheel-ground friction per wheel [N m s/rad] (equations.md 1.7).
-    motor_damping : float
-        b_m, viscous motor friction per wheel [N m s/rad] (equations.md 1.7).
-    torque_limit : float
-        Saturation of each commanded wheel torque [N m].
-    body_height : float
-        Height of the body along its axis above the axle [m]; must exceed ``com_height``.
+    The ``[robot]`` table (``preset = "pathak"`` selects the base set), declared once
+    below; each field's packed slot is its ``P_*`` constant above. Viscous friction is
+    equations.md 1.7.
     """
 
-    body_mass: float = 80.0
-    wheel_mass: float = 5.0
-    com_height: float = 0.30
-    wheel_radius: float = 0.24
-    track_width: float = 0.545
-    inertia_roll: float = 3.9
-    inertia_pitch: float = 3.4
-    inertia_yaw: float = 1.7
-    wheel_inertia_axle: float = 0.144
-    wheel_inertia_diameter: float = 0.076
-    gravity: float = 9.81
-    motor_gain: float = 1.0
-    ground_damping: float = 0.0
-    motor_damping: float = 0.0
-    torque_limit: float = 100.0
-    body_height: float = 0.6
+    body_mass: float = param(80.0, "M_b, mass of everything but the wheels", "kg",
+                             low=0.0, high=1e7, low_open=True, perturb=True)
+    wheel_mass: float = param(5.0, "M_w, mass of one wheel", "kg", low=0.0, high=1e7,
+                              low_open=True, perturb=True)
+    com_height: float = param(0.30, "L, axle to body centre of mass", "m", low=1e-4,
+                              high=100.0, perturb=True)
+    wheel_radius: float = param(0.24, "R, wheel radius", "m", low=1e-4, high=100.0,
+                                perturb=True)
+    track_width: float = param(0.545, "W, distance between the wheel contact points", "m",
+                               low=1e-4, high=100.0, perturb=True)
+    inertia_roll: float = param(3.9, "I_x, body roll inertia about its CoM", "kg m^2",
+                                low=0.0, high=1e8, low_open=True, perturb=True)
+    inertia_pitch: float = param(3.4, "I_rho, body pitch inertia about its CoM", "kg m^2",
+                                 low=0.0, high=1e8, low_open=True, perturb=True)
+    inertia_yaw: float = param(1.7, "I_z, body yaw inertia about its CoM", "kg m^2",
+                               low=0.0, high=1e8, low_open=True, perturb=True)
+    wheel_inertia_axle: float = param(0.144, "J_w, wheel inertia about the axle",
+                                      "kg m^2", low=0.0, high=1e8, low_open=True,
+                                      perturb=True)
+    wheel_inertia_diameter: float = param(0.076, "K_w, wheel inertia about a diameter",
+                                          "kg m^2", low=0.0, high=1e8, low_open=True,
+                                          perturb=True)
+    gravity: float = param(9.81, "g", "m/s^2", low=0.0, high=100.0, low_open=True,
+                           perturb=True)
+    motor_gain: float = param(1.0, "beta, generalized torque per unit command (1 for "
+                              "commands in N m)", "", low=0.0, high=1e3, low_open=True,
+                              perturb=True)
+    ground_damping: float = param(0.0, "b_g, viscous wheel-ground friction per wheel",
+                                  "N m s/rad", low=0.0, high=1e6, perturb=True)
+    motor_damping: float = param(0.0, "b_m, viscous motor friction per wheel",
+                                 "N m s/rad", low=0.0, high=1e6, perturb=True)
+    torque_limit: float = param(100.0, "saturation of each commanded wheel torque", "N m",
+                                low=0.0, high=1e7, low_open=True, perturb=True)
+    body_height: float = param(0.6, "body height along its axis above the axle (above "
+                               "com_height)", "m", low=1e-4, high=100.0, perturb=True)
     _array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for f in PARAM_FIELDS:
-            kind = _FIELD_KIND[f]
-            low_inc = kind == _NONNEG
-            x = check_real("WIPParams", f, getattr(self, f), low=0.0, low_inclusive=low_inc)
-            object.__setattr__(self, f, x)
+        validate(self)
         if self.body_height <= self.com_height:
-            raise ValueError(
+            raise InputError(
                 f"WIPParams.body_height = {self.body_height!r}: must exceed "
                 f"com_height = {self.com_height!r}"
             )
@@ -241,5 +229,3 @@ class WIPParams:
 
 
 PARAM_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(WIPParams) if f.init)
-_FIELD_KIND = {f: _POSITIVE for f in PARAM_FIELDS}
-_FIELD_KIND.update(ground_damping=_NONNEG, motor_damping=_NONNEG)

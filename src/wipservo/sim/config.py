@@ -3,62 +3,46 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
-from ..params._validate import check_int, check_real, check_unknown_keys
+from ..errors import InputError
+from ..params._validate import check_unknown_keys
+from ..params.declare import param, validate
 
 __all__ = ["SimConfig"]
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Rates and stop rules of a closed-loop run.
+    """Rates and stop rules of a closed-loop run: the ``[sim]`` table, declared once
+    below. Neither period needs to be a multiple of ``dt`` (a 30 Hz camera on a 1 ms
+    plant): event j of a period T is taken at the first plant step at or after ``j T``
+    (a due instant within 1e-9 relative of a step counts as that step), and held until
+    the next."""
 
-    Parameters
-    ----------
-    dt : float
-        Plant integration step (fixed-step RK4) [s].
-    control_dt : float
-        Balance-controller period [s], at least ``dt`` (zero-order hold).
-    frame_dt : float
-        Camera / servo-controller period [s], at least ``dt``. Neither period needs to
-        be a multiple of ``dt`` (a 30 Hz camera on a 1 ms plant): event j of a period T
-        is taken at the first plant step at or after ``j T`` (a due instant within 1e-9
-        relative of a step counts as that step), and held until the next.
-    duration : float
-        Run length [s] (a run may end earlier with a failure or ``done``).
-    fall_limit : float
-        |rho| beyond which the run ends with status ``fell`` [rad].
-    record_every : int
-        Keep every k-th plant step in the result (1 keeps all).
-    seed : int
-        Seed of the run's ``numpy.random.Generator`` (sensors, perturbations).
-    """
-
-    dt: float = 1e-3
-    control_dt: float = 1e-3
-    frame_dt: float = 0.02
-    duration: float = 10.0
-    fall_limit: float = 0.6
-    record_every: int = 1
-    seed: int = 0
+    dt: float = param(1e-3, "plant integration step (fixed-step RK4)", "s", low=0.0,
+                      high=1.0, low_open=True)
+    control_dt: float = param(1e-3, "balance-controller period, at least dt (zero-order "
+                              "hold)", "s", low=0.0, high=10.0, low_open=True)
+    frame_dt: float = param(0.02, "camera / servo-controller period, at least dt", "s",
+                            low=0.0, high=10.0, low_open=True)
+    duration: float = param(10.0, "run length (a run may end earlier: a failure or done)",
+                            "s", low=0.0, high=1e6, low_open=True)
+    fall_limit: float = param(0.6, "|rho| beyond which the run ends with status fell",
+                              "rad", low=0.0, high=math.pi, low_open=True)
+    record_every: int = param(1, "keep every k-th plant step in the result", "steps",
+                              low=1, high=10**9)
+    seed: int = param(0, "seed of the run's generator streams (sensors, camera noise)",
+                      low=0, high=2**64 - 1)
 
     def __post_init__(self) -> None:
-        o = "SimConfig"
-        set_ = object.__setattr__
-        set_(self, "dt", check_real(o, "dt", self.dt, low=0.0, high=1.0))
-        set_(self, "control_dt", check_real(o, "control_dt", self.control_dt, low=0.0, high=10.0))
-        set_(self, "frame_dt", check_real(o, "frame_dt", self.frame_dt, low=0.0, high=10.0))
-        set_(self, "duration", check_real(o, "duration", self.duration, low=0.0, high=1e6))
-        set_(self, "fall_limit", check_real(o, "fall_limit", self.fall_limit, low=0.0,
-                                            high=3.2))
-        set_(self, "record_every", check_int(o, "record_every", self.record_every))
-        set_(self, "seed", check_int(o, "seed", self.seed, low=0))
+        validate(self)
         for name in ("control_dt", "frame_dt"):
             ratio = getattr(self, name) / self.dt
             if ratio < 1.0 - 1e-9:
-                raise ValueError(
+                raise InputError(
                     f"SimConfig.{name} = {getattr(self, name)!r}: must be at least dt = "
                     f"{self.dt!r} (one update per plant step at most)"
                 )

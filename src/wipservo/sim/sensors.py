@@ -51,7 +51,8 @@ from typing import Any
 import numpy as np
 
 from ..params import WIPParams
-from ..params._validate import check_int, check_real, check_unknown_keys
+from ..params._validate import check_real, check_unknown_keys
+from ..params.declare import param, validate
 
 __all__ = ["SensorNoise", "NoisySensors", "quantize_angle"]
 
@@ -60,70 +61,39 @@ _TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class SensorNoise:
-    """Imperfections of the balance controller's sensors (all off by default).
+    """Imperfections of the balance controller's sensors (all off by default): the
+    ``[sensors]`` table (every field perturbable as ``sensors.KEY``; the models are in
+    the module docstring). The fields are declared once below (:mod:`wipservo.params.
+    declare`); ``wipservo params --table sensors`` and docs/parameters.md list them."""
 
-    Parameters
-    ----------
-    pitch_std : float
-        Standard deviation of the inclinometer / tilt-estimate noise on rho [rad].
-    gyro_std : float
-        Standard deviation of the white noise on the pitch rate [rad/s].
-    gyro_bias : float
-        Constant bias of the pitch-rate gyro [rad/s] (either sign).
-    pitch_from_gyro : bool
-        Estimate rho by integrating the measured gyro rate (see the module docstring).
-    tilt_filter_tau : float
-        Complementary-filter time constant [s] when ``pitch_from_gyro``; 0 is pure
-        integration.
-    encoder_counts_per_rev : int
-        Wheel encoder resolution [counts/rev]; 0 is an ideal (unquantized) encoder.
-    rates_from_encoders : bool
-        Wheel rates (hence v, omega) from encoder differences instead of true rates.
-    odometry_std : float
-        Standard deviation of the white noise on each wheel rate [rad/s].
-    pitch_bias : float
-        Constant bias of the inclinometer / tilt estimate [rad] (either sign).
-    odometry_bias_l, odometry_bias_r : float
-        Constant bias of the left / right wheel rate [rad/s] (either sign; a wheel-radius
-        error or a miscalibrated encoder): v is off by R (b_l + b_r) / 2, omega by
-        R (b_r - b_l) / W.
-    """
-
-    pitch_std: float = 0.0
-    gyro_std: float = 0.0
-    gyro_bias: float = 0.0
-    pitch_from_gyro: bool = False
-    tilt_filter_tau: float = 0.0
-    encoder_counts_per_rev: int = 0
-    rates_from_encoders: bool = False
-    odometry_std: float = 0.0
-    pitch_bias: float = 0.0
-    odometry_bias_l: float = 0.0
-    odometry_bias_r: float = 0.0
+    pitch_std: float = param(0.0, "inclinometer / tilt-estimate white noise on rho", "rad",
+                             low=0.0, high=10.0, perturb=True)
+    gyro_std: float = param(0.0, "pitch-rate gyro white noise", "rad/s", low=0.0, high=10.0,
+                            perturb=True)
+    gyro_bias: float = param(0.0, "pitch-rate gyro bias (either sign)", "rad/s", low=-10.0,
+                             high=10.0, perturb=True)
+    pitch_from_gyro: bool = param(False, "estimate rho by integrating the measured gyro "
+                                  "rate", perturb=True)
+    tilt_filter_tau: float = param(0.0, "complementary-filter time constant when "
+                                   "pitch_from_gyro (0: pure integration)", "s", low=0.0,
+                                   high=1e6, perturb=True)
+    encoder_counts_per_rev: int = param(0, "wheel encoder resolution (0: ideal, "
+                                        "unquantized)", "counts/rev", low=0, high=10**9,
+                                        perturb=True)
+    rates_from_encoders: bool = param(False, "wheel rates (hence v, omega) from encoder "
+                                      "differences instead of the true rates", perturb=True)
+    odometry_std: float = param(0.0, "white noise on each wheel rate", "rad/s", low=0.0,
+                                high=10.0, perturb=True)
+    pitch_bias: float = param(0.0, "inclinometer / tilt-estimate bias (either sign)", "rad",
+                              low=-1.0, high=1.0, perturb=True)
+    odometry_bias_l: float = param(0.0, "left wheel-rate bias (a wheel-radius error or a "
+                                   "miscalibrated encoder)", "rad/s", low=-100.0,
+                                   high=100.0, perturb=True)
+    odometry_bias_r: float = param(0.0, "right wheel-rate bias", "rad/s", low=-100.0,
+                                   high=100.0, perturb=True)
 
     def __post_init__(self) -> None:
-        o = "SensorNoise"
-        set_ = object.__setattr__
-        for name in ("pitch_std", "gyro_std", "odometry_std"):
-            set_(self, name, check_real(o, name, getattr(self, name), low=0.0,
-                                        high=10.0, low_inclusive=True))
-        set_(self, "gyro_bias", check_real(o, "gyro_bias", self.gyro_bias, low=-10.0,
-                                           high=10.0, low_inclusive=True))
-        set_(self, "pitch_bias", check_real(o, "pitch_bias", self.pitch_bias, low=-1.0,
-                                            high=1.0, low_inclusive=True))
-        for name in ("odometry_bias_l", "odometry_bias_r"):
-            set_(self, name, check_real(o, name, getattr(self, name), low=-100.0, high=100.0,
-                                        low_inclusive=True))
-        set_(self, "tilt_filter_tau", check_real(o, "tilt_filter_tau", self.tilt_filter_tau,
-                                                 low=0.0, high=1e6, low_inclusive=True))
-        set_(self, "encoder_counts_per_rev",
-             check_int(o, "encoder_counts_per_rev", self.encoder_counts_per_rev, low=0))
-        for name in ("pitch_from_gyro", "rates_from_encoders"):
-            val = getattr(self, name)
-            if not isinstance(val, (bool, np.bool_)):
-                raise ValueError(f"{o}.{name} = {val!r} ({type(val).__name__}): expected "
-                                 "true or false")
-            set_(self, name, bool(val))
+        validate(self)
 
     @property
     def is_ideal(self) -> bool:

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..params import CameraParams, ImageParams, WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
+from ..params.declare import param, validate
 from ..params.landmark import LandmarkParams
 from ..vision import landmark_points
 from .protocols import ReferenceUpdate
@@ -34,38 +35,24 @@ FEATURE_METHODS = ("exact", "first_order", "raw", "h_only")
 
 @dataclass(frozen=True)
 class VisionNoise:
-    """Imperfections of the camera pipeline (all zero by default).
+    """Imperfections of the camera pipeline (all zero by default): the ``[noise]`` table
+    (every field perturbable as ``noise.KEY``), declared once below."""
 
-    Parameters
-    ----------
-    pixel_std : float
-        Standard deviation of Gaussian pixel noise on h and n [px].
-    range_std : float
-        Standard deviation of the range measurement noise [m].
-    pitch_std : float
-        Standard deviation of the pitch estimate used for correction [rad].
-    dropout : float
-        Probability that a dot is missed in a frame.
-    latency_frames : int
-        Frames between image capture and the command that uses it (0: same frame).
-    """
-
-    pixel_std: float = 0.0
-    range_std: float = 0.0
-    pitch_std: float = 0.0
-    dropout: float = 0.0
-    latency_frames: int = 0
+    pixel_std: float = param(0.0, "Gaussian pixel noise on h and n", "px", low=0.0,
+                             high=1e4, perturb=True)
+    range_std: float = param(0.0, "range measurement noise", "m", low=0.0, high=1e3,
+                             perturb=True)
+    pitch_std: float = param(0.0, "noise of the pitch the camera's correction uses "
+                             "(camera-IMU mismatch, on top of the IMU estimate)", "rad",
+                             low=0.0, high=10.0, perturb=True)
+    dropout: float = param(0.0, "probability that a dot is missed in a frame", "", low=0.0,
+                           high=1.0, high_open=True, perturb=True)
+    latency_frames: int = param(0, "frames between image capture and the command that "
+                                "uses it (0: the same frame)", "frames", low=0, high=1000,
+                                perturb=True)
 
     def __post_init__(self) -> None:
-        o = "VisionNoise"
-        for name in ("pixel_std", "range_std", "pitch_std"):
-            object.__setattr__(self, name, check_real(o, name, getattr(self, name), low=0.0,
-                                                      low_inclusive=True))
-        object.__setattr__(self, "dropout", check_real(o, "dropout", self.dropout, low=0.0,
-                                                       high=1.0, low_inclusive=True,
-                                                       high_inclusive=False))
-        object.__setattr__(self, "latency_frames",
-                           check_int(o, "latency_frames", self.latency_frames, low=0))
+        validate(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> VisionNoise:

@@ -73,7 +73,7 @@ def run_chunk(ctx: Mapping[str, Any], jobs: Sequence[Mapping[str, Any]]) -> list
     from ..sim.pack import NotCompilableError, build_episode
     from ..sim.result import STATUSES
     from .physics import plant_row
-    from .study import _build, state_row
+    from .study.scoring import _build, state_row
 
     scenario, plant, engine = ctx["scenario"], ctx["plant"], ctx["engine"]
     out: list[dict[str, Any] | None] = [None] * len(jobs)

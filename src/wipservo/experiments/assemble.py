@@ -10,31 +10,30 @@ under the same ``TABLE.KEY`` names.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
+from ..control.servo import ServoParams
 from ..dynamics.state import WIPState
 from ..errors import InputError
-from ..params import WIPParams
+from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
+from ..params._validate import check_unknown_keys
 from ..params.world import (
     MISMATCH_FIELDS,
-    ActuatorParams,
-    DisturbanceParams,
-    PlantParams,
-    StartOffsets,
-    check_combination,
 )
-from ..sim import SimConfig, SimResult, UnicyclePlant, simulate
-from ..sim.actuators import ActuatedWIPPlant
-from ..sim.sensors import NoisySensors, SensorNoise
+from ..sim import SimConfig
+from ..sim.visual import VisionNoise
 from .claims import jsonable
-from .schema import SCENARIO_TABLES, WORLD_TABLES, split_key
+from .controllers import controller_options
+from .run_parts import run_assembled
+from .schema import SCENARIO_TABLES, check_physics, split_key
+from .task import AnnulusTask
+from .world import make_world_plant, sensors_of, world_objects
 
-__all__ = ["assemble", "run_assembled", "values_to_tables", "merge_tables", "LEGACY_KEYS",
-           "ASSEMBLED_SCENARIOS", "SCENARIO_PLANTS", "world_objects", "make_world_plant",
-           "sensors_of"]
+__all__ = ["assemble", "build_annulus", "ScenarioSpec", "run_assembled", "values_to_tables",
+           "merge_tables", "LEGACY_KEYS", "ASSEMBLED_SCENARIOS", "SCENARIO_PLANTS"]
 
 ASSEMBLED_SCENARIOS = ("annulus", "balance", "constant_velocity")
 SCENARIO_PLANTS = {"annulus": ("kinematic", "lqr", "pfl"), "balance": ("lqr", "pfl"),
@@ -60,11 +59,6 @@ LEGACY_KEYS = {
     **{k: f"start.{k}" for k in ("x0_offset", "y0_offset", "psi0_offset", "rho0_offset",
                                  "rhodot0_offset")},
 }
-#: ``[plant]`` keys of earlier versions that belong to ``[disturbance]``.
-_PLANT_DISTURBANCE = ("slope", "slope_heading", "push_force", "push_time", "push_duration",
-                      "push_direction")
-
-
 def merge_tables(tables: Mapping[str, Mapping[str, Any]],
                  over: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
     """``tables`` with ``over``'s values set over them (copies; neither is changed)."""
@@ -88,79 +82,55 @@ def values_to_tables(values: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def world_objects(tables: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The ``[sensors]``, ``[actuators]``, ``[disturbance]``, ``[mismatch]``, ``[start]``
-    and ``[plant]`` tables as their validated objects (``[plant]``'s legacy slope and
-    push keys read as ``[disturbance]``)."""
-    plant_t = {k: v for k, v in tables.get("plant", {}).items() if k != "controller"}
-    dist_t = dict(tables.get("disturbance", {}))
-    for k in _PLANT_DISTURBANCE:
-        if k in plant_t:
-            v = plant_t.pop(k)
-            if k in dist_t:
-                raise InputError(f"plant.{k} = {v!r} and disturbance.{k} = {dist_t[k]!r}: "
-                                 f"the same value given twice; give disturbance.{k}")
-            dist_t[k] = v
-    objs = {"plant": PlantParams.from_dict(plant_t),
-            "disturbance": DisturbanceParams.from_dict(dist_t)}
-    for t, cls in WORLD_TABLES.items():
-        if t != "disturbance":
-            objs[t] = cls.from_dict(dict(tables.get(t, {})))
-    check_combination(objs["plant"], objs["actuators"], objs["disturbance"])
-    return objs
+@dataclass
+class ScenarioSpec:
+    """A parsed scenario: its name, plant and override tables (validated when run)."""
+
+    scenario: str
+    plant: str | None = None
+    tables: dict[str, dict[str, Any]] = field(default_factory=dict)
+    source: str = "<flags>"
 
 
-def _physics_table(w: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``[plant]`` table as :func:`~wipservo.experiments.physics.make_plant` reads it
-    (only the keys that differ from the defaults; a lateral push goes with it)."""
-    p: PlantParams = w["plant"]
-    default = PlantParams()
-    t = {k: v for k, v in p.to_dict().items() if v != getattr(default, k)}
-    d: DisturbanceParams = w["disturbance"]
-    if d.push_direction == "lateral" and d.push_force != 0.0:
-        t.update(push_force=d.push_force, push_time=d.push_time,
-                 push_duration=d.push_duration, push_direction="lateral")
-    return t
+def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict[str, Any]:
+    """Accept ``<name>_deg`` for the given angle fields."""
+    d = dict(d)
+    for n in names:
+        if f"{n}_deg" in d:
+            if n in d:
+                raise ValueError(f"{owner}: give {n} or {n}_deg, not both")
+            d[n] = math.radians(float(d.pop(f"{n}_deg")))
+    return d
 
 
-def make_world_plant(nominal: WIPParams, w: Mapping[str, Any], *, landmark: Any = None,
-                     camera: Any = None) -> Any:
-    """The plant of a run: the model's parameters through ``[mismatch]`` and
-    ``[actuators]``, the physics of ``[plant]``, the pushes and slope of
-    ``[disturbance]``."""
-    from .physics import make_plant
-
-    p = w["mismatch"].apply(nominal)
-    act: ActuatorParams = w["actuators"]
-    if act.torque_limit is not None:
-        p = p.replace(torque_limit=act.torque_limit)
-    d: DisturbanceParams = w["disturbance"]
-    return make_plant(p, _physics_table(w), pushes=d.pushes(), slope=d.slope,
-                      slope_heading=d.slope_heading, motor_tau=act.motor_tau,
-                      landmark=landmark, camera=camera)
-
-
-def sensors_of(nominal: WIPParams, w: Mapping[str, Any]) -> NoisySensors | None:
-    noise: SensorNoise = w["sensors"]
-    return None if noise.is_ideal else NoisySensors.for_robot(nominal, noise)
-
-
-def _check_kinematic(w: Mapping[str, Any]) -> None:
-    """The unicycle has no balance loop: only the start's x, y and heading apply."""
-    for t in ("sensors", "actuators", "disturbance", "mismatch"):
-        obj = w[t]
-        if obj != type(obj)():
-            bad = next(k for k, v in obj.to_dict().items() if v != getattr(type(obj)(), k))
-            raise InputError(f"{t}.{bad} = {getattr(obj, bad)!r}: does not apply to the "
-                             "kinematic plant (no balance loop)")
-    s: StartOffsets = w["start"]
-    for k in ("rho0_offset", "rhodot0_offset"):
-        if getattr(s, k) != 0.0:
-            raise InputError(f"start.{k} = {getattr(s, k)!r}: does not apply to the "
-                             "kinematic plant (no pitch)")
-    if w["plant"].model != "analytic":
-        raise InputError(f"plant.model = {w['plant'].model!r}: the kinematic plant has no "
-                         "physics; allowed with plant lqr or pfl")
+def build_annulus(spec: ScenarioSpec, plant: str | None = None) -> dict[str, Any]:
+    """Keyword arguments of :func:`run_annulus` (robot, camera, task, config, controller
+    options of ``plant``, default the spec's) from a scenario's tables, validated."""
+    t = spec.tables
+    robot = WIPParams.from_dict(t.get("robot", {})) if "robot" in t else WIPParams()
+    cam_d = dict(t.get("camera", {}))
+    if "mount_height" not in cam_d:
+        cam_d["mount_height"] = 0.75 * robot.body_height
+    camera = CameraParams.from_dict(cam_d)
+    lm = LandmarkParams.from_dict(_angle_fields(t.get("landmark", {}), "landmark", ("facing",)))
+    task_d = _angle_fields(t.get("task", {}), "task", ("theta0", "beta0"))
+    task_d.pop("allow_outside_annulus", None)  # checked by schema.check_physics
+    check_unknown_keys("task", task_d, {"r0", "theta0", "beta0", "duration", "method",
+                                        "theta_source", "lost_timeout", "theta_tracking",
+                                        "goal_tol_r", "goal_tol_theta", "goal_tol_beta",
+                                        "rest_tol_v", "rest_tol_omega"})
+    servo = ServoParams.from_dict(t.get("servo", {}))
+    noise = VisionNoise.from_dict(t.get("noise", {}))
+    image = ImageParams.from_dict(t.get("camera.image", {}))
+    task = AnnulusTask(landmark=lm, servo=servo, noise=noise, image=image, **task_d)
+    sim_d = dict(t.get("sim", {}))
+    if "duration" in sim_d:
+        raise ValueError("sim.duration: set the annulus time limit as task.duration")
+    config = SimConfig.from_dict(sim_d)
+    out = {"robot": robot, "camera": camera, "task": task, "config": config,
+           "controller_options": controller_options(t, plant or spec.plant or "pfl")}
+    check_physics("annulus", t, out, spec.source)
+    return out
 
 
 def assemble(scenario: str, plant: str, tables: Mapping[str, Mapping[str, Any]],
@@ -201,36 +171,11 @@ def assemble(scenario: str, plant: str, tables: Mapping[str, Mapping[str, Any]],
 
 def _assemble_annulus(plant: str, tables: dict[str, dict[str, Any]], w: dict[str, Any],
                       seed: int | None) -> dict[str, Any]:
-    from ..sim import VisualServoSource
-    from .annulus import default_servo, start_state, with_guard_model
-    from .controllers import make_controller
-    from .scenarios import ScenarioSpec, build_annulus
-
+    from .annulus import annulus_parts
     b = build_annulus(ScenarioSpec("annulus", plant, tables), plant)
-    robot, camera, task = b["robot"], b["camera"], b["task"]
-    if task.servo.beta_s >= camera.half_fov_h:
-        raise InputError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
-                         f"camera's half field of view {camera.half_fov_h:.4f} rad")
-    config = b["config"].replace(duration=task.duration,
-                                 **({} if seed is None else {"seed": seed}))
-    task = with_guard_model(task, plant, robot, b["controller_options"], config)
-    ctrl = make_controller(plant, robot, b["controller_options"], config.control_dt)
-    source = VisualServoSource(default_servo(task, camera, robot), camera, task.landmark,
-                               robot, **task.source_options())
-    if plant == "kinematic":
-        _check_kinematic(w)
-        plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
-        sensors = None
-    else:
-        plant_obj = make_world_plant(robot, w)
-        sensors = sensors_of(robot, w)
-    state0 = w["start"].apply(start_state(task).to_array())
-    meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
-            "camera": camera.to_dict(), "robot": robot.to_dict(),
-            "controller_options": jsonable(b["controller_options"])}
-    return {"scenario": "annulus", "plant": plant_obj, "controller": ctrl,
-            "reference": source, "config": config, "sensors": sensors, "state0": state0,
-            "meta": meta, "task": task, "camera": camera, "plant_kind": plant}
+    config = b["config"] if seed is None else b["config"].replace(seed=seed)
+    return annulus_parts(plant, b["robot"], b["camera"], b["task"], config,
+                         b["controller_options"], w)
 
 
 def _assemble_balance(scenario: str, plant: str, tables: dict[str, dict[str, Any]],
@@ -258,46 +203,3 @@ def _assemble_balance(scenario: str, plant: str, tables: dict[str, dict[str, Any
     return {"scenario": scenario, "plant": plant_obj, "controller": ctrl,
             "reference": (o["v_d"], o["omega_d"]), "config": config, "sensors": sensors,
             "state0": state0, "meta": meta, "options": o, "plant_kind": plant}
-
-
-def run_assembled(b: Mapping[str, Any], engine: str | None = None,
-                  values: Mapping[str, Any] | None = None) -> SimResult:
-    """Run assembled components; the result carries ``meta["metrics"]`` (annulus:
-    :func:`~wipservo.experiments.annulus.annulus_metrics`; balance:
-    :func:`~wipservo.experiments.balance.scenario_metrics`), ``meta["physics"]`` and,
-    for a study's run, ``meta["study_values"]``."""
-    from ._engine import default_engine
-    from .physics import describe_plant
-
-    engine = engine or default_engine()
-    meta = dict(b["meta"])
-    if values is not None:
-        meta["study_values"] = jsonable(dict(values))
-    if isinstance(b["plant"], ActuatedWIPPlant):
-        meta["actuators"] = b["plant"].describe()
-    kwargs: dict[str, Any] = {"meta": meta}
-    if b["sensors"] is not None:
-        meta["sensors"] = b["sensors"].noise.to_dict()
-        kwargs["sensors"] = b["sensors"]
-    res = simulate(b["plant"], b["controller"], b["state0"], b["reference"], b["config"],
-                   engine=engine, **kwargs)
-    res.meta.setdefault("engine", "python")
-    res.plant_kind = b["plant_kind"]  # type: ignore[attr-defined]
-    if b["scenario"] == "annulus":
-        from .annulus import annulus_metrics
-
-        res.meta["metrics"] = jsonable(annulus_metrics(res, b["task"], b["camera"]))
-    else:
-        from .balance import scenario_metrics
-
-        o = b["options"]
-        try:
-            m = scenario_metrics(res, v_d=o["v_d"], omega_d=o["omega_d"], rho0=o["rho0"])
-        except (ValueError, IndexError):  # a run too short for the windows
-            m = {"max_abs_rho": float(np.max(np.abs(res["rho"]))) if len(res.t) else None}
-        m = dict(m)
-        m["rms_rho"] = m.get("rho_rms_all")
-        m["completion_time"] = None  # a fixed-duration scenario has no completion time
-        res.meta["metrics"] = jsonable(m)
-    res.meta["physics"] = describe_plant(b["plant"])
-    return res

@@ -155,8 +155,8 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         tables (:func:`wipservo.experiments.assemble.world_objects`). Unknown names raise
         ``ValueError``.
     """
-    from .assemble import make_world_plant, sensors_of, world_objects
     from .physics import describe_plant
+    from .world import make_world_plant, sensors_of, world_objects
 
     o = scenario_options(scenario, friction, overrides)
     plant_p, ctrl_p = scenario_params(o)

@@ -8,7 +8,9 @@ Q = I, R = I), ``reference``, ``discrete``; for the PFL ``K1``, ``K2``, ``k_rho`
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -17,12 +19,57 @@ from ..control.lqr import Q_DEFAULT, Q_MILD, R_DEFAULT, R_MILD, LQRController
 from ..control.pfl import PFLController
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
+from ..params.declare import declared, param, validate
 
-__all__ = ["LQR_OPTIONS", "PFL_OPTIONS", "LQR_WEIGHTS", "make_controller", "split_options",
-           "controller_tables", "controller_options"]
+__all__ = ["LQROptions", "PFLOptions", "LQR_OPTIONS", "PFL_OPTIONS", "LQR_WEIGHTS",
+           "make_controller", "split_options", "controller_tables", "controller_options"]
 
-LQR_OPTIONS = frozenset({"Q", "R", "Q_diag", "R_diag", "weights", "reference", "discrete"})
-PFL_OPTIONS = frozenset({"K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant"})
+
+
+@dataclass(frozen=True)
+class LQROptions:
+    """The LQR's options (``[controller.lqr]``; equations.md 4.3), declared once."""
+
+    weights: str = param("default", "weight set: default (Bryson, equations.md 4.3) or "
+                         "mild (Q = I, R = I)", choices=("default", "mild"))
+    Q: Any = param(None, "state weight matrix (overrides weights)", kind="matrix",
+                   optional=True)
+    R: Any = param(None, "input weight matrix (overrides weights)", kind="matrix",
+                   optional=True)
+    Q_diag: Any = param(None, "diagonal of Q", kind="reals", optional=True)
+    R_diag: Any = param(None, "diagonal of R", kind="reals", optional=True)
+    reference: str = param("integrated", "reference variant: integrated (tracking), "
+                           "velocity, or literal (the paper's (7)/(9))",
+                           choices=("integrated", "velocity", "literal"))
+    discrete: bool = param(False, "discrete-time LQR at the control period")
+
+    def __post_init__(self) -> None:
+        validate(self, "controller.lqr")
+
+
+@dataclass(frozen=True)
+class PFLOptions:
+    """The PFL's options (``[controller.pfl]``; equations.md 4.4), declared once."""
+
+    K1: float = param(10.0, "inner pitch-loop gain on rho", "1/s^2", perturb=True)
+    K2: float = param(25.0, "inner pitch-loop gain on rho_dot", "1/s", perturb=True)
+    k_rho: float = param(0.114, "outer velocity-loop gain: rho_d per m/s of speed error "
+                         "(equations.md 4.4)", "rad s/m", perturb=True)
+    rho_max: float = param(0.3, "limit of the commanded pitch", "rad", low=0.0,
+                           high=math.pi / 2, high_open=True, perturb=True)
+    k_omega: float = param(3.0, "yaw-rate loop gain", "1/s", low=0.0, high=1e9,
+                           low_open=True, perturb=True)
+    mode: str = param("velocity", "velocity (the outer loop) or zero_input",
+                      choices=("velocity", "zero_input"))
+    variant: str = param("exact", "exact, or paper_literal (the paper's printed law)",
+                         choices=("exact", "paper_literal"))
+
+    def __post_init__(self) -> None:
+        validate(self, "controller.pfl")
+
+
+LQR_OPTIONS = frozenset(declared(LQROptions))
+PFL_OPTIONS = frozenset(declared(PFLOptions))
 LQR_WEIGHTS = {"default": (Q_DEFAULT, R_DEFAULT), "mild": (Q_MILD, R_MILD)}
 
 
@@ -66,6 +113,7 @@ def make_controller(kind: str, params: WIPParams, options: Mapping[str, Any] | N
         return None
     if kind == "lqr":
         check_unknown_keys("controller (lqr)", opts, set(LQR_OPTIONS))
+        LQROptions(**opts)  # the declared ranges
         wname = opts.pop("weights", "default")
         if wname not in LQR_WEIGHTS:
             raise ValueError(f"controller.weights = {wname!r}: allowed "
@@ -80,5 +128,6 @@ def make_controller(kind: str, params: WIPParams, options: Mapping[str, Any] | N
         return LQRController(params, dt=control_dt, **opts)
     if kind == "pfl":
         check_unknown_keys("controller (pfl)", opts, set(PFL_OPTIONS))
+        PFLOptions(**opts)  # the declared ranges
         return PFLController(params, **opts)
     raise ValueError(f"plant = {kind!r}: allowed kinematic, lqr, pfl")

@@ -20,21 +20,17 @@ Unknown tables and keys are errors that name them.
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .._atomic import ensure_writable_dir, save_figure, write_json
-from ..control.servo import ServoParams
-from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
-from ..params._validate import check_unknown_keys
-from ..sim import SimConfig, VisionNoise
-from .annulus import PLANTS, AnnulusTask
+from ..params import WIPParams
+from .annulus import PLANTS
+from .assemble import ScenarioSpec, build_annulus
 from .claims import jsonable
-from .controllers import controller_options, controller_tables
+from .controllers import controller_tables
 from .schema import (
     SCENARIO_TABLES,
     WORLD_TABLES,
@@ -51,16 +47,6 @@ __all__ = ["SCENARIO_NAMES", "ScenarioSpec", "load_scenario", "run_scenario", "r
 SCENARIO_NAMES = ("balance", "constant_velocity", "pitch_correction", "feature_errors",
                   "annulus")
 _BALANCE_PLANTS = ("lqr", "pfl", "both")
-
-
-@dataclass
-class ScenarioSpec:
-    """A parsed scenario: its name, plant and override tables (validated when run)."""
-
-    scenario: str
-    plant: str | None = None
-    tables: dict[str, dict[str, Any]] = field(default_factory=dict)
-    source: str = "<flags>"
 
 
 def read_toml(path: Path, what: str) -> dict[str, Any]:
@@ -132,47 +118,6 @@ def scenario_tables(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     such as ``[camera.image]`` under their dotted name; not ``[study]``)."""
     return {k: v for k, v in flatten_tables(data).items()
             if isinstance(v, dict) and k != "study"}
-
-
-def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict[str, Any]:
-    """Accept ``<name>_deg`` for the given angle fields."""
-    d = dict(d)
-    for n in names:
-        if f"{n}_deg" in d:
-            if n in d:
-                raise ValueError(f"{owner}: give {n} or {n}_deg, not both")
-            d[n] = math.radians(float(d.pop(f"{n}_deg")))
-    return d
-
-
-def build_annulus(spec: ScenarioSpec, plant: str | None = None) -> dict[str, Any]:
-    """Keyword arguments of :func:`run_annulus` (robot, camera, task, config, controller
-    options of ``plant``, default the spec's) from a scenario's tables, validated."""
-    t = spec.tables
-    robot = WIPParams.from_dict(t.get("robot", {})) if "robot" in t else WIPParams()
-    cam_d = dict(t.get("camera", {}))
-    if "mount_height" not in cam_d:
-        cam_d["mount_height"] = 0.75 * robot.body_height
-    camera = CameraParams.from_dict(cam_d)
-    lm = LandmarkParams.from_dict(_angle_fields(t.get("landmark", {}), "landmark", ("facing",)))
-    task_d = _angle_fields(t.get("task", {}), "task", ("theta0", "beta0"))
-    task_d.pop("allow_outside_annulus", None)  # checked by schema.check_physics
-    check_unknown_keys("task", task_d, {"r0", "theta0", "beta0", "duration", "method",
-                                        "theta_source", "lost_timeout", "theta_tracking",
-                                        "goal_tol_r", "goal_tol_theta", "goal_tol_beta",
-                                        "rest_tol_v", "rest_tol_omega"})
-    servo = ServoParams.from_dict(t.get("servo", {}))
-    noise = VisionNoise.from_dict(t.get("noise", {}))
-    image = ImageParams.from_dict(t.get("camera.image", {}))
-    task = AnnulusTask(landmark=lm, servo=servo, noise=noise, image=image, **task_d)
-    sim_d = dict(t.get("sim", {}))
-    if "duration" in sim_d:
-        raise ValueError("sim.duration: set the annulus time limit as task.duration")
-    config = SimConfig.from_dict(sim_d)
-    out = {"robot": robot, "camera": camera, "task": task, "config": config,
-           "controller_options": controller_options(t, plant or spec.plant or "pfl")}
-    check_physics("annulus", t, out, spec.source)
-    return out
 
 
 def physics_table(tables: dict[str, dict[str, Any]]) -> dict[str, Any] | None:

@@ -43,6 +43,7 @@ from ..params.world import (
 from ..sim.config import SimConfig
 from ..sim.sensors import SensorNoise
 from ..sim.visual import VisionNoise
+from .controllers import LQROptions, PFLOptions
 from .task import AnnulusTask
 
 __all__ = ["Field", "TABLES", "check_tables", "check_table_value", "parse_set_value",
@@ -99,13 +100,7 @@ _TASK = _table(AnnulusTask, theta0_deg=_r(-1e5, 1e5), beta0_deg=_r(-180.0, 180.0
 _SERVO = _table(ServoParams, beta_s_deg=_r(0.0, 90.0, True))
 _NOISE = _table(VisionNoise)
 _SIM = _table(SimConfig)
-_CONTROLLER = {"Q": Field("matrix"), "R": Field("matrix"), "Q_diag": Field("reals"),
-               "R_diag": Field("reals"), "weights": Field("str", choices=("default", "mild")),
-               "reference": Field("str", choices=("integrated", "velocity", "literal")),
-               "discrete": Field("bool"),
-               "K1": _r(), "K2": _r(), "k_rho": _r(), "rho_max": _r(0.0, math.pi),
-               "k_omega": _r(), "mode": Field("str", choices=("velocity", "zero_input")),
-               "variant": Field("str", choices=("exact", "paper_literal"))}
+_CONTROLLER = {**declared(LQROptions), **declared(PFLOptions)}
 _BALANCE_OPTIONS = {
     "friction": Field("bool"), "rho0": _r(-math.pi, math.pi), "duration": _TIME,
     "v_d": _r(-1e3, 1e3), "omega_d": _r(-1e3, 1e3), "dt": _r(0.0, 1.0, True),
@@ -144,7 +139,8 @@ WORLD_TABLES = {"sensors": SensorNoise, "actuators": ActuatorParams,
 #: Table -> the dataclass that declares it.
 DECLARING = {"robot": WIPParams, "camera": CameraParams, "camera.image": ImageParams,
              "landmark": LandmarkParams, "task": AnnulusTask, "servo": ServoParams,
-             "noise": VisionNoise, "sim": SimConfig, "plant": PlantParams, **WORLD_TABLES}
+             "noise": VisionNoise, "sim": SimConfig, "plant": PlantParams,
+             "controller.lqr": LQROptions, "controller.pfl": PFLOptions, **WORLD_TABLES}
 
 #: Table name -> key -> :class:`Field` (``options`` depends on the scenario).
 TABLES: dict[str, dict[str, Field]] = {
@@ -153,10 +149,7 @@ TABLES: dict[str, dict[str, Field]] = {
     "options": {**_BALANCE_OPTIONS, **_PITCH_OPTIONS, **_FEATURE_OPTIONS}, "study": _STUDY,
     "plant": _PLANT, "camera.image": _IMAGE,
     **{t: _table(c) for t, c in WORLD_TABLES.items()},
-    "controller.lqr": {k: v for k, v in _CONTROLLER.items() if k in
-                       ("Q", "R", "Q_diag", "R_diag", "weights", "reference", "discrete")},
-    "controller.pfl": {k: v for k, v in _CONTROLLER.items() if k in
-                       ("K1", "K2", "k_rho", "rho_max", "k_omega", "mode", "variant")},
+    "controller.lqr": _table(LQROptions), "controller.pfl": _table(PFLOptions),
 }
 #: Sub-tables (``[camera.image]`` in TOML, ``camera.image.KEY`` in flags): kept flat
 #: under their dotted name (:func:`flatten_tables`).

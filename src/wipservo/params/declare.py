@@ -146,7 +146,9 @@ class Param:
             if not self._in_range(x):
                 raise bad("out of range; ")
             return x
-        # lists
+        # lists (a numpy array from Python counts as its nested list)
+        if hasattr(value, "tolist") and not isinstance(value, (list, tuple)):
+            value = value.tolist()
         if not isinstance(value, (list, tuple)):
             raise bad()
         rows = list(value) if self.kind == "matrix" else [value]

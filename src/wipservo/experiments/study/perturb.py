@@ -41,7 +41,8 @@ class _Key:
 _GROUPS = {"noise": "vision", "camera": "vision", "camera.image": "vision",
            "landmark": "vision", "task": "task", "servo": "servo", "robot": "model",
            "sim": "sim", "plant": "physics", "sensors": "sensors", "actuators": "actuators",
-           "disturbance": "disturbance", "mismatch": "mismatch", "start": "initial"}
+           "disturbance": "disturbance", "mismatch": "mismatch", "start": "initial",
+           "controller.lqr": "controller", "controller.pfl": "controller"}
 
 
 def _key_of(table: str, p: Any) -> _Key:
@@ -204,11 +205,15 @@ def _check_applicable(scenario: str, plant: str, keys: Sequence[str]) -> None:
         if g == "vision" and scenario != "annulus":
             raise InputError(f"perturbations.{k}: camera perturbations apply to the annulus "
                              f"scenario only, not {scenario!r}")
+        own = {"lqr": "controller.lqr", "pfl": "controller.pfl"}.get(plant)
+        if g == "controller" and own is not None and table != own:
+            raise InputError(f"perturbations.{k}: the {plant} plant has no such controller "
+                             f"option (its table is [{own}])")
         if table is not None and table not in SCENARIO_TABLES[scenario]:
             raise InputError(f"perturbations.{k}: [{table}] is not a table of the "
                              f"{scenario} scenario")
         if plant == "kinematic" and g in ("sensors", "actuators", "disturbance", "mismatch",
-                                          "physics") or (
+                                          "physics", "controller") or (
                 plant == "kinematic" and k in ("rho0_std", "start.rho0_offset",
                                                "start.rhodot0_offset")):
             raise InputError(f"perturbations.{k}: does not apply to the kinematic plant "

@@ -313,6 +313,9 @@ cli.add_command(_mcap_cmd)
 from .scenarios_cmd import scenarios as _scenarios_cmd  # noqa: E402
 
 cli.add_command(_scenarios_cmd)
+from .robot_cmd import register as _register_robot_cmds  # noqa: E402
+
+_register_robot_cmds(cli)
 
 
 def _log_to_stderr() -> None:

@@ -42,7 +42,8 @@ __all__ = ["Time", "Header", "Vector3", "Point", "Quaternion", "Pose", "PoseWith
            "Twist", "TwistWithCovariance", "Imu", "JointState", "Odometry", "Image", "Clock",
            "ROS_TYPES", "TOPIC_TYPES", "ros_type_name", "dds_topic", "qos_default",
            "qos_sensor_data", "loopback_config", "unique_domain_id", "validate", "accept",
-           "TwistLimits", "IMAGE_ENCODINGS", "Participant"]
+           "TwistLimits", "IMAGE_ENCODINGS", "Participant", "LandmarkDetections",
+           "ServoStatus", "SERVO_VERDICTS", "time_msg", "Waiter"]
 
 _log = logging.getLogger("wipservo.ros")
 
@@ -185,6 +186,56 @@ class Clock(IdlStruct, typename=_t("rosgraph_msgs", "Clock")):
     clock: Time = field(default_factory=Time)
 
 
+@dataclass
+class LandmarkDetections(IdlStruct, typename=_t("wipservo_msgs", "LandmarkDetections")):
+    """``wipservo_msgs/LandmarkDetections``: one camera frame's landmark dots, as the
+    robot's camera (and its dot detector) produced them (``docs/robot.md``).
+
+    ``time`` is the exposure time [s] on the robot's clock as float64 (the stamp exactly,
+    which ``builtin_interfaces/Time``'s nanoseconds cannot hold); ``pitch`` the body pitch
+    estimate at exposure [rad] that the host corrects the image with; ``range`` the
+    measured range to the landmark centre [m]; ``h``, ``n`` the image coordinates of each
+    dot [px] (``nan`` allowed where ``visible`` is 0); ``visible`` 1 where the dot was
+    seen in the image.
+    """
+
+    header: Header = field(default_factory=Header)
+    time: float64 = 0.0
+    pitch: float64 = 0.0
+    range: float64 = 0.0
+    h: sequence[float64] = field(default_factory=list)
+    n: sequence[float64] = field(default_factory=list)
+    visible: sequence[uint8] = field(default_factory=list)
+
+
+#: What a servo node may say about a frame (:class:`ServoStatus` ``verdict``).
+SERVO_VERDICTS = ("running", "acquire", "rest", "done", "lost_landmark")
+
+
+@dataclass
+class ServoStatus(IdlStruct, typename=_t("wipservo_msgs", "ServoStatus")):
+    """``wipservo_msgs/ServoStatus``: the servo node's answer to one frame.
+
+    ``header.stamp`` is the stamp of the :class:`LandmarkDetections` answered, ``time``
+    its float64 time; ``verdict`` one of :data:`SERVO_VERDICTS`; ``mode`` the switched
+    controller's mode (``ROT``, ``SPIRAL``, ``FINAL``, ``DONE``, ``ACQUIRE`` or ``""``);
+    ``v_d`` [m/s], ``omega_d`` [rad/s] the command published on ``/cmd_vel`` for it.
+    """
+
+    header: Header = field(default_factory=Header)
+    time: float64 = 0.0
+    verdict: str = ""
+    mode: str = ""
+    v_d: float64 = 0.0
+    omega_d: float64 = 0.0
+
+
+def time_msg(t: float) -> Time:
+    """``builtin_interfaces/Time`` of ``t`` seconds (nanoseconds rounded; t >= 0)."""
+    ns = round(float(t) * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
 #: ROS type name (``pkg/msg/Type``) -> the IDL dataclass.
 ROS_TYPES: dict[str, type] = {
     "builtin_interfaces/msg/Time": Time, "std_msgs/msg/Header": Header,
@@ -195,11 +246,14 @@ ROS_TYPES: dict[str, type] = {
     TwistWithCovariance, "sensor_msgs/msg/Imu": Imu, "sensor_msgs/msg/JointState": JointState,
     "nav_msgs/msg/Odometry": Odometry, "sensor_msgs/msg/Image": Image,
     "rosgraph_msgs/msg/Clock": Clock,
+    "wipservo_msgs/msg/LandmarkDetections": LandmarkDetections,
+    "wipservo_msgs/msg/ServoStatus": ServoStatus,
 }
 #: The bridge's default ROS topics and their types.
 TOPIC_TYPES: dict[str, type] = {
     "/cmd_vel": Twist, "/imu": Imu, "/joint_states": JointState, "/odom": Odometry,
-    "/camera/image": Image, "/clock": Clock,
+    "/camera/image": Image, "/clock": Clock, "/camera/detections": LandmarkDetections,
+    "/servo/status": ServoStatus,
 }
 IMAGE_ENCODINGS = {"mono8": 1, "mono16": 2, "rgb8": 3, "bgr8": 3}
 
@@ -309,6 +363,8 @@ def validate(msg: Any, expected: type, limits: TwistLimits | None = None) -> str
         got = (ros_type_name(type(msg)) if hasattr(msg, "__idl_typename__")
                else type(msg).__name__)
         return f"expected {ros_type_name(expected)}, got {got}"
+    if isinstance(msg, LandmarkDetections):
+        return _detections(msg)
     bad = _non_finite(msg)
     if bad:
         return f"{bad} = {_get(msg, bad)!r}: not finite"
@@ -331,6 +387,8 @@ def validate(msg: Any, expected: type, limits: TwistLimits | None = None) -> str
             n = len(getattr(msg, name))
             if n not in (0, len(msg.name)):
                 return f"{name}: {n} values for {len(msg.name)} joints"
+    elif isinstance(msg, ServoStatus) and msg.verdict not in SERVO_VERDICTS:
+        return f"verdict = {msg.verdict!r}: allowed {', '.join(SERVO_VERDICTS)}"
     elif isinstance(msg, Image):
         bpp = IMAGE_ENCODINGS.get(msg.encoding)
         if bpp is None:
@@ -338,6 +396,34 @@ def validate(msg: Any, expected: type, limits: TwistLimits | None = None) -> str
         if msg.step < msg.width * bpp or len(msg.data) != msg.step * msg.height:
             return (f"data: {len(msg.data)} bytes for height {msg.height}, step {msg.step}, "
                     f"width {msg.width} ({msg.encoding})")
+    return None
+
+
+def _detections(msg: LandmarkDetections) -> str | None:
+    """Why a :class:`LandmarkDetections` must not be used (``nan`` h, n only where the dot
+    is not visible)."""
+    if _stamp(msg.header):
+        return _stamp(msg.header)
+    for name in ("time", "pitch", "range"):
+        val = getattr(msg, name)
+        if not math.isfinite(val):
+            return f"{name} = {val!r}: not finite"
+    if msg.time < 0.0:
+        return f"time = {msg.time!r} s: must be >= 0"
+    if msg.range < 0.0:
+        return f"range = {msg.range!r} m: must be >= 0"
+    if abs(msg.pitch) >= math.pi / 2:
+        return f"pitch = {msg.pitch!r} rad: allowed |pitch| < pi/2"
+    if not len(msg.h) == len(msg.n) == len(msg.visible):
+        return (f"h, n, visible: {len(msg.h)}, {len(msg.n)} and {len(msg.visible)} values, "
+                "expected one each per dot")
+    for i, (h, n, vis) in enumerate(zip(msg.h, msg.n, msg.visible, strict=True)):
+        if vis not in (0, 1):
+            return f"visible[{i}] = {vis}: allowed 0 or 1"
+        for name, val in (("h", h), ("n", n)):
+            if math.isinf(val) or (vis and not math.isfinite(val)):
+                return f"{name}[{i}] = {val!r}: not finite" + (" for a visible dot" if vis
+                                                               else "")
     return None
 
 
@@ -425,6 +511,33 @@ class Participant:
         cls = cls or TOPIC_TYPES[ros_name]
         return [m for m in reader.take(N=n)
                 if not is_lifecycle(m) and accept(ros_name, m, cls, limits)]
+
+
+class Waiter:
+    """Block until one of ``readers`` has a sample not yet taken, or a timeout (a DDS
+    wait set: no polling)."""
+
+    def __init__(self, participant: Participant, readers: list[DataReader]) -> None:
+        from cyclonedds.core import ReadCondition, SampleState, WaitSet
+
+        self._ws = WaitSet(participant.dp)
+        self._conds = [ReadCondition(r, SampleState.NotRead | _ANY_VIEW | _ANY_INSTANCE)
+                       for r in readers]
+        for c in self._conds:
+            self._ws.attach(c)
+
+    def wait(self, timeout_s: float) -> bool:
+        """True when a reader has data; False after ``timeout_s`` seconds."""
+        return self._ws.wait(max(0, int(timeout_s * 1e9))) > 0
+
+
+def _any_states() -> tuple[int, int]:
+    from cyclonedds.core import InstanceState, ViewState
+
+    return ViewState.Any, InstanceState.Any
+
+
+_ANY_VIEW, _ANY_INSTANCE = _any_states()
 
 
 def is_lifecycle(sample: Any) -> bool:

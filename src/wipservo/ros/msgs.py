@@ -61,6 +61,12 @@ MSG_DEFINITIONS: dict[str, str] = {
                                "float64[9] r\nfloat64[12] p\nuint32 binning_x\n"
                                "uint32 binning_y\nsensor_msgs/RegionOfInterest roi\n"),
     "rosgraph_msgs/Clock": "builtin_interfaces/Time clock\n",
+    # the bridge's own two types (docs/robot.md)
+    "wipservo_msgs/LandmarkDetections": ("std_msgs/Header header\nfloat64 time\n"
+                                         "float64 pitch\nfloat64 range\nfloat64[] h\n"
+                                         "float64[] n\nuint8[] visible\n"),
+    "wipservo_msgs/ServoStatus": ("std_msgs/Header header\nfloat64 time\nstring verdict\n"
+                                  "string mode\nfloat64 v_d\nfloat64 omega_d\n"),
     "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec\n",
     "std_msgs/ColorRGBA": "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
     # visualization_msgs/Marker as in ROS 2 Humble (Iron added texture and mesh_file)

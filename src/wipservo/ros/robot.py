@@ -251,10 +251,16 @@ class RobotLoop:
                 self.verdict = stt.verdict
 
     def _check_watchdog(self, now: float) -> None:
-        if self.watchdog_on or now - self.last_cmd_wall <= self.opt.watchdog_s:
+        """Real time: ``watchdog_s`` of the robot's clock since the last command;
+        lockstep (the clock waits): wall seconds."""
+        if self.watchdog_on:
+            return
+        t = self._now_t()
+        since = (t - self.t_last_cmd if self.opt.mode == "realtime"
+                 else now - self.last_cmd_wall)
+        if since <= self.opt.watchdog_s:
             return
         X = self.X
-        t = self._now_t()
         self.watchdog_on = True
         self.held = (0.0, 0.0)
         X[lay.X_REF], X[lay.X_REF + 1] = 0.0, 0.0
@@ -262,10 +268,11 @@ class RobotLoop:
             self._anchor(now)  # from here the clock follows the wall clock
         self.stats.watchdog.append({
             "t_trigger": t, "t_last_command": self.t_last_cmd,
-            "wall_since_command": now - self.last_cmd_wall, "t_standstill": None,
+            "since_command_s": since, "clock": "robot" if self.opt.mode == "realtime"
+            else "wall", "t_standstill": None,
             "max_abs_rho_after": abs(float(X[lay.X_S + 3])), "t_resumed": None})
-        _log.warning("watchdog: no valid command on /cmd_vel for %.2f s (t = %.3f s): "
-                     "stopping, balancing in place", now - self.last_cmd_wall, t)
+        _log.warning("watchdog: no valid command on /cmd_vel for %.3f s (t = %.3f s): "
+                     "stopping, balancing in place", since, t)
 
     def _resume(self) -> None:
         t = self._now_t()

@@ -1,0 +1,201 @@
+"""The annulus task as two processes on ROS 2 topics (issue 22 items 2-4): the split of the
+camera frame, lockstep bit-equality with the in-process run, real time with latency
+figures, the watchdog, a restarted servo node, malformed messages.
+
+Every process is started and stopped here (``python -m wipservo robot`` /
+``servo-node`` on a loopback-only DDS domain of its own). Time limits are generous and
+nothing asserts wall-clock durations: the figures asserted are the robot's clock.
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds")
+
+from wipservo.experiments.annulus import AnnulusTask, run_annulus  # noqa: E402
+from wipservo.ros import dds  # noqa: E402
+from wipservo.ros.bridge import BridgeError, annulus_setup  # noqa: E402
+from wipservo.ros.robot import run_split_in_process  # noqa: E402
+from wipservo.sim import VisionNoise  # noqa: E402
+from wipservo.sim.result import SimResult  # noqa: E402
+
+HERE = Path(__file__).parent
+COLUMNS = ("t", "states", "u_cmd", "u", "ref", "measured")
+# a start from which the task completes in about 27 s (the paper's takes 68 s)
+QUICK = ("--set", "task.r0=3.0", "--set", "task.theta0_deg=60")
+LIMIT = 300  # s: what a process may take on a loaded machine before the test gives up
+
+
+def _bits_equal(a: SimResult, b: SimResult) -> list[str]:
+    """The columns that differ in any bit (float64 compared as integers)."""
+    bad = []
+    for k in COLUMNS:
+        x, y = np.asarray(getattr(a, k)), np.asarray(getattr(b, k))
+        if x.shape != y.shape or not np.array_equal(x.view(np.int64), y.view(np.int64)):
+            bad.append(k)
+    return bad
+
+
+# --------------------------------------------------------------------------- in process
+def test_split_frame_keeps_the_bits_with_every_noise_drawn():
+    """Robot half + host half in one process = the in-process loop, bit for bit, with
+    pixel noise, dropout, range and pitch noise (the random draws' order) and latency."""
+    noise = VisionNoise(pixel_std=0.3, range_std=0.01, pitch_std=0.002, dropout=0.05,
+                        latency_frames=1)
+    task = AnnulusTask(duration=4.0, noise=noise, lost_timeout=1.0)
+    ref = run_annulus("lqr", task=task, engine="python")
+    got = run_split_in_process(annulus_setup("lqr", task=task))
+    assert ref.status == got.status == "timeout"  # ran the 4 s, the servo commanding
+    assert np.max(np.abs(ref.ref[:, 0])) > 0.1
+    assert _bits_equal(ref, got) == []
+    # and a dropout of the centre ends it as the in-process rule does
+    task = AnnulusTask(duration=4.0, noise=noise)
+    ref = run_annulus("lqr", task=task, engine="python")
+    got = run_split_in_process(annulus_setup("lqr", task=task))
+    assert ref.status == got.status == "lost_landmark"
+    assert got.message == ref.message and _bits_equal(ref, got) == []
+
+
+def test_split_frame_ends_as_the_in_process_run():
+    """A DONE judged on the robot's true state, at the same step, for the kinematic
+    plant (quick: no balance)."""
+    task = AnnulusTask(r0=3.0, theta0=math.radians(60), duration=40.0)
+    ref = run_annulus("kinematic", task=task, engine="python")
+    got = run_split_in_process(annulus_setup("kinematic", task=task))
+    assert ref.status == got.status == "done"
+    assert _bits_equal(ref, got) == []
+
+
+def test_the_bridge_refuses_the_simulators_true_theta():
+    with pytest.raises(BridgeError, match="theta_source = 'true'"):
+        annulus_setup("pfl", task=AnnulusTask(theta_source="true"))
+
+
+# --------------------------------------------------------------------------- processes
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(HERE.parent / "src")] + [p for p in [env.get("PYTHONPATH")] if p])
+    env.pop("CYCLONEDDS_URI", None)
+    return env
+
+
+class Proc:
+    """A ``wipservo`` subprocess with stdout and stderr in files."""
+
+    def __init__(self, tmp: Path, name: str, args: list[str]) -> None:
+        self.out, self.err = tmp / f"{name}.out", tmp / f"{name}.err"
+        with open(self.out, "w") as o, open(self.err, "w") as e:
+            self.p = subprocess.Popen([sys.executable, "-m", "wipservo", *args], env=_env(),
+                                      stdout=o, stderr=e, text=True)
+
+    def wait_for(self, text: str, timeout: float = LIMIT) -> None:
+        deadline = time.monotonic() + timeout
+        while text not in self.err.read_text():
+            assert self.p.poll() is None, f"exited before {text!r}: {self.err.read_text()}"
+            assert time.monotonic() < deadline, f"no {text!r}: {self.err.read_text()}"
+            time.sleep(0.05)
+
+    def finish(self, timeout: float = LIMIT) -> int:
+        try:
+            return self.p.wait(timeout=timeout)
+        finally:
+            self.stop()
+
+    def stop(self) -> None:
+        if self.p.poll() is None:
+            self.p.kill()
+            self.p.wait()
+
+    def json(self) -> dict:
+        return json.loads(self.out.read_text())
+
+
+@pytest.fixture
+def procs():
+    started: list[Proc] = []
+    yield started
+    for p in started:
+        p.stop()
+
+
+def _pair(tmp: Path, procs: list, robot_args: list[str], task: tuple[str, ...],
+          host_args: tuple[str, ...] = ()) -> tuple[Proc, Proc, int]:
+    domain = dds.unique_domain_id()
+    common = ["--scenario", "annulus", *task, "--loopback", "--domain-id", str(domain)]
+    host = Proc(tmp, "host", ["servo-node", *common, *host_args])
+    robot = Proc(tmp, "robot", ["robot", *common, "--json", *robot_args])
+    procs += [host, robot]
+    return robot, host, domain
+
+
+@pytest.mark.slow
+def test_lockstep_two_processes_equal_the_in_process_run_bit_for_bit(tmp_path, procs):
+    run = tmp_path / "bridged.npz"
+    robot, host, _ = _pair(tmp_path, procs, ["--out", str(run)],
+                           ("--set", "task.duration=10"))
+    assert robot.finish() == 1, robot.err.read_text()  # timeout: a failure status
+    assert host.finish() == 0, host.err.read_text()
+    summary = robot.json()
+    bridged = SimResult.load(run)
+    ref = run_annulus("pfl", task=AnnulusTask(duration=10.0), engine="python")
+    assert _bits_equal(ref, bridged) == []
+    assert bridged.status == ref.status == summary["status"] == "timeout"
+    assert summary["frames"] == summary["answered"] == 500
+    assert summary["missed_frames"] == 0 and summary["watchdog"] == []
+    assert summary["rejected"] == {}
+
+
+@pytest.mark.slow
+def test_realtime_completes_the_task_and_reports_latency(tmp_path, procs):
+    robot, host, _ = _pair(tmp_path, procs, ["--mode", "realtime", "--speed", "4"], QUICK)
+    assert robot.finish() == 0, robot.err.read_text()
+    host.finish()
+    s = robot.json()
+    assert s["status"] == "done", s["message"]
+    lat = s["latency_ms"]
+    assert lat["n"] == s["answered"] > 0
+    assert 0 < lat["median"] <= lat["p99"] <= lat["max"]
+    assert s["frames"] == round(s["t_end"] / 0.02) + 1
+    assert 0 <= s["missed_frames"] <= s["frames"]
+    assert s["commands_applied"] >= s["answered"] - s["missed_frames"] > 0
+
+
+@pytest.mark.slow
+def test_watchdog_stops_the_robot_and_a_restarted_servo_node_picks_up(tmp_path, procs):
+    """Kill the servo node mid-task: within the declared time (robot clock) the robot
+    stops and balances in place, says so, stays up; a new servo node resumes the task
+    and it completes."""
+    watchdog = 0.4
+    robot, host, domain = _pair(tmp_path, procs, ["--mode", "realtime", "--speed", "2",
+                                                  "--watchdog", str(watchdog)],
+                                QUICK, ("--progress", "1"))
+    host.wait_for("t = 2.00 s")
+    host.p.send_signal(signal.SIGKILL)
+    host.p.wait()
+    robot.wait_for("watchdog: no valid command on /cmd_vel")
+    time.sleep(2.0)  # 4 s of the robot's clock: it stands still before the new node
+    again = Proc(tmp_path, "host2", ["servo-node", "--scenario", "annulus", *QUICK,
+                                     "--loopback", "--domain-id", str(domain)])
+    procs.append(again)
+    assert robot.finish() == 0, robot.err.read_text()
+    again.finish()
+    s = robot.json()
+    assert s["status"] == "done", s["message"]
+    (ev,) = s["watchdog"]
+    assert ev["clock"] == "robot"
+    assert watchdog < ev["t_trigger"] - ev["t_last_command"] <= watchdog + 0.002
+    assert ev["t_standstill"] is not None and ev["t_standstill"] < ev["t_resumed"]
+    assert ev["max_abs_rho_after"] < 0.2  # up (fall limit 0.5 rad)
+    log = robot.err.read_text()
+    assert log.count("watchdog: no valid command") == 1
+    assert "commands resumed on /cmd_vel" in log

@@ -199,3 +199,114 @@ def test_watchdog_stops_the_robot_and_a_restarted_servo_node_picks_up(tmp_path, 
     log = robot.err.read_text()
     assert log.count("watchdog: no valid command") == 1
     assert "commands resumed on /cmd_vel" in log
+
+
+def _node(domain: int) -> dds.Participant:
+    return dds.Participant(domain, config=dds.loopback_config(domain))
+
+
+def _until(cond, timeout: float = LIMIT) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_robot_rejects_malformed_commands_and_never_acts_on_them(tmp_path, procs):
+    """The test is the servo node: bad Twists and a bad status are logged with their
+    reason and never applied; the one valid Twist is."""
+    domain = dds.unique_domain_id()
+    run = tmp_path / "robot.npz"
+    robot = Proc(tmp_path, "robot", [
+        "robot", "--scenario", "annulus", "--set", "task.duration=3", "--loopback",
+        "--domain-id", str(domain), "--mode", "realtime", "--speed", "2", "--watchdog",
+        "0.5", "--json", "--out", str(run)])
+    procs.append(robot)
+    node = _node(domain)
+    qos = dds.qos_default(depth=50)
+    det = node.subscriber("/camera/detections", qos=qos)
+    cmd = node.publisher("/cmd_vel", qos=qos)
+    status = node.publisher("/servo/status", qos=qos)
+    _until(lambda: cmd.get_matched_subscriptions() and status.get_matched_subscriptions())
+    V = dds.Vector3
+    for bad in (dds.Twist(linear=V(x=math.nan)), dds.Twist(angular=V(z=40.0)),
+                dds.Twist(linear=V(x=-9.0)), dds.Twist(linear=V(x=0.1, y=math.inf))):
+        cmd.write(bad)
+    status.write(dds.ServoStatus(time=0.0, verdict="bogus"))
+    _until(lambda: "rejected a message on /servo/status" in robot.err.read_text())
+    _until(lambda: det.take(N=100) and "watchdog" in robot.err.read_text())
+    cmd.write(dds.Twist(linear=V(x=0.125)))  # valid: applied (a real robot would move)
+    assert robot.finish() == 1, robot.err.read_text()  # timeout
+    s = robot.json()
+    log = robot.err.read_text()
+    assert s["rejected"] == {"/cmd_vel": 4, "/servo/status": 1}
+    for reason in ("rejected a message on /cmd_vel: linear.x = nan: not finite",
+                   "rejected a message on /cmd_vel: angular.z = 40.0 rad/s: allowed |omega| "
+                   "<= 4.0", "rejected a message on /cmd_vel: linear.x = -9.0 m/s",
+                   "rejected a message on /cmd_vel: linear.y = inf: not finite",
+                   "rejected a message on /servo/status: verdict = 'bogus'"):
+        assert reason in log
+    assert s["commands_applied"] == 1
+    res = SimResult.load(run)
+    applied = np.unique(res.ref[:, 0])
+    assert set(applied) == {0.0, 0.125}  # nothing but the valid command ever reached it
+
+
+@pytest.mark.slow
+def test_servo_node_rejects_malformed_observations(tmp_path, procs):
+    """The test is the robot: malformed detections and odometry are logged with their
+    reason and get no answer; the valid frame gets exactly one."""
+    domain = dds.unique_domain_id()
+    host = Proc(tmp_path, "host", ["servo-node", "--scenario", "annulus", "--loopback",
+                                   "--domain-id", str(domain), "--json"])
+    procs.append(host)
+    def session() -> tuple[list, list]:
+        node = _node(domain)
+        qos = dds.qos_default(depth=50)
+        det = node.publisher("/camera/detections", qos=qos)
+        odom = node.publisher("/odom", qos=qos)
+        answers = node.subscriber("/servo/status", qos=qos)
+        twists = node.subscriber("/cmd_vel", qos=qos)
+        _until(lambda: det.get_matched_subscriptions() and odom.get_matched_subscriptions()
+               and answers.get_matched_publications())
+        h = [0.0, -40.0, 40.0, 40.0, -40.0]
+        n = [0.0, 40.0, 40.0, -40.0, -40.0]
+
+        def frame(t, **kw):
+            fields = dict(header=dds.Header(dds.time_msg(t), "cam"), time=t, pitch=0.01,
+                          range=4.0, h=list(h), n=list(n), visible=[1] * 5)
+            fields.update(kw)
+            return dds.LandmarkDetections(**fields)
+
+        bad = [frame(0.02, h=[math.nan] + h[1:]), frame(0.04, pitch=2.0),
+               frame(0.06, visible=[1] * 4), frame(0.08, range=-1.0),
+               frame(0.10, h=h[:4], n=n[:4], visible=[1] * 4), frame(0.12, visible=[2] * 5)]
+        odom.write(dds.Odometry(header=dds.Header(dds.time_msg(0.0))))
+        odom.write(dds.Odometry(header=dds.Header(dds.time_msg(0.0)),
+                                twist=dds.TwistWithCovariance(dds.Twist(dds.Vector3(math.nan)))))
+        for b in bad:
+            det.write(b)
+        det.write(frame(0.0))
+        _until(lambda: "first frame answered" in host.err.read_text())
+        got: list = []
+        _until(lambda: got.extend(m for m in answers.take(N=10) if not dds.is_lifecycle(m))
+               or got)
+        time.sleep(0.5)  # anything else it would answer
+        got += [m for m in answers.take(N=10) if not dds.is_lifecycle(m)]
+        cmds = [m for m in twists.take(N=10) if not dds.is_lifecycle(m)]
+        return got, cmds
+
+    got, cmds = session()  # its entities gone: the "robot" went away
+    assert host.finish() == 0, host.err.read_text()
+    assert [m.time for m in got] == [0.0]
+    assert len(cmds) == 1
+    s = host.json()
+    assert s["answered"] == 1
+    assert s["rejected"] == {"/camera/detections": 6, "/odom": 1}
+    log = host.err.read_text()
+    for reason in ("h[0] = nan: not finite for a visible dot", "pitch = 2.0 rad",
+                   "h, n, visible: 5, 5 and 4 values", "range = -1.0 m",
+                   "4 dots, the landmark has 5", "visible[0] = 2: allowed 0 or 1",
+                   "rejected a message on /odom: twist.twist.linear.x = nan: not finite"):
+        assert reason in log

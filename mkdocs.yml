@@ -23,6 +23,7 @@ nav:
   - The engine: engine.md
   - Wheel contact (lift and slip): contact.md
   - ROS 2 and MCAP: ros2.md
+  - The robot and the servo node: robot.md
   - Parameter reference: parameters.md
   - API reference:
       - wipservo.params: api/params.md

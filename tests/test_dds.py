@@ -66,6 +66,13 @@ SAMPLES = [
     ("sensor_msgs/Image", dds.Image(header=dds.Header(frame_id="cam"), height=2, width=3,
                                     encoding="mono8", step=3, data=[0, 1, 2, 253, 254, 255])),
     ("rosgraph_msgs/Clock", dds.Clock(dds.Time(946684800, 123))),
+    ("wipservo_msgs/LandmarkDetections", dds.LandmarkDetections(
+        header=dds.Header(dds.Time(3, 20_000_000), "camera_optical_frame"), time=3.02,
+        pitch=-1 / 3, range=4.25, h=[0.1, -33.5, float("nan"), 7e-300, 1.0],
+        n=[-0.0, 2.0, float("nan"), 4.0, 5.5], visible=[1, 1, 0, 1, 1])),
+    ("wipservo_msgs/ServoStatus", dds.ServoStatus(
+        header=dds.Header(dds.Time(1, 5)), time=1.000000005, verdict="running",
+        mode="SPIRAL", v_d=0.3, omega_d=-1 / 7)),
 ]
 
 
@@ -76,8 +83,14 @@ def test_cdr_bytes_equal_an_independent_ros2_encoder(name, msg):
     data = _as_dict(msg)
     if name == "sensor_msgs/Image":
         data["data"] = bytes(data["data"])
+    if name == "wipservo_msgs/LandmarkDetections":
+        data["visible"] = bytes(data["visible"])
     assert msg.serialize() == encode(data)
-    assert type(msg).deserialize(msg.serialize()) == msg
+    back = type(msg).deserialize(msg.serialize())
+    if name == "wipservo_msgs/LandmarkDetections":  # nan != nan: compare the bits
+        assert peer.floats(back) == peer.floats(msg) and back.visible == msg.visible
+    else:
+        assert back == msg
 
 
 def _env(domain: int) -> dict[str, str]:

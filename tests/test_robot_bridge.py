@@ -310,3 +310,33 @@ def test_servo_node_rejects_malformed_observations(tmp_path, procs):
                    "4 dots, the landmark has 5", "visible[0] = 2: allowed 0 or 1",
                    "rejected a message on /odom: twist.twist.linear.x = nan: not finite"):
         assert reason in log
+
+
+@pytest.mark.slow
+def test_lockstep_recovers_from_a_servo_node_restart(tmp_path, procs):
+    """Lockstep: the clock waits for the killed node's answer until the watchdog (wall
+    seconds), then follows the wall clock balancing in place; the robot republishes, a
+    new node answers and lockstep resumes, the servo commanding again."""
+    run = tmp_path / "robot.npz"
+    task = (*QUICK, "--set", "task.duration=10")
+    robot, host, domain = _pair(tmp_path, procs, ["--watchdog", "0.5", "--out", str(run)],
+                                task, ("--progress", "1"))
+    host.wait_for("t = 2.00 s")
+    host.p.send_signal(signal.SIGKILL)
+    host.p.wait()
+    robot.wait_for("watchdog: no valid command on /cmd_vel")
+    again = Proc(tmp_path, "host2", ["servo-node", "--scenario", "annulus", *task,
+                                     "--loopback", "--domain-id", str(domain)])
+    procs.append(again)
+    assert robot.finish() == 1, robot.err.read_text()  # timeout after 10 s
+    again.finish()
+    s = robot.json()
+    (ev,) = s["watchdog"]
+    assert ev["clock"] == "wall" and ev["since_command_s"] > 0.5
+    assert ev["t_resumed"] is not None and ev["max_abs_rho_after"] < 0.2
+    assert s["missed_frames"] >= 1 and s["answered"] >= s["frames"] - s["missed_frames"]
+    res = SimResult.load(run)
+    stopped = (res.t > ev["t_trigger"]) & (res.t < ev["t_resumed"])
+    assert not np.any(res.ref[stopped])  # balancing in place
+    assert np.any(res.ref[res.t > ev["t_resumed"]] != 0.0)  # the new node commands
+    assert "commands resumed on /cmd_vel" in robot.err.read_text()

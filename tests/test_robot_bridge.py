@@ -80,6 +80,42 @@ def test_the_bridge_refuses_the_simulators_true_theta():
         annulus_setup("pfl", task=AnnulusTask(theta_source="true"))
 
 
+def test_observation_messages_carry_the_measured_state():
+    """/imu, /odom, /joint_states from X_MEAS (not the plant state), against independent
+    formulas: scipy's rotation for yaw then pitch, the wheel rates of a differential
+    drive; the detections carry the capture's float64 values unchanged."""
+    from scipy.spatial.transform import Rotation
+
+    from wipservo.ros.bridge import observation_messages
+    from wipservo.ros.frame_split import Capture
+    from wipservo.sim import layout as lay
+
+    setup = annulus_setup("pfl", task=AnnulusTask(duration=1.0))
+    X = np.zeros(lay.x_size(0))
+    meas = [1.5, -0.25, 2.0, 0.125, 0.4, -0.3, 0.05, 12.0, 13.0]
+    X[lay.X_MEAS:lay.X_MEAS + 9] = meas
+    X[lay.X_S:lay.X_S + 9] = 99.0  # the plant state must not show
+    cap = Capture(0.1 + 1e-17, 4.0 / 3.0, (0.1, -1.0, 2.0, math.nan, 3.0),
+                  (1 / 3, 2.0, -3.0, math.nan, 4.0), (1, 1, 1, 0, 1))
+    msgs = observation_messages(20.02, X, setup.episode.P, cap, setup.robot)
+    q = msgs["/imu"].orientation
+    want = Rotation.from_euler("ZY", [2.0, 0.125]).as_quat()  # x, y, z, w
+    assert np.allclose([q.x, q.y, q.z, q.w], want, atol=1e-15)
+    assert dds.validate(msgs["/imu"], dds.Imu) is None
+    assert msgs["/imu"].angular_velocity == dds.Vector3(0.0, 0.05, -0.3)
+    od = msgs["/odom"]
+    assert (od.pose.pose.position.x, od.pose.pose.position.y) == (1.5, -0.25)
+    assert (od.twist.twist.linear.x, od.twist.twist.angular.z) == (0.4, -0.3)
+    js = msgs["/joint_states"]
+    R, W = setup.robot.wheel_radius, setup.robot.track_width
+    assert js.position == [12.0, 13.0]
+    assert np.allclose(js.velocity, [(0.4 + 0.3 * W / 2) / R, (0.4 - 0.3 * W / 2) / R])
+    det = msgs["/camera/detections"]
+    assert det.time == 20.02 and det.pitch == cap.pitch and det.range == cap.range
+    assert dds.validate(det, dds.LandmarkDetections) is None
+    assert det.header.stamp == dds.Time(20, 20_000_000) == msgs["/clock"].clock
+
+
 # --------------------------------------------------------------------------- processes
 def _env() -> dict[str, str]:
     env = dict(os.environ)

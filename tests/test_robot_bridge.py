@@ -67,12 +67,18 @@ def test_split_frame_keeps_the_bits_with_every_noise_drawn():
 
 def test_split_frame_ends_as_the_in_process_run():
     """A DONE judged on the robot's true state, at the same step, for the kinematic
-    plant (quick: no balance)."""
+    plant (quick: no balance): done, and off_goal."""
     task = AnnulusTask(r0=3.0, theta0=math.radians(60), duration=40.0)
     ref = run_annulus("kinematic", task=task, engine="python")
     got = run_split_in_process(annulus_setup("kinematic", task=task))
     assert ref.status == got.status == "done"
     assert _bits_equal(ref, got) == []
+    # a goal tolerance the estimates cannot meet: the servo's DONE is judged off_goal
+    task = AnnulusTask(r0=3.0, theta0=math.radians(60), duration=40.0, goal_tol_r=1e-6)
+    ref = run_annulus("kinematic", task=task, engine="python")
+    got = run_split_in_process(annulus_setup("kinematic", task=task))
+    assert ref.status == got.status == "off_goal"
+    assert got.message == ref.message and _bits_equal(ref, got) == []
 
 
 def test_the_bridge_refuses_the_simulators_true_theta():
@@ -177,13 +183,15 @@ def _pair(tmp: Path, procs: list, robot_args: list[str], task: tuple[str, ...],
 @pytest.mark.slow
 def test_lockstep_two_processes_equal_the_in_process_run_bit_for_bit(tmp_path, procs):
     run = tmp_path / "bridged.npz"
-    robot, host, _ = _pair(tmp_path, procs, ["--out", str(run)],
-                           ("--set", "task.duration=10"))
+    noisy = ("--set", "task.duration=10", "--set", "noise.pixel_std=0.3", "--set",
+             "noise.range_std=0.01", "--set", "noise.latency_frames=1")
+    robot, host, _ = _pair(tmp_path, procs, ["--out", str(run)], noisy)
     assert robot.finish() == 1, robot.err.read_text()  # timeout: a failure status
     assert host.finish() == 0, host.err.read_text()
     summary = robot.json()
     bridged = SimResult.load(run)
-    ref = run_annulus("pfl", task=AnnulusTask(duration=10.0), engine="python")
+    noise = VisionNoise(pixel_std=0.3, range_std=0.01, latency_frames=1)
+    ref = run_annulus("pfl", task=AnnulusTask(duration=10.0, noise=noise), engine="python")
     assert _bits_equal(ref, bridged) == []
     assert bridged.status == ref.status == summary["status"] == "timeout"
     assert summary["frames"] == summary["answered"] == 500

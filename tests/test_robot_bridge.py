@@ -122,6 +122,25 @@ def test_observation_messages_carry_the_measured_state():
     assert det.header.stamp == dds.Time(20, 20_000_000) == msgs["/clock"].clock
 
 
+@pytest.mark.parametrize(("args", "says"), [
+    (["robot", "--scenario", "balance"], "scenario = 'balance': the robot bridge runs the "
+     "annulus task"),
+    (["servo-node", "--remap", "cmd_vel"], "--remap 'cmd_vel': expected FROM=TO"),
+    (["robot", "--remap", "/cmd_vel=/9x"], "--remap '/cmd_vel=/9x': topic name '/9x'"),
+    (["servo-node", "--set", "task.theta_source=true"], "task.theta_source = 'true'"),
+    (["robot", "--set", "servo.bogus=1"], "--set servo.bogus: unknown key"),
+    (["robot", "--watchdog", "0"], "Invalid value for '--watchdog'"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, says):
+    from click.testing import CliRunner
+
+    from wipservo.cli.main import cli
+
+    out = CliRunner().invoke(cli, args)
+    assert out.exit_code == 2, out.output
+    assert says in out.output and "Traceback" not in out.output
+
+
 # --------------------------------------------------------------------------- processes
 def _env() -> dict[str, str]:
     env = dict(os.environ)
@@ -201,7 +220,9 @@ def test_lockstep_two_processes_equal_the_in_process_run_bit_for_bit(tmp_path, p
 
 @pytest.mark.slow
 def test_realtime_completes_the_task_and_reports_latency(tmp_path, procs):
-    robot, host, _ = _pair(tmp_path, procs, ["--mode", "realtime", "--speed", "4"], QUICK)
+    remap = ("--remap", "/cmd_vel=/wip/cmd_vel", "--remap", "odom=/wip/odom")
+    robot, host, _ = _pair(tmp_path, procs, ["--mode", "realtime", "--speed", "4", *remap],
+                           QUICK, remap)
     assert robot.finish() == 0, robot.err.read_text()
     host.finish()
     s = robot.json()

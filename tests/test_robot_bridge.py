@@ -248,7 +248,7 @@ def test_watchdog_stops_the_robot_and_a_restarted_servo_node_picks_up(tmp_path, 
     host.p.send_signal(signal.SIGKILL)
     host.p.wait()
     robot.wait_for("watchdog: no valid command on /cmd_vel")
-    time.sleep(2.0)  # 4 s of the robot's clock: it stands still before the new node
+    robot.wait_for("watchdog: at rest at t = ")  # before the new node
     again = Proc(tmp_path, "host2", ["servo-node", "--scenario", "annulus", *QUICK,
                                      "--loopback", "--domain-id", str(domain)])
     procs.append(again)

@@ -389,6 +389,9 @@ class RobotLoop:
         if ev["t_standstill"] is None and abs(X[lay.X_S + 4]) < STANDSTILL[0] and \
                 abs(X[lay.X_S + 5]) < STANDSTILL[1]:
             ev["t_standstill"] = self._now_t()
+            _log.warning("watchdog: at rest at t = %.3f s, balancing in place (|rho| at "
+                         "most %.3f rad since the stop)", ev["t_standstill"],
+                         ev["max_abs_rho_after"])
 
     def run(self) -> tuple[SimResult, dict[str, Any]]:
         """Wait for a servo node, run the task to its end; the result and the run's

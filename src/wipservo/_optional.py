@@ -40,6 +40,7 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "control": ("control", "control"),
     "playwright": ("playwright", "report"),
     "playwright.sync_api": ("playwright", "report"),
+    "cyclonedds": ("cyclonedds", "dds"),
 }
 
 

@@ -37,10 +37,14 @@ def _remaps(items: tuple[str, ...]) -> dict[str, str]:
     return out
 
 
-def _participant(domain_id: int, loopback: bool, remap: dict[str, str]) -> Any:
+def _need_dds() -> None:
+    """A one-line error (exit 2) naming the extra when cyclonedds is missing."""
     from .._optional import require
 
-    require("cyclonedds", "the robot bridge (pip install 'wipservo[ros]')")
+    require("cyclonedds", "the robot bridge")
+
+
+def _participant(domain_id: int, loopback: bool, remap: dict[str, str]) -> Any:
     from ..ros import dds
 
     config = dds.loopback_config(domain_id) if loopback else None
@@ -116,6 +120,8 @@ def robot(scenario_file: str | None, name: str | None, plant: str | None,
     Exit code 1 when the run ends in a failure status (or no servo node appeared).
     """
     from .._atomic import ensure_writable_file
+
+    _need_dds()
     from ..ros.robot import RobotLoop, RobotOptions
 
     if out_path is not None:
@@ -168,6 +174,7 @@ def servo_node(scenario_file: str | None, name: str | None, plant: str | None,
 
     Exits 0 when the servo ends the task or the robot goes away; 1 when no robot appeared.
     """
+    _need_dds()
     from ..ros.servo_node import ServoNode
 
     setup = _setup(scenario_file, name, plant, sets)

@@ -17,20 +17,12 @@ from typing import Any
 
 import numpy as np
 
-from ..experiments.annulus import (
-    PLANTS,
-    AnnulusTask,
-    default_servo,
-    start_state,
-    with_guard_model,
-)
-from ..experiments.controllers import make_controller
-from ..experiments.physics import make_plant, plant_model
+from ..experiments.annulus import AnnulusTask, annulus_parts
+from ..experiments.world import world_objects
 from ..params import CameraParams, WIPParams
-from ..sim import SimConfig, UnicyclePlant, VisualServoSource, WIPPlant
+from ..sim import SimConfig, VisualServoSource
 from ..sim import layout as lay
 from ..sim.pack import Episode, build_episode
-from ..sim.simulator import state_array
 from . import dds
 
 __all__ = ["TaskSetup", "annulus_setup", "setup_from_scenario", "OBSERVATION_TOPICS",
@@ -77,9 +69,11 @@ def annulus_setup(plant: str = "pfl", *, robot: WIPParams | None = None,
                   camera: CameraParams | None = None, task: AnnulusTask | None = None,
                   config: SimConfig | None = None,
                   controller_options: dict[str, Any] | None = None,
-                  physics: dict[str, Any] | None = None) -> TaskSetup:
+                  physics: dict[str, Any] | None = None,
+                  world: dict[str, Any] | None = None) -> TaskSetup:
     """The annulus run of :func:`~wipservo.experiments.annulus.run_annulus` with these
-    arguments, assembled but not run (the same steps, in the same order).
+    arguments, assembled (by the same :func:`~wipservo.experiments.annulus.annulus_parts`)
+    but not run.
 
     Raises
     ------
@@ -87,51 +81,38 @@ def annulus_setup(plant: str = "pfl", *, robot: WIPParams | None = None,
         For what the split cannot carry: ``task.theta_source = "true"`` (the simulator's
         value is no robot measurement).
     """
-    if plant not in PLANTS:
-        raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)}")
     robot = robot or WIPParams.segway_rmp200()
-    camera = camera or CameraParams.for_robot(robot)
-    task = task or AnnulusTask()
+    tables = dict(world or {})
+    if physics:
+        tables["plant"] = {**physics, **tables.get("plant", {})}
+    parts = annulus_parts(plant, robot, camera or CameraParams.for_robot(robot),
+                          task or AnnulusTask(), config or SimConfig(), controller_options,
+                          world_objects(tables))
+    return setup_from_parts(parts, robot)
+
+
+def setup_from_parts(parts: dict[str, Any], robot: WIPParams) -> TaskSetup:
+    """The bridge's view of an assembled annulus run (its packed episode)."""
+    task = parts["task"]
     if task.theta_source != "image":
         raise BridgeError(f"task.theta_source = {task.theta_source!r}: the servo node "
                           "estimates theta from the image; allowed 'image' over the bridge")
-    if task.servo.beta_s >= camera.half_fov_h:
-        raise ValueError(f"servo.beta_s = {task.servo.beta_s:.4f} rad: must be below the "
-                         f"camera's half field of view {camera.half_fov_h:.4f} rad")
-    config = (config or SimConfig()).replace(duration=task.duration)
-    task = with_guard_model(task, plant, robot, controller_options, config)
-    ctrl = make_controller(plant, robot, controller_options, config.control_dt)
-    servo = default_servo(task, camera, robot)
-    source = VisualServoSource(servo, camera, task.landmark, robot, **task.source_options())
-    if plant == "kinematic":
-        if physics and plant_model(physics) != "analytic":
-            raise ValueError(f"plant.model = {physics['model']!r}: the kinematic plant has "
-                             "no physics; allowed with plant lqr or pfl")
-        plant_obj: Any = UnicyclePlant(robot.wheel_radius, robot.track_width)
-    elif physics:
-        plant_obj = make_plant(robot, physics)
-    else:
-        plant_obj = WIPPlant(robot)
-    ep = build_episode(plant_obj, ctrl, source, config)
+    ep = build_episode(parts["plant"], parts["controller"], parts["reference"],
+                       parts["config"], sensors=parts["sensors"])
     if ep.hooks[3] is not None:
         raise BridgeError("a user servo controller: the servo node runs the built-in "
                           "switched controller")
-    meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
-            "camera": camera.to_dict(), "robot": robot.to_dict()}
-    s0 = state_array(start_state(task))
-    return TaskSetup(plant, plant_obj, ctrl, source, config, s0, meta, ep, robot)
+    return TaskSetup(parts["plant_kind"], parts["plant"], parts["controller"],
+                     parts["reference"], parts["config"], np.asarray(parts["state0"], float),
+                     parts["meta"], ep, robot)
 
 
 def setup_from_scenario(scenario_file: str | None, name: str | None, plant: str | None,
                         sets: dict[str, dict[str, Any]] | None = None) -> TaskSetup:
-    """:func:`annulus_setup` of an annulus scenario (a file, or ``annulus`` by name),
-    with ``--set`` overrides, as ``wipservo run`` reads it."""
-    from ..experiments.scenarios import (
-        ScenarioSpec,
-        build_annulus,
-        load_scenario,
-        physics_table,
-    )
+    """The bridged run of an annulus scenario (a file, or ``annulus`` by name), with
+    ``--set`` overrides, built by the one assembly as ``wipservo run`` builds it."""
+    from ..experiments.assemble import assemble
+    from ..experiments.scenarios import ScenarioSpec, load_scenario
     from ..experiments.schema import check_tables, merge_sets
 
     spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "annulus")
@@ -141,8 +122,10 @@ def setup_from_scenario(scenario_file: str | None, name: str | None, plant: str 
     merge_sets(spec.tables, sets or {})
     check_tables(spec.tables, source=spec.source, scenario="annulus")
     plant = plant or spec.plant or spec.tables.get("plant", {}).get("controller") or "pfl"
-    return annulus_setup(plant, **build_annulus(spec, plant),
-                         physics=physics_table(spec.tables))
+    parts = assemble("annulus", plant, spec.tables)
+    robot = WIPParams.from_dict(spec.tables["robot"]) if "robot" in spec.tables \
+        else WIPParams()
+    return setup_from_parts(parts, robot)
 
 
 def _quaternion(yaw: float, pitch: float) -> dds.Quaternion:

@@ -222,7 +222,7 @@ class CharacterizeResult:
 
             plot_centroid_errors(self, d / "characterize.png")
             self.files["figure"] = "characterize.png"
-            plot_error_distribution(self, d / "characterize_hist.png")
+            plot_error_distribution(self, d / "characterize_hist.png", outlier_px=OUTLIER_PX)
             self.files["histogram"] = "characterize_hist.png"
         self.files["json"] = "characterize.json"
         write_json(d / "characterize.json", _json_clean(self.to_dict()))

@@ -128,12 +128,15 @@ def _pick_cell(result: Any) -> Any:
 
 
 def plot_error_distribution(result: Any, path: str | Path, cell: Any = None,
-                            detector: str = "opencv") -> Path:
+                            detector: str = "opencv", *, outlier_px: float) -> Path:
     """Histograms of the h and n errors of one cell (default: the range sweep at the
-    fixed range) with the fitted Gaussian, and their normal QQ plot."""
-    from scipy import stats
+    fixed range) with the fitted Gaussian, and their normal QQ plot.
 
-    from ..experiments.characterize import OUTLIER_PX
+    ``outlier_px`` [px]: errors larger than this are wrong labels and left out (the
+    characterization passes its own bound, ``experiments.characterize.OUTLIER_PX``; the
+    plotting side imports nothing from the experiments).
+    """
+    from scipy import stats
 
     c = cell if cell is not None else _pick_cell(result)
     fig = Figure(figsize=(13, 4))
@@ -145,7 +148,7 @@ def plot_error_distribution(result: Any, path: str | Path, cell: Any = None,
     e = c.errors(detector)
     for a, (axis, (color, _m)) in enumerate(_AXIS_STYLE.items()):
         v = e[..., a].reshape(-1)
-        v = v[np.isfinite(v) & (np.abs(v) <= OUTLIER_PX)]
+        v = v[np.isfinite(v) & (np.abs(v) <= outlier_px)]
         ax = axes[a]
         if v.size < 3:
             ax.set_title(f"{axis}: too few detections")

@@ -100,7 +100,7 @@ BAD_INPUT = [
     ("range", ANN + ("--set", "sim.seed=-1"), "sim.seed"),
     ("range", ANN + ("--set", "sim.seed=18446744073709551616"), "sim.seed"),
     ("range", ("study", "--scenario", "balance", "--seed", str(2**64)), "seed"),
-    ("range", ("study", "--scenario", "balance", "--runs", "0"), "n_runs"),
+    ("range", ("study", "--scenario", "balance", "--runs", "0"), "--runs"),
     # types: a list / table / word / boolean where something else belongs
     ("type", ANN + ("--set", "landmark.facing_deg=[1,2]"), "landmark.facing_deg"),
     ("type", BAL + ("--set", "options.rho0=[0.1]"), "options.rho0"),

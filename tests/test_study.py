@@ -223,11 +223,11 @@ def test_cli_study_exit_0_even_when_every_run_fails():
     (["--scenario", "annulus", "--perturb", "bogus=1"], "bogus"),
     (["--scenario", "annulus", "--perturb", "pixel_std=-1"], "pixel_std"),
     (["--scenario", "annulus", "--perturb", "pixel_std"], "KEY=VALUE"),
-    (["--scenario", "annulus", "--runs", "0"], "n_runs"),
+    (["--scenario", "annulus", "--runs", "0"], "--runs"),
     (["--scenario", "balance", "--perturb", "pixel_std=1"], "annulus"),
     (["--scenario", "balance", "--plant", "kinematic"], "plant"),
     (["--scenario", "nope"], "scenario"),
-    ([], "SCENARIO_FILE"),
+    ([], "SCENARIO"),
     (["missing.toml"], "missing.toml"),
 ])
 def test_cli_study_bad_input_is_one_line_exit_2(args, word):

@@ -15,10 +15,20 @@ exit      meaning
 ========  ==========================================================================
 
 ``--debug`` (before or after the command name) prints the traceback as well.
+
+What is bad input (exit 2): :class:`wipservo.errors.InputError` (the tool's own
+validation errors), click's usage errors, an output that cannot be written
+(:class:`~wipservo._atomic.OutputError`, a full disk, no permission), a missing optional
+package and ``--engine compiled`` with a component that cannot compile. While
+:data:`LEGACY_VALUEERROR_IS_INPUT` is true, any ``ValueError``, ``KeyError``,
+``FileNotFoundError`` or ``OSError`` counts too (as before issue 23 item 8); once the
+package raises :class:`~wipservo.errors.InputError` at every validation, the switch goes
+to false and everything else is an internal error (exit 3, naming ``--debug``).
 """
 
 from __future__ import annotations
 
+import errno
 import functools
 import sys
 import traceback
@@ -28,10 +38,24 @@ from typing import Any
 import click
 
 from .._atomic import OutputError
+from ..errors import InputError
+from ._options import debug_option
 
-__all__ = ["EXIT_OK", "EXIT_FAILURE_STATUS", "EXIT_BAD_INPUT", "EXIT_INTERNAL",
-           "EXIT_INTERRUPTED", "EXIT_CODES_EPILOG", "SUCCESS_STATUSES", "handle_errors",
-           "WipservoGroup", "one_line", "worst_status", "exit_for_status"]
+__all__ = ["LEGACY_VALUEERROR_IS_INPUT", "EXIT_OK", "EXIT_FAILURE_STATUS", "EXIT_BAD_INPUT",
+           "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_CODES_EPILOG", "SUCCESS_STATUSES",
+           "handle_errors", "WipservoGroup", "one_line", "worst_status", "exit_for_status"]
+
+#: True: a plain ``ValueError``, ``KeyError``, ``FileNotFoundError`` or any ``OSError`` from
+#: anywhere is bad input (exit 2), as before issue 23 item 8. False: only the tool's own
+#: :class:`~wipservo.errors.InputError` (and the types listed in the module docstring) is;
+#: any other exception is an internal error (exit 3). Flip it once the package's raise
+#: sites raise :class:`~wipservo.errors.InputError`.
+LEGACY_VALUEERROR_IS_INPUT = True
+
+#: ``OSError`` numbers that mean an output cannot be written (exit 2 in either setting).
+_OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM,
+                            errno.EROFS, errno.ENOTDIR, errno.EISDIR, errno.EEXIST,
+                            errno.ENAMETOOLONG, errno.EFBIG})
 
 EXIT_OK = 0
 EXIT_FAILURE_STATUS = 1
@@ -83,20 +107,26 @@ def _debug_requested(kwargs: dict[str, Any]) -> bool:
     return debug
 
 
-def _bad_input(exc: BaseException) -> str | None:
-    """The one-line message of a user error, or ``None`` for an internal error."""
+def _bad_input(exc: BaseException, legacy: bool | None = None) -> str | None:
+    """The one-line message of a user error, or ``None`` for an internal error.
+
+    ``legacy``: :data:`LEGACY_VALUEERROR_IS_INPUT` when ``None`` (read at each call).
+    """
     from .._optional import MissingDependencyError
     from ..sim.compiled import NotCompilableError
 
-    if isinstance(exc, MissingDependencyError):
+    if legacy is None:
+        legacy = LEGACY_VALUEERROR_IS_INPUT
+    if isinstance(exc, InputError | OutputError | MissingDependencyError):
         return str(exc)
     if isinstance(exc, NotCompilableError):
         return f"--engine compiled: {exc} (use --engine auto or python)"
-    if isinstance(exc, KeyError):
-        return str(exc.args[0]) if exc.args else "missing key"
-    if isinstance(exc, OutputError | FileNotFoundError | ValueError):
-        return str(exc)
-    if isinstance(exc, OSError):  # PermissionError, NotADirectoryError, ENOSPC, ...
+    if legacy:
+        if isinstance(exc, KeyError):
+            return str(exc.args[0]) if exc.args else "missing key"
+        if isinstance(exc, FileNotFoundError | ValueError):
+            return str(exc)
+    if isinstance(exc, OSError) and (legacy or exc.errno in _OUTPUT_ERRNOS):
         name = f" {exc.filename!r}" if exc.filename else ""
         return f"cannot write{name}: {exc.strerror or exc}"
     return None
@@ -131,8 +161,7 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
                        "(run with --debug for the traceback)", err=True)
             sys.exit(EXIT_INTERNAL)
 
-    return click.option("--debug", is_flag=True,
-                        help="Show the traceback of an error.")(wrapper)
+    return debug_option(wrapper)
 
 
 class WipservoGroup(click.Group):

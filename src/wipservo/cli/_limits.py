@@ -23,6 +23,8 @@ import os
 import warnings
 from pathlib import Path
 
+from ..errors import InputError
+
 __all__ = ["MAX_RUNS", "MAX_SAMPLES", "MAX_IMAGE_PIXELS", "max_image_pixels",
            "check_image_size", "check_cap"]
 
@@ -33,9 +35,10 @@ MAX_IMAGE_PIXELS = 50_000_000
 
 
 def check_cap(flag: str, value: int, cap: int, what: str) -> None:
-    """``ValueError`` naming ``flag``, ``value`` and ``cap`` when ``value > cap``."""
+    """:class:`~wipservo.errors.InputError` naming ``flag``, ``value`` and ``cap`` when
+    ``value > cap``."""
     if value > cap:
-        raise ValueError(f"{flag} {value}: more than the cap of {cap:,} {what}; allowed: "
+        raise InputError(f"{flag} {value}: more than the cap of {cap:,} {what}; allowed: "
                          f"1 .. {cap}".replace(",", " "))
 
 
@@ -49,7 +52,7 @@ def max_image_pixels() -> int:
     except ValueError:
         v = 0
     if v <= 0:
-        raise ValueError(f"WIPSERVO_MAX_IMAGE_PIXELS = {raw!r}: expected a positive "
+        raise InputError(f"WIPSERVO_MAX_IMAGE_PIXELS = {raw!r}: expected a positive "
                          "integer (pixels)")
     return v
 
@@ -75,7 +78,7 @@ def check_image_size(path: str | Path, what: str = "IMAGE") -> None:
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
         return
     if w * h > limit:
-        raise ValueError(f"{what} {str(path)!r}: {w} x {h} px ({w * h / 1e6:.0f} Mpx) "
+        raise InputError(f"{what} {str(path)!r}: {w} x {h} px ({w * h / 1e6:.0f} Mpx) "
                          f"exceeds the limit of {limit / 1e6:g} Mpx (decoding would need "
                          f"about {w * h * 3 / 2**30:.1f} GiB); allowed: a smaller image, or "
                          "raise WIPSERVO_MAX_IMAGE_PIXELS")

@@ -11,6 +11,7 @@ import sys
 import click
 
 from ._errors import EXIT_CODES_EPILOG, handle_errors
+from ._options import SAMPLES, option, out_dir_option
 
 __all__ = ["characterize"]
 
@@ -20,16 +21,14 @@ QUICK = {"ranges": (1.0, 3.0, 5.0), "rates": (0.0, 2.0), "exposures": (0.002, 0.
 
 
 @click.command("characterize", epilog=EXIT_CODES_EPILOG)
-@click.option("--out", "out_dir", default="results/characterize", show_default=True,
-              type=click.Path(file_okay=False),
-              help="Write characterize.csv, characterize.json and the PNG figures here.")
+@out_dir_option("characterize.csv, characterize.json and the PNG figures",
+                default="results/characterize")
 @click.option("--quick", is_flag=True,
               help="A few cells and images (seconds; for CI), not for quoting.")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the pose jitters and the camera noise.")
-@click.option("--samples", type=int,
+@option("--seed", default=0, show_default=True)
+@click.option("--samples", type=SAMPLES,
               help="Images per cell, >= 2 (default 100; 8 with --quick).")
-@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@option("--no-progress")
 @handle_errors
 def characterize(out_dir: str, quick: bool, seed: int, samples: int | None,
                  no_progress: bool) -> None:
@@ -42,14 +41,7 @@ def characterize(out_dir: str, quick: bool, seed: int, samples: int | None,
     from .._atomic import ensure_writable_dir
     from ..experiments.characterize import CharacterizeConfig
     from ..experiments.characterize import characterize as run
-    from ._limits import MAX_SAMPLES, check_cap
 
-    if samples is not None and samples < 2:
-        raise ValueError(f"--samples {samples}: expected an integer >= 2")
-    if samples is not None:
-        check_cap("--samples", samples, MAX_SAMPLES, "images per cell")
-    if not 0 <= seed < 2 ** 64:
-        raise ValueError(f"--seed {seed}: expected an integer in [0, 2^64)")
     ensure_writable_dir(out_dir, "--out")
     kw = dict(QUICK) if quick else {"samples": 100}
     if samples is not None:

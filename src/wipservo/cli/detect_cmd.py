@@ -36,7 +36,9 @@ from typing import Any
 import click
 import numpy as np
 
+from ..errors import InputError, InputFileError
 from ._errors import EXIT_CODES_EPILOG, EXIT_FAILURE_STATUS, handle_errors
+from ._options import FOCAL_PX, PITCH, option, out_dir_option
 
 __all__ = ["detect", "read_image", "camera_from_toml", "analyse", "draw_overlay",
            "MIN_DOTS"]
@@ -65,16 +67,16 @@ def read_image(path: str | Path, what: str = "IMAGE", color: bool = False) -> np
     cv2 = _cv2()
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(f"{what} {str(p)!r}: not found")
+        raise InputFileError(f"{what} {str(p)!r}: not found")
     if p.is_dir():
-        raise ValueError(f"{what} {str(p)!r}: is a folder; allowed: a PNG or JPEG file")
+        raise InputError(f"{what} {str(p)!r}: is a folder; allowed: a PNG or JPEG file")
     from ._limits import check_image_size
 
     check_image_size(p, what)  # from the header, before decoding (a decompression bomb)
     try:
         data = np.fromfile(p, dtype=np.uint8)
     except OSError as exc:
-        raise ValueError(f"{what} {str(p)!r}: cannot read ({exc.strerror or exc})") from None
+        raise InputError(f"{what} {str(p)!r}: cannot read ({exc.strerror or exc})") from None
     img = None
     if data.size:
         try:
@@ -83,7 +85,7 @@ def read_image(path: str | Path, what: str = "IMAGE", color: bool = False) -> np
             img = None
     if img is None or img.size == 0:
         why = "empty file" if not data.size else "not an image OpenCV can decode"
-        raise ValueError(f"{what} {str(p)!r}: {why}; allowed: a PNG or JPEG image")
+        raise InputError(f"{what} {str(p)!r}: {why}; allowed: a PNG or JPEG image")
     return img
 
 
@@ -107,16 +109,16 @@ def camera_from_toml(path: str | Path, width: int, height: int,
     lm = data.get("landmark", {})
     for name, table in (("camera", cam), ("landmark", lm)):
         if not isinstance(table, dict):
-            raise ValueError(f"{src}: {name} = {table!r}: expected a table [{name}]")
+            raise InputError(f"{src}: {name} = {table!r}: expected a table [{name}]")
     cam, lm = dict(cam), dict(lm)
     img_t = cam.pop("image", {})
     if not isinstance(img_t, dict):
-        raise ValueError(f"{src}: camera.image = {img_t!r}: expected a table [camera.image]")
+        raise InputError(f"{src}: camera.image = {img_t!r}: expected a table [camera.image]")
     check_tables({"camera": cam, "landmark": lm}, source=src,
                  allowed_tables=("camera", "landmark"))
     for key, size in (("width_px", width), ("height_px", height)):
         if key in cam and int(cam[key]) != size:
-            raise ValueError(f"{src}: camera.{key} = {cam[key]!r} does not match the image "
+            raise InputError(f"{src}: camera.{key} = {cam[key]!r} does not match the image "
                              f"({width} x {height} px); allowed: {size}, or leave width_px "
                              "and height_px out to take the image's size")
     cam["width_px"], cam["height_px"] = width, height
@@ -306,13 +308,12 @@ def _found_summary(res: dict[str, Any]) -> str:
               help="TOML with [camera] (intrinsics; width_px/height_px must match the image "
               "or be left out), [landmark] (size, dot_radius) and [camera.image] (k1, k2, "
               "threshold, min_area); a scenario file works.")
-@click.option("--focal-px", type=click.FloatRange(min=0.0, min_open=True),
+@click.option("--focal-px", type=FOCAL_PX,
               help="Focal length [px] (default: the --camera file's, else 600).")
-@click.option("--pitch", type=float, default=0.0, show_default=True,
+@click.option("--pitch", type=PITCH, default=0.0, show_default=True,
               help="Camera pitch rho [rad] for the exact pitch correction.")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False),
-              help="Write overlay.png (detections drawn) and detect.json here.")
+@option("--json")
+@out_dir_option("overlay.png (detections drawn) and detect.json")
 @handle_errors
 def detect(image_path: str, camera_file: str | None, focal_px: float | None, pitch: float,
            as_json: bool, out_dir: str | None) -> None:
@@ -326,8 +327,6 @@ def detect(image_path: str, camera_file: str | None, focal_px: float | None, pit
     from .._atomic import ensure_writable_dir, write_json
     from ..params import CameraParams, ImageParams, LandmarkParams
 
-    if not math.isfinite(pitch) or abs(pitch) >= math.pi / 2:
-        raise ValueError(f"--pitch {pitch!r}: allowed a finite pitch in (-pi/2, pi/2) rad")
     if out_dir is not None:
         ensure_writable_dir(out_dir, "--out")
     gray = read_image(image_path)

@@ -9,7 +9,9 @@ from typing import Any
 
 import click
 
+from ..errors import InputError
 from ._errors import EXIT_CODES_EPILOG, handle_errors
+from ._options import EVERY, out_file_option
 
 __all__ = ["mcap", "write_summary_mcap", "require_mcap", "run_files", "mcap_run_dir"]
 
@@ -24,7 +26,7 @@ def require_mcap() -> None:
         import mcap  # noqa: F401
         import mcap_ros2.writer  # noqa: F401
     except ImportError:
-        raise ValueError("--mcap needs the mcap and mcap-ros2-support packages: "
+        raise InputError("--mcap needs the mcap and mcap-ros2-support packages: "
                          "pip install 'wipservo[ros]'") from None
 
 
@@ -38,10 +40,10 @@ def mcap_run_dir(mcap_path: str | None, out_dir: str | None, images: bool = Fals
     from .._atomic import ensure_writable_file
 
     if images and mcap_path is None:
-        raise ValueError("--mcap-images: needs --mcap FILE")
+        raise InputError("--mcap-images: needs --mcap FILE")
     if mcap_path is not None:
         if scenario == "pitch_correction":
-            raise ValueError("--mcap: scenario 'pitch_correction' records no run (static "
+            raise InputError("--mcap: scenario 'pitch_correction' records no run (static "
                              "poses); allowed with balance, constant_velocity, annulus, "
                              "feature_errors")
         require_mcap()
@@ -57,9 +59,9 @@ def _load(path: Path) -> Any:
     try:
         return SimResult.load(path)
     except FileNotFoundError:
-        raise ValueError(f"RUN_FILE {str(path)!r}: no such file") from None
+        raise InputError(f"RUN_FILE {str(path)!r}: no such file") from None
     except (OSError, KeyError, ValueError) as exc:
-        raise ValueError(f"RUN_FILE {str(path)!r}: not a run saved by wipservo run --out "
+        raise InputError(f"RUN_FILE {str(path)!r}: not a run saved by wipservo run --out "
                          f"(.npz with header_json): {exc}") from None
 
 
@@ -97,7 +99,7 @@ def write_summary_mcap(summary: Mapping[str, Any], out_dir: Path, target: Path,
 
     files = run_files(summary, Path(out_dir))
     if not files:
-        raise ValueError(f"--mcap: scenario {summary.get('scenario', '?')!r} saves no run "
+        raise InputError(f"--mcap: scenario {summary.get('scenario', '?')!r} saves no run "
                          "record to convert (balance, constant_velocity, annulus and "
                          "feature_errors do)")
     runs = {k: SimResult.load(p) for k, p in files.items()}
@@ -113,10 +115,9 @@ def _namespace(path: Path) -> str:
 
 @click.command(epilog=EXIT_CODES_EPILOG)
 @click.argument("run_files", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--out", "out_path", type=click.Path(dir_okay=False),
-              help="Output .mcap; default: RUN_FILE with .mcap (one run only).")
+@out_file_option(".mcap; default: RUN_FILE with .mcap (one run only)")
 @click.option("--images", is_flag=True, help=_IMAGES_HELP)
-@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
+@click.option("--every", default=1, show_default=True, type=EVERY,
               help=_EVERY_HELP)
 @handle_errors
 def mcap(run_files: tuple[str, ...], out_path: str | None, images: bool, every: int) -> None:
@@ -130,10 +131,10 @@ def mcap(run_files: tuple[str, ...], out_path: str | None, images: bool, every: 
     require_mcap()
     paths = [Path(f) for f in run_files]
     if len(paths) > 1 and out_path is None:
-        raise ValueError("--out: required with several RUN_FILEs")
+        raise InputError("--out: required with several RUN_FILEs")
     names = [_namespace(p) for p in paths]
     if len(set(names)) != len(names):
-        raise ValueError(f"RUN_FILEs {', '.join(map(str, paths))}: two give the same "
+        raise InputError(f"RUN_FILEs {', '.join(map(str, paths))}: two give the same "
                          f"namespace ({', '.join(names)}); rename one")
     target = Path(out_path) if out_path else paths[0].with_suffix(".mcap")
     ensure_writable_file(target, "--out" if out_path else "output")

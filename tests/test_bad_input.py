@@ -44,6 +44,7 @@ def _files(tmp: Path) -> dict[str, str]:
         "study_key.toml": 'scenario = "balance"\n[study]\nn_run = 3\n',
         "study_pert.toml": 'scenario = "balance"\n[study]\nperturbations = 3\n',
         "robot_bad.toml": '[robot]\nbody_mass = "heavy"\n',
+        "robot_and_top.toml": 'body_mass = 3.0\n[robot]\nwheel_radius = 0.3\n',
         "notrun.txt": "not a run\n",
     }
     out = {}
@@ -176,6 +177,16 @@ BAD_INPUT = [
      "tcp://HOST:PORT"),
     ("address", ("sweep", "balance", "--grid", "options.rho0=0:0.1:2", "--scheduler",
                  "dask", "--address", "tcp://127.0.0.1:99999"), "port"),
+    # issue 23 item 6: one check per option, the same in study and sweep (more cases,
+    # generated per option per command: tests/test_cli_options.py)
+    ("option", ("sweep", "balance", "--jobs", "0"), "--jobs"),
+    ("option", ("sweep", "balance", "--runs-per-point", "0"), "--runs-per-point"),
+    ("option", ("sweep", "balance", "--theta-tol", "inf"), "--theta-tol"),
+    ("option", ("study", "--scenario", "balance", "--theta-tol", "inf"), "--theta-tol"),
+    ("option", ("study", "--scenario", "balance", "--jobs", "0"), "--jobs"),
+    ("option", ("params", "--config", "{robot_and_top.toml}"), "body_mass"),
+    ("name", ("sweep", "--scenario", "balanse"), "balanse"),
+    ("name", ("sweep", "balance", "--scenario", "annulus"), "exactly one"),
     # issue 23: the output folder and its store
     ("folder", STUDY + ("--out", "{tmp}/never", "--resume"), "holds no run store"),
     ("folder", STUDY + ("--out", "{users}", "--overwrite"), "not a wipservo output folder"),

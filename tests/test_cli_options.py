@@ -19,9 +19,12 @@ import click
 import pytest
 from click.testing import CliRunner
 
+from wipservo._optional import MissingDependencyError
 from wipservo.cli import _errors, _options
 from wipservo.cli.main import cli
 from wipservo.errors import InputError, InputFileError
+from wipservo.experiments.outdir import FolderLockedError
+from wipservo.experiments.store import StoreMismatchError
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "src" / "wipservo"
@@ -309,6 +312,9 @@ ERRORS = [
     (FileNotFoundError(errno.ENOENT, "No such file", "x.npz"), 2, 3),
     (OSError(errno.ENOSPC, "No space left on device", "out/a.npz"), 2, 2),
     (OSError(errno.ECONNREFUSED, "Connection refused"), 2, 3),
+    (StoreMismatchError("--resume: the store holds a sweep"), 2, 2),
+    (FolderLockedError("--out d: another study is writing there"), 2, 2),
+    (MissingDependencyError("pyarrow", "--export parquet"), 2, 2),
     (RuntimeError("boom"), 3, 3),
     (TypeError("bad operand"), 3, 3),
 ]

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from .._atomic import OutputError, write_json
+from ..errors import InputError
 
 __all__ = ["MANIFEST_NAME", "LOCK_NAME", "acquire_lock", "release_lock", "read_manifest",
            "record_outputs", "clean_temporaries", "process_start_time", "FolderLockedError"]
@@ -48,7 +49,7 @@ _TEMP = re.compile(r"^\.(?:(?:study|runs|sweep|run_[0-9]+|wipservo-manifest)"
 _held: dict[str, str] = {}
 
 
-class FolderLockedError(ValueError):
+class FolderLockedError(InputError):
     """Another live process writes the folder (the message names it)."""
 
 

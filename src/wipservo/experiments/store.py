@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .._atomic import OutputError, create_shared_file
+from ..errors import InputError
 
 __all__ = ["STORE_NAME", "STORE_FORMAT", "RunStore", "StoreMismatchError", "OUR_FILES",
            "prepare_out_dir", "finish_out_dir", "clear_worst_runs", "read_store",
@@ -43,7 +44,7 @@ OUR_FILES = ("study.json", "runs.csv", "runs.parquet", "study.png", "sweep.json"
              STORE_NAME + "-journal")
 
 
-class StoreMismatchError(ValueError):
+class StoreMismatchError(InputError):
     """``--resume`` into a store of another study (the message names the field)."""
 
 
@@ -154,7 +155,7 @@ def clear_worst_runs(out_dir: str | Path) -> None:
             p.unlink()
 
 
-class StoreDamagedError(ValueError, sqlite3.DatabaseError):
+class StoreDamagedError(InputError, sqlite3.DatabaseError):
     """A run store that SQLite cannot read, or that is not a wipservo store (bad input,
     exit 2; still a :class:`sqlite3.DatabaseError` for callers that catch those)."""
 

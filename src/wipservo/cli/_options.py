@@ -169,7 +169,7 @@ HELP: dict[str, dict[str, Any]] = {
                       "(repeatable; a TOML value)."),
     "--seed": dict(param_decls=("--seed",), type=SEED,
                    help="Seed of every random draw, an integer in [0, 2^64 - 1]; the same "
-                   "seed gives the same numbers (default: the file's, else 0)."),
+                   "seed gives the same numbers."),
     "--jobs": dict(param_decls=("--jobs", "n_jobs"), type=JOBS,
                    help=f"Worker processes, 1 to {MAX_JOBS} (Dask workers with --scheduler "
                    "dask); results do not depend on it (default: the file's, else 1)."),

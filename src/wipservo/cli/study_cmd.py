@@ -36,7 +36,7 @@ __all__ = ["study"]
 @plant_option(("kinematic", "lqr", "pfl"))
 @click.option("--runs", "n_runs", type=RUNS, help="Number of runs (default: the file's, "
               "else 20).")
-@option("--seed")
+@option("--seed", show_default="the file's, else 0")
 @option("--perturb")
 @option("--set")
 @out_dir_option("study.json, runs.csv, study.png, the worst runs and the run store "

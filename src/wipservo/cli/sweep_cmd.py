@@ -42,7 +42,7 @@ _SWEEP_KEYS = {"grid", "runs_per_point", "seed", "jobs", "engine", "theta_tol"}
 @plant_option(("kinematic", "lqr", "pfl"))
 @click.option("--runs-per-point", type=RUNS_PER_POINT,
               help="Seeded repeats per point (default: the file's, else 1).")
-@option("--seed")
+@option("--seed", show_default="the file's, else 0")
 @option("--perturb")
 @option("--set")
 @out_dir_option("runs.sqlite, sweep.json, runs.csv and sweep.png")

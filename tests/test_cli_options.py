@@ -285,6 +285,17 @@ def test_flag_rules_agree_with_the_study_schema(key, rule) -> None:
     assert (f.kind == "int") == (rule.kind is int)
 
 
+def test_the_plant_choices_are_the_experiments_plants() -> None:
+    from wipservo.experiments.annulus import PLANTS
+
+    assert _options.PLANTS == PLANTS
+    for name in ("study", "sweep"):
+        (p,) = [p for p in cli.commands[name].params if p.name == "plant"]
+        assert tuple(p.type.choices) == PLANTS
+    (p,) = [p for p in cli.commands["run"].params if p.name == "plant"]
+    assert tuple(p.type.choices) == (*PLANTS, "both")
+
+
 def test_params_config_refuses_top_level_keys_beside_a_robot_table(tmp_path) -> None:
     f = tmp_path / "robot.toml"
     f.write_text("body_mass = 3.0\n[robot]\nwheel_radius = 0.3\n")

@@ -26,11 +26,14 @@ from ..errors import InputError
 from ._limits import MAX_RUNS, MAX_SAMPLES
 
 __all__ = ["Number", "JOBS", "SEED", "RUNS", "RUNS_PER_POINT", "WORST", "CHUNK_SIZE",
-           "THETA_TOL", "SAMPLES", "MAX_JOBS", "HELP", "option", "scenario_arguments",
+           "THETA_TOL", "SAMPLES", "MAX_JOBS", "PLANTS", "HELP", "option", "scenario_arguments",
            "resolve_scenario", "parse_set", "parse_perturb", "store_options", "debug_option",
            "pick", "plant_option", "out_dir_option", "out_file_option", "DEBUG_HELP",
            "require_store_extras", "FPS", "SPEED", "EVERY", "FOCAL_PX", "PITCH"]
 
+#: The plants a command line chooses from (``--plant``; ``run`` also takes ``both``): the
+#: same as :data:`wipservo.experiments.annulus.PLANTS` (a test holds them equal).
+PLANTS = ("kinematic", "lqr", "pfl")
 #: Worker processes at most (``--jobs``).
 MAX_JOBS = 4096
 
@@ -222,13 +225,14 @@ def option(name: str, **override: Any) -> Callable[[Any], Any]:
     return click.option(*decls, **kw)
 
 
-def plant_option(choices: tuple[str, ...]) -> Callable[[Any], Any]:
-    """``--plant`` with the plants a command allows (``both`` only for ``run``)."""
-    both = ", or both (balance scenarios: each in turn, the worst status decides)" if (
-        "both" in choices) else ""
+def plant_option(both: bool = False) -> Callable[[Any], Any]:
+    """``--plant``: one of :data:`PLANTS` (and ``both``, for ``run`` only)."""
+    extra = ", or both (balance scenarios: each in turn, the worst status decides)" if (
+        both) else ""
     default = "each scenario's own" if both else "pfl"
-    return click.option("--plant", type=click.Choice(list(choices)),
-                        help=_PLANT_HELP.format(both=both, default=default))
+    choices = list(PLANTS) + (["both"] if both else [])
+    return click.option("--plant", type=click.Choice(choices),
+                        help=_PLANT_HELP.format(both=extra, default=default))
 
 
 def out_dir_option(writes: str, default: str | None = None) -> Callable[[Any], Any]:

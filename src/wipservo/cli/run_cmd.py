@@ -22,7 +22,7 @@ __all__ = ["run"]
 
 @click.command("run", epilog=EXIT_CODES_EPILOG)
 @scenario_arguments
-@plant_option(("kinematic", "lqr", "pfl", "both"))
+@plant_option(both=True)
 @out_dir_option("figures, time series (.npz) and summary.json")
 @option("--json")
 @option("--set")

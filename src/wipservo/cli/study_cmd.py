@@ -33,7 +33,7 @@ __all__ = ["study"]
 
 @click.command("study", epilog=EXIT_CODES_EPILOG)
 @scenario_arguments
-@plant_option(("kinematic", "lqr", "pfl"))
+@plant_option()
 @click.option("--runs", "n_runs", type=RUNS, help="Number of runs (default: the file's, "
               "else 20).")
 @option("--seed", show_default="the file's, else 0")

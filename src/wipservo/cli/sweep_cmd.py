@@ -39,7 +39,7 @@ _SWEEP_KEYS = {"grid", "runs_per_point", "seed", "jobs", "engine", "theta_tol"}
               help="A grid axis, e.g. task.r0=2:6:4 task.theta0=-3:3:8 (repeatable; the "
               "sweep runs every combination). start.rhodot0 is the balance start pitch "
               "rate.")
-@plant_option(("kinematic", "lqr", "pfl"))
+@plant_option()
 @click.option("--runs-per-point", type=RUNS_PER_POINT,
               help="Seeded repeats per point (default: the file's, else 1).")
 @option("--seed", show_default="the file's, else 0")

@@ -54,11 +54,11 @@ def _participant(domain_id: int, loopback: bool, remap: dict[str, str]) -> Any:
 def _setup(scenario_file: str | None, name: str | None, plant: str | None,
            sets: tuple[str, ...]) -> Any:
     from ..ros.bridge import setup_from_scenario
-    from .main import _parse_set
+    from ._options import parse_set
 
     if scenario_file is not None and name is not None:
         raise ValueError("give a SCENARIO_FILE or --scenario NAME, not both")
-    return setup_from_scenario(scenario_file, name, plant, _parse_set(sets, "annulus"))
+    return setup_from_scenario(scenario_file, name, plant, parse_set(sets, "annulus"))
 
 
 def _common(fn: Any) -> Any:
@@ -190,9 +190,3 @@ def servo_node(scenario_file: str | None, name: str | None, plant: str | None,
         click.echo(json.dumps(summary, indent=2))
     else:
         click.echo(f"servo-node: {summary['why']} ({summary['answered']} frames answered)")
-
-
-def register(group: click.Group) -> None:
-    """Add ``robot`` and ``servo-node`` to the ``wipservo`` command group."""
-    group.add_command(robot)
-    group.add_command(servo_node)

@@ -61,6 +61,14 @@ BAD_VALUES: dict[str, tuple[str, ...]] = {
     "--scheduler": ("threads",),
     "--export": ("csv",),
     "--preset": ("nope",),
+    "--domain-id": ("-1", "233", "x"),
+    "--mode": ("fast",),
+    "--watchdog": ("0", "-1", "inf"),
+    "--wait-host": ("0", "nan"),
+    "--wait-robot": ("0", "-2"),
+    "--v-max": ("0", "inf"),
+    "--omega-max": ("0", "-1"),
+    "--progress": ("-1", "nan"),
 }
 #: Options whose value is free text or a path, checked where it is used (their own
 #: tests: test_bad_input.py), with the reason.
@@ -75,6 +83,7 @@ CHECKED_ELSEWHERE = {
     "--config": "a TOML file (read_toml and the schema)",
     "--camera": "a TOML file (camera_from_toml)",
     "--address": "tcp://HOST:PORT, by the handshake (check_address)",
+    "--remap": "FROM=TO ROS topic names, by the robot commands' _remaps (dds_topic)",
 }
 
 

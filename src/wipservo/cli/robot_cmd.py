@@ -15,8 +15,17 @@ from typing import Any
 import click
 
 from ._errors import EXIT_CODES_EPILOG, EXIT_FAILURE_STATUS, exit_for_status, handle_errors
+from ._options import (
+    Number,
+    option,
+    out_file_option,
+    parse_set,
+    plant_option,
+    resolve_scenario,
+    scenario_arguments,
+)
 
-__all__ = ["robot", "servo_node", "register"]
+__all__ = ["robot", "servo_node"]
 
 
 def _remaps(items: tuple[str, ...]) -> dict[str, str]:
@@ -51,34 +60,34 @@ def _participant(domain_id: int, loopback: bool, remap: dict[str, str]) -> Any:
     return dds.Participant(domain_id, config=config, remap=remap)
 
 
-def _setup(scenario_file: str | None, name: str | None, plant: str | None,
+def _setup(scenario_arg: str | None, scenario_opt: str | None, plant: str | None,
            sets: tuple[str, ...]) -> Any:
     from ..ros.bridge import setup_from_scenario
-    from ._options import parse_set
 
-    if scenario_file is not None and name is not None:
-        raise ValueError("give a SCENARIO_FILE or --scenario NAME, not both")
+    if scenario_arg is None and scenario_opt is None:
+        scenario_opt = "annulus"  # the bridge runs the annulus task
+    scenario_file, name = resolve_scenario(scenario_arg, scenario_opt, ("annulus",))
     return setup_from_scenario(scenario_file, name, plant, parse_set(sets, "annulus"))
+
+
+def _positive(what: str) -> Number:
+    return Number(float, 0.0, None, low_open=True, what=what)
 
 
 def _common(fn: Any) -> Any:
     opts = [
-        click.argument("scenario_file", required=False, type=click.Path(dir_okay=False)),
-        click.option("--scenario", "name", help="annulus (the default), or give an "
-                     "annulus SCENARIO_FILE."),
-        click.option("--plant", type=click.Choice(["kinematic", "lqr", "pfl"]),
-                     help="Plant (default: the scenario's, else pfl)."),
-        click.option("--set", "sets", multiple=True, metavar="TABLE.KEY=VALUE",
-                     help="Override a scenario value (repeatable); the robot and the "
-                     "servo node must be given the same."),
+        scenario_arguments,
+        plant_option(),
+        option("--set"),
         click.option("--domain-id", default=0, show_default=True,
-                     type=click.IntRange(0, 232), help="DDS domain (ROS_DOMAIN_ID)."),
+                     type=Number(int, 0, 232, what="DDS domain, ROS_DOMAIN_ID"),
+                     help="DDS domain (ROS_DOMAIN_ID)."),
         click.option("--loopback", is_flag=True, help="Confine DDS to the loopback "
                      "interface (127.0.0.1, no multicast); else CYCLONEDDS_URI or "
                      "Cyclone's defaults apply."),
         click.option("--remap", "remaps", multiple=True, metavar="FROM=TO",
                      help="Remap a ROS topic, e.g. /cmd_vel=/robot/cmd_vel (repeatable)."),
-        click.option("--json", "as_json", is_flag=True, help="Print a JSON summary."),
+        option("--json"),
     ]
     for opt in reversed(opts):
         fn = opt(fn)
@@ -91,25 +100,24 @@ def _common(fn: Any) -> Any:
               show_default=True, help="lockstep: the simulated clock waits for each "
               "frame's command; realtime: it follows the wall clock.")
 @click.option("--watchdog", "watchdog_s", default=0.5, show_default=True,
-              type=click.FloatRange(min=0.0, min_open=True),
+              type=_positive("s"),
               help="Seconds without a valid command after which the robot stops and "
               "balances in place.")
 @click.option("--speed", default=1.0, show_default=True,
-              type=click.FloatRange(min=0.0, min_open=True),
+              type=_positive("simulated s per wall s"),
               help="realtime: simulated seconds per wall second.")
 @click.option("--wait-host", "wait_host_s", default=120.0, show_default=True,
-              type=click.FloatRange(min=0.0, min_open=True),
+              type=_positive("s"),
               help="Seconds to wait for a servo node to appear.")
 @click.option("--v-max", default=2.0, show_default=True,
-              type=click.FloatRange(min=0.0, min_open=True),
+              type=_positive("m/s"),
               help="Largest accepted |linear.x| of /cmd_vel [m/s].")
 @click.option("--omega-max", default=4.0, show_default=True,
-              type=click.FloatRange(min=0.0, min_open=True),
+              type=_positive("rad/s"),
               help="Largest accepted |angular.z| of /cmd_vel [rad/s].")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False),
-              help="Save the run's time series (.npz, as wipservo run --out writes).")
+@out_file_option("the run's time series (.npz, as wipservo run --out writes)")
 @handle_errors
-def robot(scenario_file: str | None, name: str | None, plant: str | None,
+def robot(scenario_arg: str | None, scenario_opt: str | None, plant: str | None,
           sets: tuple[str, ...], domain_id: int, loopback: bool, remaps: tuple[str, ...],
           as_json: bool, mode: str, watchdog_s: float, speed: float, wait_host_s: float,
           v_max: float, omega_max: float, out_path: str | None) -> None:
@@ -128,7 +136,7 @@ def robot(scenario_file: str | None, name: str | None, plant: str | None,
         ensure_writable_file(out_path, "--out")
     options = RobotOptions(mode=mode, watchdog_s=watchdog_s, speed=speed,
                            wait_host_s=wait_host_s, v_max=v_max, omega_max=omega_max)
-    setup = _setup(scenario_file, name, plant, sets)
+    setup = _setup(scenario_arg, scenario_opt, plant, sets)
     node = _participant(domain_id, loopback, _remaps(remaps))
     loop = RobotLoop(setup, node, options)
     try:
@@ -159,13 +167,13 @@ def robot(scenario_file: str | None, name: str | None, plant: str | None,
 @click.command("servo-node", epilog=EXIT_CODES_EPILOG)
 @_common
 @click.option("--wait-robot", "wait_robot_s", default=120.0, show_default=True,
-              type=click.FloatRange(min=0.0, min_open=True),
+              type=_positive("s"),
               help="Seconds to wait for a robot to appear.")
 @click.option("--progress", "progress_s", default=5.0, show_default=True,
-              type=click.FloatRange(min=0.0),
+              type=Number(float, 0.0, None, what="s of robot time"),
               help="Log a progress line every this many seconds of robot time (0: never).")
 @handle_errors
-def servo_node(scenario_file: str | None, name: str | None, plant: str | None,
+def servo_node(scenario_arg: str | None, scenario_opt: str | None, plant: str | None,
                sets: tuple[str, ...], domain_id: int, loopback: bool,
                remaps: tuple[str, ...], as_json: bool, wait_robot_s: float,
                progress_s: float) -> None:
@@ -177,7 +185,7 @@ def servo_node(scenario_file: str | None, name: str | None, plant: str | None,
     _need_dds()
     from ..ros.servo_node import ServoNode
 
-    setup = _setup(scenario_file, name, plant, sets)
+    setup = _setup(scenario_arg, scenario_opt, plant, sets)
     node = _participant(domain_id, loopback, _remaps(remaps))
     host = ServoNode(setup, node, progress_s=progress_s)
     logging.getLogger("wipservo.ros").info("servo-node: ready on domain %d", domain_id)

@@ -83,6 +83,7 @@ CHECKED_ELSEWHERE = {
     "--config": "a TOML file (read_toml and the schema)",
     "--camera": "a TOML file (camera_from_toml)",
     "--address": "tcp://HOST:PORT, by the handshake (check_address)",
+    "--table": "a table name, checked by params against the declared tables",
     "--remap": "FROM=TO ROS topic names, by the robot commands' _remaps (dds_topic)",
 }
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from wipservo.experiments.rendered import rendered_task
 from wipservo.params import CameraParams, ImageParams, LandmarkParams, WIPParams
-from wipservo.sim.imaging import render_view
+from wipservo.sim.view import render_view
 from wipservo.vision import landmark_points, project_world_points
 from wipservo.vision.detect import detect_dots
 

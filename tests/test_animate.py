@@ -107,7 +107,7 @@ def test_no_camera_panel_for_balance(balance_run):
 def test_camera_panel_rendered_image(annulus_run, monkeypatch):
     """A run with the rendered camera shows render_view's image of the frame (seeded by
     the frame index), rendered once per camera frame, with the detections on it."""
-    from wipservo.sim import imaging
+    from wipservo.sim import view as imaging
 
     res = dataclasses.replace(annulus_run, meta=copy.deepcopy(annulus_run.meta))
     res.meta["task"]["image"] = ImageParams(model="rendered").to_dict()

@@ -126,7 +126,7 @@ def test_read_noise_sigma_matches_an_independent_monte_carlo():
     """Pure read noise (no shot noise, one fixed pose): the within-dot spread of the
     centroids equals that of a numpy Monte Carlo (the noiseless full frame + Gaussian read
     noise, 8-bit rounding, a plain weighted centroid) within the sampling tolerance."""
-    from wipservo.sim.imaging import render_view
+    from wipservo.sim.view import render_view
 
     read_e, gain = 400.0, 40.0  # 10 DN
     im = ImageParams(model="rendered", exposure=0.004, shot_noise=False, read_noise=read_e,
@@ -161,7 +161,7 @@ def test_cropped_sensor_has_the_full_frames_pixels():
     """The speed-up: rendering on the sensor cropped to the landmark gives the full
     frame's pixels in that window."""
     from wipservo.experiments.characterize import _crop_camera
-    from wipservo.sim.imaging import render_view
+    from wipservo.sim.view import render_view
 
     state = np.array([0.02, -2.5, math.pi / 2 + 0.004, -0.05, 0, 0, 1.0, 0, 0])
     im = ImageParams(model="rendered")

@@ -151,7 +151,7 @@ _CAMERA = '''
 import json, math, sys
 import numpy as np
 from wipservo.params import CameraParams, ImageParams, LandmarkParams, WIPParams
-from wipservo.sim import imaging, layout as lay, pack as pk
+from wipservo.sim import imaging, layout as lay, packers as pk
 from wipservo.sim.episode import init_state
 from wipservo.sim.visual import VisualServoSource
 from wipservo.sim._jit import render_frame_kernel
@@ -164,7 +164,7 @@ image = ImageParams(model="rendered", exposure=0.0, shot_noise=False, read_noise
 src = VisualServoSource(lambda m: None, cam, lm, robot, image=image)
 P = np.zeros(lay.p_size(0))
 I = np.zeros(lay.N_I, dtype=np.int64)
-pk._pack_visual(src, P, I, pk._Ctx())
+pk.pack_visual(src, P, I, pk.pack_context())
 X = init_state(P, I, np.array([0.0, -1.5, math.pi / 2, 0.1, 0, 0, 0, 0, 0]), 1)
 a = np.zeros((30, 40))
 render_frame_kernel(P, X, a, False)

@@ -230,9 +230,10 @@ def test_python_functions_stay_plain_python():
     import wipservo.sim._jit as jit
     from wipservo.sim import episode, stages
 
-    assert episode.tick in jit.JITABLE_FUNCTIONS and stages.sense in jit.JITABLE_FUNCTIONS
+    fns = jit.jitable_functions()
+    assert any(f is episode.tick for f in fns) and any(f is stages.sense for f in fns)
     assert type(episode.tick).__name__ == "function"
-    assert all(type(f).__name__ == "function" for f in jit.JITABLE_FUNCTIONS)
+    assert all(type(f).__name__ == "function" for f in fns)
 
 
 def test_cpython_hypot_port():

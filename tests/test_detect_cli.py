@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from wipservo.cli.main import cli
 from wipservo.params import CameraParams, LandmarkParams, WIPParams
-from wipservo.sim.imaging import render_view
+from wipservo.sim.view import render_view
 from wipservo.vision import landmark_points, pitch_correct, project_points, true_polar_pose
 from wipservo.vision.detect import detect_dots
 

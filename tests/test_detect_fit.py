@@ -18,7 +18,7 @@ from click.testing import CliRunner  # noqa: E402
 from test_detect_cli import CAMERA, LANDMARK, _state  # noqa: E402
 from wipservo.cli.main import cli  # noqa: E402
 from wipservo.params import CameraParams, LandmarkParams  # noqa: E402
-from wipservo.sim.imaging import render_view  # noqa: E402
+from wipservo.sim.view import render_view  # noqa: E402
 from wipservo.vision.detect import detect_dots, find_blobs  # noqa: E402
 from wipservo.vision.fit import landmark_fit  # noqa: E402
 

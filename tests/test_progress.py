@@ -121,5 +121,5 @@ def test_cold_kernel_is_announced_once(tmp_path):
     assert "cold True" in first.stdout and "value 2.0 3.0" in first.stdout
     assert "cold after False" in first.stdout
     assert first.stderr.count("compiling the closed loop") == 1
-    assert first.stderr.count("compiled (and ran the first episode) in") == 1
+    assert first.stderr.count("compiled the closed loop in") == 1
     assert "cold False" in second.stdout and "compiling" not in second.stderr

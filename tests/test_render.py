@@ -10,7 +10,7 @@ import pytest
 
 from wipservo.params import CameraParams, ImageParams, LandmarkParams, WIPParams
 from wipservo.sim import layout as lay
-from wipservo.sim import pack as pk
+from wipservo.sim import packers as pk
 from wipservo.sim.episode import init_state
 from wipservo.sim.visual import VisualServoSource
 
@@ -23,7 +23,7 @@ def packed(image: ImageParams, landmark: LandmarkParams | None = None,
     src = VisualServoSource(lambda m: None, cam, lm, robot, image=image)
     P = np.zeros(lay.p_size(0))
     I = np.zeros(lay.N_I, dtype=np.int64)
-    pk._pack_visual(src, P, I, pk._Ctx())
+    pk.pack_visual(src, P, I, pk.pack_context())
     return P, I, cam, lm, robot
 
 

@@ -313,6 +313,9 @@ cli.add_command(_mcap_cmd)
 from .scenarios_cmd import scenarios as _scenarios_cmd  # noqa: E402
 
 cli.add_command(_scenarios_cmd)
+from .compile_cmd import compile_kernels as _compile_cmd  # noqa: E402
+
+cli.add_command(_compile_cmd)
 
 
 def _log_to_stderr() -> None:

@@ -11,6 +11,8 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from .._jitable import jitable
+
 __all__ = ["ControlOutput", "BalanceController", "saturate"]
 
 
@@ -45,6 +47,7 @@ class BalanceController(Protocol):
         """Wheel torques for the measured state and the velocity command."""
 
 
+@jitable
 def saturate(x: float, limit: float) -> float:
     """Clip ``x`` to [-limit, limit]."""
     return limit if x > limit else (-limit if x < -limit else x)

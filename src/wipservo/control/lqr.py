@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
+from .._jitable import jitable
 from ..dynamics.linear import linearize
 from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_THL, S_THR, S_V
 from ..params._validate import check_real
@@ -206,12 +207,14 @@ def lqr_gains(
 
 
 # --------------------------------------------------------------------------- per-step law
+@jitable
 def lqr_reference_rates(pa: np.ndarray, v_d: float, omega_d: float) -> tuple[float, float]:
     """Commanded wheel rates (dtheta_rw,d, dtheta_lw,d) of equations.md 4.2 (CCW omega)."""
     R, W = pa[P_R], pa[P_W]
     return (v_d + 0.5 * omega_d * W) / R, (v_d - 0.5 * omega_d * W) / R
 
 
+@jitable(inline=True)
 def lqr_law(
     K: np.ndarray,
     th_r: float, dth_r: float, th_l: float, dth_l: float, rho: float, rhodot: float,

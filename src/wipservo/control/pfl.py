@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_V
 from ..dynamics.trig import sincos
 from ..dynamics.wip import generalized_forces, torque_free_row_sc, xi_bias_sc
@@ -51,6 +52,7 @@ PFL_VARIANTS = ("exact", "paper_literal")
 H21_MIN_FRACTION = 1e-3
 
 
+@jitable
 def _pfl_terms(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float, literal: bool
 ) -> tuple[float, float, float]:
@@ -63,6 +65,7 @@ def _pfl_terms(
     return _pfl_terms_sc(pa, s, c, v, omega, rhodot, literal)
 
 
+@jitable
 def _pfl_terms_sc(
     pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float, literal: bool
 ) -> tuple[float, float, float]:
@@ -74,6 +77,7 @@ def _pfl_terms_sc(
     return h21, h22, c_u + g_u
 
 
+@jitable(inline=True)
 def pfl_law(
     pa: np.ndarray,
     rho: float, v: float, omega: float, rhodot: float,
@@ -150,6 +154,7 @@ def pfl_law(
     return tau_l, tau_r, raw_l, raw_r, h21, h22, guard
 
 
+@jitable(inline=True)
 def pfl_outer_loop(
     v: float, omega: float, v_d: float, omega_d: float,
     k_rho: float, rho_max: float, k_omega: float, zero_input: bool,

@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._jitable import jitable
 from ..params._validate import check_real, check_unknown_keys
 
 __all__ = ["ServoParams", "SwitchedServoController", "ServoMeasurement", "ServoOutput",
@@ -223,21 +224,25 @@ class ServoParams:
         return math.ceil(abs(theta_err0) / self.leg_progress) + 1
 
 
+@jitable
 def _sat(x: float, lim: float) -> float:
     return lim if x > lim else (-lim if x < -lim else x)
 
 
+@jitable
 def _wrap(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
+@jitable
 def _enter(m: np.ndarray, mode: int, t: float) -> None:
     m[M_MODE] = mode
     m[M_T_ENTER] = t
     m[M_SWITCHES] += 1.0
 
 
+@jitable
 def _plan(m: np.ndarray, g: np.ndarray, t: float, r: float, theta_err: float) -> None:
     """(Re-)initialise: direction sigma = -sign(theta_tilde), then ROT -> SPIRAL or FINAL (6.4)."""
     m[M_INIT] = 1.0
@@ -252,6 +257,7 @@ def _plan(m: np.ndarray, g: np.ndarray, t: float, r: float, theta_err: float) ->
     _enter(m, ROT, t)
 
 
+@jitable
 def _goal_rule(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
                theta_err: float, v_meas: float, omega_meas: float) -> int:
     """The FINAL -> DONE rule (equations.md 6.4, with rest): 0 go on, 1 DONE, 2 re-plan.
@@ -290,6 +296,7 @@ def _goal_rule(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
     return 0
 
 
+@jitable
 def acquire_law(g: np.ndarray, beta: float) -> tuple[float, float]:
     """While the angular position is unknown (the tracker has no lock: corner dots outside
     the image), turn in place toward the landmark centre: v = 0, omega = sat(k_beta beta,
@@ -298,6 +305,7 @@ def acquire_law(g: np.ndarray, beta: float) -> tuple[float, float]:
     return 0.0, _sat(g[G_KB] * beta, g[G_WMAX])
 
 
+@jitable
 def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
               theta_err: float, v_meas: float, omega_meas: float) -> tuple[float, float]:
     """One frame of the switched controller: update the mode memory ``m``, return (v, omega).
@@ -412,6 +420,7 @@ def servo_law(g: np.ndarray, m: np.ndarray, t: float, beta: float, r: float,
 
 #: The numba-compilable functions of this module, in dependency order (the compiled engine
 #: registers them with ``register_jitable``).
+@jitable
 def final_b_update(g: np.ndarray, m: np.ndarray, beta: float, v_ibvs: float,
                    omega_ibvs: float) -> tuple[float, float]:
     """FINAL variant B after :func:`servo_law`: the h-only IBVS command (5.5); DONE by the
@@ -422,10 +431,6 @@ def final_b_update(g: np.ndarray, m: np.ndarray, beta: float, v_ibvs: float,
     if int(m[M_MODE]) != FINAL:  # servo_law re-planned this frame
         return 0.0, _sat(g[G_KB] * (beta - m[M_BETA_T]), g[G_WMAX])
     return v_ibvs, omega_ibvs
-
-
-JITABLE_FUNCTIONS = (_sat, _wrap, _enter, _plan, _goal_rule, acquire_law, servo_law,
-                     final_b_update)
 
 
 class ServoMeasurement(NamedTuple):

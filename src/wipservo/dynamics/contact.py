@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ..params.robot import (
     P_BETA,
     P_BG,
@@ -51,6 +52,7 @@ CONTACT_OK, CONTACT_LIFT_LEFT, CONTACT_LIFT_RIGHT, CONTACT_SLIP_LEFT, CONTACT_SL
     0, 1, 2, 3, 4)
 
 
+@jitable
 def contact_forces(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float,
     tau_l: float, tau_r: float, vdot: float, omegadot: float, rhoddot: float,
@@ -149,6 +151,7 @@ def normal_forces(
     return n_l, n_r
 
 
+@jitable
 def friction_ratios(n_l: float, n_r: float, fx_l: float, fx_r: float, fy_l: float,
                     fy_r: float) -> tuple[float, float]:
     """(C7) The friction coefficient each wheel needs, sqrt(f_x^2 + f_y^2) / N (inf when
@@ -159,6 +162,7 @@ def friction_ratios(n_l: float, n_r: float, fx_l: float, fx_r: float, fy_l: floa
     return q_l, q_r
 
 
+@jitable
 def contact_check(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float,
     tau_l: float, tau_r: float, vdot: float, omegadot: float, rhoddot: float,

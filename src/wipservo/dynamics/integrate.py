@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX, P_R, P_W
 from .state import N_STATE
 from .trig import sincos
@@ -23,6 +24,7 @@ __all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace", "wip_deriv_scalar",
            "disturbance_forces", "slope_push_forces"]
 
 
+@jitable(inline=True)
 def wip_deriv_scalar(
     pa: np.ndarray, psi: float, rho: float, v: float, omega: float, rhodot: float,
     tau_l: float, tau_r: float,
@@ -36,6 +38,7 @@ def wip_deriv_scalar(
             (v - 0.5 * W * omega) * inv_r, (v + 0.5 * W * omega) * inv_r)
 
 
+@jitable
 def wip_deriv(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, out: np.ndarray) -> None:
     """Write ds/dt of the 9-state WIP (``wipservo.dynamics.state``) into ``out``."""
     d = wip_deriv_scalar(pa, s[2], s[3], s[4], s[5], s[6], tau_l, tau_r)
@@ -43,6 +46,7 @@ def wip_deriv(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, out: np
         out[i] = d[i]
 
 
+@jitable(inline=True)
 def slope_push_forces(pa: np.ndarray, s: float, c: float, psi: float, push_force: float,
                       push_height: float, tan_slope: float, slope_heading: float
                       ) -> tuple[float, float]:
@@ -61,6 +65,7 @@ def slope_push_forces(pa: np.ndarray, s: float, c: float, psi: float, push_force
     return q_v, q_rho
 
 
+@jitable
 def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float,
                        push_height: float, slope: float, slope_heading: float
                        ) -> tuple[float, float]:
@@ -79,6 +84,7 @@ def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float
                              slope_heading)
 
 
+@jitable(inline=True)
 def wip_deriv_dist_scalar(
     pa: np.ndarray, psi: float, rho: float, v: float, omega: float, rhodot: float,
     tau_l: float, tau_r: float, push_force: float, push_height: float, tan_slope: float,
@@ -106,6 +112,7 @@ def wip_deriv_dist_scalar(
             (v - 0.5 * W * omega) * inv_r, (v + 0.5 * W * omega) * inv_r)
 
 
+@jitable(inline=True)
 def wip_rk4_dist_scalar(
     pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
     rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
@@ -141,6 +148,7 @@ def wip_rk4_dist_scalar(
             th_r + g * (a8 + 2.0 * b8 + 2.0 * c8 + d8))
 
 
+@jitable(inline=True)
 def wip_rk4_scalar(
     pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
     rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
@@ -150,6 +158,7 @@ def wip_rk4_scalar(
                                tau_r, dt, 0.0, 0.0, 0.0, 0.0)
 
 
+@jitable
 def wip_rk4_inplace(
     pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, dt: float, work: np.ndarray
 ) -> None:

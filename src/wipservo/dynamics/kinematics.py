@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+from .._jitable import jitable
+
 __all__ = ["planar_rates", "unicycle_step", "wrap_angle"]
 
 
@@ -12,6 +14,7 @@ def planar_rates(psi: float, v: float, omega: float) -> tuple[float, float, floa
     return v * math.cos(psi), v * math.sin(psi), omega
 
 
+@jitable
 def unicycle_step(
     x: float, y: float, psi: float, v: float, omega: float, dt: float
 ) -> tuple[float, float, float]:
@@ -29,6 +32,7 @@ def unicycle_step(
     return x + k * (math.sin(psi1) - math.sin(psi)), y - k * (math.cos(psi1) - math.cos(psi)), psi1
 
 
+@jitable
 def wrap_angle(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -23,6 +23,8 @@ grows, and for |x| >= 2**51 (or non-finite x) the result is meaningless / NaN.
 
 from __future__ import annotations
 
+from .._jitable import jitable
+
 __all__ = ["sincos"]
 
 _INVPIO2 = float.fromhex("0x1.45f306dc9c883p-1")     # 2/pi
@@ -45,6 +47,7 @@ _C5 = float.fromhex("0x1.1ee9ebdb4b1c4p-29")
 _C6 = float.fromhex("-0x1.8fae9be8838d4p-37")
 
 
+@jitable
 def sincos(x: float) -> tuple[float, float]:
     """(sin x, cos x) within 1 ulp, from one argument reduction, branch-free."""
     k = (x * _INVPIO2 + _RND) - _RND

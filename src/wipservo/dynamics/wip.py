@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._jitable import jitable
 from ..params.robot import (
     P_BETA,
     P_BG,
@@ -49,6 +50,7 @@ def body_rates(pa: np.ndarray, dth_l: float, dth_r: float) -> tuple[float, float
     return 0.5 * R * (dth_l + dth_r), R * (dth_r - dth_l) / W
 
 
+@jitable
 def generalized_forces(
     pa: np.ndarray, v: float, omega: float, rhodot: float, tau_l: float, tau_r: float
 ) -> tuple[float, float, float]:
@@ -75,6 +77,7 @@ def generalized_forces(
     return f_v, f_w, f_rho
 
 
+@jitable
 def xi_bias(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float
 ) -> tuple[float, float, float]:
@@ -83,6 +86,7 @@ def xi_bias(
     return xi_bias_sc(pa, s, c, v, omega, rhodot)
 
 
+@jitable
 def xi_bias_sc(
     pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float
 ) -> tuple[float, float, float]:
@@ -95,12 +99,14 @@ def xi_bias_sc(
     return c_v, c_w, c_rho
 
 
+@jitable
 def yaw_inertia(pa: np.ndarray, rho: float) -> float:
     """I_psi(rho) = I_psi0 + I_a sin^2 rho [kg m^2] (equations.md 1.2)."""
     s = sincos(rho)[0]
     return pa[P_IPSI0] + pa[P_IA] * s * s
 
 
+@jitable
 def xi_accel(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float,
     tau_l: float, tau_r: float,
@@ -123,6 +129,7 @@ def xi_accel(
     return xi_accel_sc(pa, s, c, v, omega, rhodot, tau_l, tau_r)
 
 
+@jitable
 def xi_accel_sc(
     pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float,
     tau_l: float, tau_r: float,
@@ -172,6 +179,7 @@ def dissipated_power(pa: np.ndarray, v: float, omega: float, rhodot: float) -> f
     return bm * ((dl - rhodot) ** 2 + (dr - rhodot) ** 2) + bg * (dl * dl + dr * dr)
 
 
+@jitable
 def torque_free_row(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float
 ) -> tuple[float, float, float, float]:
@@ -188,6 +196,7 @@ def torque_free_row(
     return torque_free_row_sc(pa, s, c, v, omega, rhodot)
 
 
+@jitable
 def torque_free_row_sc(
     pa: np.ndarray, s: float, c: float, v: float, omega: float, rhodot: float
 ) -> tuple[float, float, float, float]:

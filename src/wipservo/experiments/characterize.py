@@ -386,7 +386,7 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
     from ..sim import _jit
     from ..sim import layout as lay
     from ..sim.episode import init_state
-    from ..sim.imaging import pack_view
+    from ..sim.view import pack_view
     from ..vision import render as rd
     from ..vision._kernels import project_point
 

@@ -27,7 +27,7 @@ class ImageParams:
         ``"mujoco"``: MuJoCo's offscreen image of its plant at its full 3-D pose, detected
         by the OpenCV detector (needs ``plant.model = "mujoco"`` and EGL or OSMesa;
         interpreted only; tens of ms a frame: for single runs and figures, not studies;
-        :mod:`wipservo.sim.mujoco_camera`).
+        :mod:`wipservo.plants.mujoco_camera`).
     detector : {"roi", "opencv"}
         ``"roi"``: render and detect only regions around the predicted dots (compiles);
         ``"opencv"``: render the whole image and run the OpenCV reference detector

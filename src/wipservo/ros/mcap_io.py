@@ -337,7 +337,7 @@ def _write_frames(out: _Out, res: SimResult, ns_prefix: str, fp: str, images: bo
 def _renderer(res: SimResult, cam: dict[str, Any], img: dict[str, Any]) -> Any:
     """``render(t, j)``: the rendered camera image (uint8) at the record nearest to t."""
     from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
-    from ..sim.imaging import render_view
+    from ..sim.view import render_view
 
     robot = WIPParams.from_dict(res.meta["robot"])
     camera = CameraParams.from_dict(cam)

@@ -1,7 +1,8 @@
 """The compiled mode: the one tick of :mod:`wipservo.sim.episode`, compiled by numba.
 
 Nothing here re-implements the loop. The package's functions that the tick calls
-(stages, plant RK4, control laws, camera, servo, generator) are registered with
+(stages, plant RK4, control laws, camera, servo, generator) are marked ``@jitable`` where
+they are defined (:mod:`wipservo._jitable`) and registered with
 :func:`numba.extending.register_jitable` *at import of this module*: they stay the very
 same Python function objects, so the interpreted mode keeps calling them as plain
 Python, and numba compiles those same sources when the kernels below call them. The
@@ -9,8 +10,10 @@ only substitution is :func:`wipservo.sim.stages.py_hypot`, overloaded with a por
 CPython's correctly rounded ``math.hypot`` (numba's calls the C library, which differs in
 the last bit for about 0.5 % of arguments).
 
-Kernels: :func:`run_episode_kernel` (one recorded episode) and :func:`run_batch_kernel`
-(episodes in parallel, ``prange`` over the lanes, summaries only).
+Kernels (:data:`KERNELS`), one per driver: :func:`run_episode_kernel` (one episode,
+recorded or not) and :func:`_batch_kernel` (episodes in parallel, ``prange`` over the
+lanes, summaries only); each takes the compiled mode's hooks (a jitted user controller,
+the jitted camera) as first-class function arguments, stand-ins where a run has none.
 
 The on-disk cache (``cache=True``) is stamped with a digest of every source of the
 package (:func:`_install_cache_locator`) and its entries are verified on load
@@ -22,85 +25,56 @@ overrides both).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
 import os
 import pickle
+import sys
+import threading
+import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload, register_jitable
 
-from ..control import base as _base
-from ..control import lqr as _lqr
-from ..control import pfl as _pfl
-from ..control import servo as _servo
-from ..dynamics import contact as _contact
-from ..dynamics import integrate as _integrate
-from ..dynamics import kinematics as _kinematics
-from ..dynamics import trig as _trig
-from ..dynamics import wip as _wip
-from ..vision import _kernels as _vk
-from ..vision import render as _render
+from .. import _jitable
 from . import _cache
 from . import episode as _episode
 from . import imaging as _imaging
-from . import rng as _rng
 from . import stages as _stages
 from .layout import N_FRAME_COLS, N_REC_COLS
 
+
 # --------------------------------------------------------------------------- one source
-#: The package functions compiled into the kernels (registered, not copied).
-JITABLE_FUNCTIONS = (
-    _trig.sincos,
-    _wip.generalized_forces, _wip.xi_bias, _wip.xi_bias_sc, _wip.yaw_inertia, _wip.xi_accel,
-    _wip.xi_accel_sc, _wip.torque_free_row, _wip.torque_free_row_sc,
-    _integrate.wip_deriv_scalar, _integrate.wip_deriv, _integrate.wip_rk4_scalar,
-    _integrate.wip_rk4_inplace, _integrate.disturbance_forces, _integrate.slope_push_forces,
-    _integrate.wip_deriv_dist_scalar, _integrate.wip_rk4_dist_scalar,
-    _contact.contact_forces, _contact.friction_ratios, _contact.contact_check,
-    _kinematics.unicycle_step, _kinematics.wrap_angle, _base.saturate,
-    _lqr.lqr_law, _lqr.lqr_reference_rates, _pfl._pfl_terms, _pfl._pfl_terms_sc, _pfl.pfl_law,
-    _pfl.pfl_outer_loop, *_servo.JITABLE_FUNCTIONS,
-    _vk.project_point, _vk.in_image, _vk.pitch_correct_exact_point,
-    _vk.pitch_correct_first_order_point, _vk.bearing_point, _vk.triangulate_theta_error,
-    _vk.wrap_angle, _vk.triangulate_theta_candidates, _vk.track_theta_error,
-    _vk.ibvs_two_dots,
-    _rng.mrg32k3a_next, _rng.rng_uniform, _rng.rng_normal,
-    _render.distort_point, _render.undistort_point, _render.pose_basis, _render._sphere_miss,
-    _render._level,
-    _render._mixed, _render._pose, _render._ball_footprint, _render._ball_sweeps,
-    _render._ball_in_camera,
-    _render._far_level, _render.render_patch, _render.detect_blob,
-    _render.blob_holds_other_dot, _render.predict_dot,
-    _render.exposure_poses, _render.plane_dots,
-    _imaging.sensor_dn, _imaging.roi_window, _imaging._detect_blob_hn,
-    _imaging.roi_windows, _imaging._merged,
-    _imaging._detect_in_window,
-    _imaging.roi_detect_image, _imaging.render_detect_roi,
-    _imaging.render_frame, _imaging.roi_camera,
-    _stages.clip, _stages.next_event_k, _stages.sense, _stages.measure_frame,
-    _stages._final_b, _stages.camera_frame, _stages.frame_row, _stages.reference,
-    _stages.balance_control, _stages.builtin_law, _stages.apply_command,
-    _stages.hooked_control, _stages.plant_step, _stages.sensing, _stages.goal_errors,
-    _stages.judge_goal,
-    _episode.record_row, _episode.tick, _episode.run_episode,
-)
-#: Inlined at numba IR level (``inline="always"``): LLVM's own inliner leaves these
-#: large functions as calls inside the tick, and the plant step and the control laws
-#: then cost a call with a 9-tuple return per evaluation.
-INLINED_FUNCTIONS = (
-    _integrate.wip_deriv_scalar, _integrate.wip_deriv_dist_scalar,
-    _integrate.wip_rk4_dist_scalar, _integrate.wip_rk4_scalar,
-    _lqr.lqr_law, _pfl.pfl_law, _pfl.pfl_outer_loop, _integrate.slope_push_forces,
-    _stages.plant_step, _stages.next_event_k, _episode.record_row, _stages.balance_control,
-    _stages.builtin_law, _stages.apply_command, _stages.sense,
-)
-for _fn in JITABLE_FUNCTIONS:
-    if any(_fn is f for f in INLINED_FUNCTIONS):
-        register_jitable(inline="always")(_fn)
+def _register(fn: Any, inline: bool) -> None:
+    """numba's ``register_jitable`` for a function marked ``@jitable`` (the function
+    object stays the same: the interpreted mode keeps calling it as plain Python)."""
+    if inline:
+        register_jitable(inline="always")(fn)
     else:
-        register_jitable(_fn)
+        register_jitable(fn)
+
+
+# Every function the tick calls is marked ``@jitable`` where it is defined
+# (:mod:`wipservo._jitable`); ``inline=True`` marks those inlined at numba IR level
+# (LLVM's own inliner leaves these large functions as calls inside the tick, and the
+# plant step and the control laws then cost a call with a 9-tuple return each).
+# The imports above load every marking module before a kernel compiles.
+_jitable.on_register(_register)
+
+
+def jitable_functions() -> tuple[Any, ...]:
+    """The package functions compiled into the kernels (registered, not copied)."""
+    return tuple(fn for fn, _ in _jitable.registered())
+
+
+def inlined_functions() -> tuple[Any, ...]:
+    """The marked functions inlined at numba IR level."""
+    return tuple(fn for fn, inline in _jitable.registered() if inline)
+
 
 _NAN = math.nan
 _DBL_MIN = 2.2250738585072014e-308
@@ -220,6 +194,45 @@ def is_cold(kernel: Any) -> bool:
 
 
 _compile_announced = False
+#: What the announcement says a cold compile of the closed loop takes.
+COMPILE_HINT = "about 40 s on 2 cores"
+
+
+@contextlib.contextmanager
+def compiling(what: str = "the closed loop") -> Iterator[None]:
+    """Announce a compile on the ``wipservo`` logger (the command line prints it on
+    stderr): one line when it starts, one with its time when it ends, and on a terminal
+    a running count of the seconds in between (a progress indication: numba says
+    nothing while it compiles)."""
+    log = logging.getLogger("wipservo")
+    log.info(f"compiling {what} (once: it is cached afterwards; {COMPILE_HINT})...")
+    t0 = time.perf_counter()
+    stop = threading.Event()
+    ticker = None
+    if log.isEnabledFor(logging.INFO) and log.handlers and _stderr_is_terminal():
+        def tick() -> None:
+            while not stop.wait(1.0):
+                sys.stderr.write(f"\rwipservo: compiling... {time.perf_counter() - t0:.0f} s")
+                sys.stderr.flush()
+            sys.stderr.write("\r" + " " * 40 + "\r")
+            sys.stderr.flush()
+
+        ticker = threading.Thread(target=tick, name="wipservo-compile-progress", daemon=True)
+        ticker.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        if ticker is not None:
+            ticker.join(timeout=2.0)
+        log.info(f"compiled {what} in {time.perf_counter() - t0:.1f} s")
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 def call_kernel(kernel: Any, *args: Any) -> Any:
@@ -229,22 +242,18 @@ def call_kernel(kernel: Any, *args: Any) -> Any:
     or corrupted index or data file then raises (``UnpicklingError``, ``EOFError``, ...)
     on every call until someone deletes it. Here the kernel's cache is flushed and the
     call compiles afresh (and saves a good entry). The first cold kernel of a process
-    (:func:`is_cold`) is announced on the ``wipservo`` logger (the command line prints it
-    on stderr), and so is the compile time when it returns.
+    (:func:`is_cold`) is announced (:func:`compiling`).
     """
     global _compile_announced
-    if not _compile_announced and is_cold(kernel):
-        import logging
-        import time
-
+    lazy = [a for a in (kernel, *args) if isinstance(a, _Lazy)]
+    if not _compile_announced and any(is_cold(k) for k in (kernel, *lazy)):
         _compile_announced = True
-        log = logging.getLogger("wipservo")
-        log.info("compiling the closed loop (once; cached afterwards, about a minute)...")
-        t0 = time.perf_counter()
-        try:
-            return call_kernel(kernel, *args)
-        finally:
-            log.info(f"compiled (and ran the first episode) in {time.perf_counter() - t0:.1f} s")
+        with compiling():
+            for k in lazy:
+                k.dispatcher  # noqa: B018 - compiles (the run is not compile time)
+            if not isinstance(kernel, _Lazy):
+                return call_kernel(kernel, *args)
+    args = tuple(a.dispatcher if isinstance(a, _Lazy) else a for a in args)
     if isinstance(kernel, _Lazy):
         kernel = kernel.dispatcher
     try:
@@ -289,21 +298,21 @@ def _purge_cache(cache: Any) -> None:
 
 
 # --------------------------------------------------------------------------- kernels
+# One kernel per driver, whatever the hooks: a recorded episode (:func:`run_episode_kernel`)
+# and the parallel batch (:func:`_batch_kernel`). Hooks of the compiled mode (a jitted
+# user balance controller, the rendered camera) are first-class function arguments with
+# declared types, always passed: a run without one passes the stand-ins below, which the
+# tick never calls (``I_CTRL_HOOK`` is 0, the camera model is the point model). So the
+# closed loop compiles once and is cached once, and a user controller of that signature
+# costs its own compile only (a dispatcher argument would compile the whole tick again
+# for each function); the hook itself is compiled on its own, with numba's runtime where
+# it allocates (the camera).
+#
 # The kernels are compiled without numba's reference-counting runtime (``_nrt=False``):
 # the tick passes its flat arrays through every stage call, and with NRT on each pass
 # costs an atomic incref/decref pair (measured: 270 -> 69 ns per unicycle step, 340 ->
 # 180 ns per balance step). Nothing in the tick allocates; the drivers allocate the
 # record arrays (and the batch's unrecorded scratch rows) in Python.
-@_cjit(cache=True, error_model="numpy", _nrt=False)
-def run_episode_kernel(P, I, X, rec, frames):  # noqa: ANN001, ANN201
-    """One recorded episode with the built-in components; its end status code."""
-    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, None)
-
-
-# Hooks of the compiled mode are first-class function arguments with declared types, so
-# one cached kernel serves every user function of that signature (a dispatcher argument
-# would compile, and not cache, the whole tick again for each function), and the hook
-# itself is compiled on its own, with numba's runtime where it allocates (the camera).
 _F8 = types.float64
 _A1 = types.Array(types.float64, 1, "C")
 _A2 = types.Array(types.float64, 2, "C")
@@ -314,7 +323,6 @@ _I2 = types.Array(types.int64, 2, "C")
 CTRL_TYPE = types.FunctionType(types.UniTuple(_F8, 2)(_F8, _A1, _F8, _F8))
 #: ``cam(P, I, X, t)``: the detections of one frame into ``X``
 CAM_TYPE = types.FunctionType(types.none(_A1, _I1, _A1, _F8))
-
 
 
 class _Lazy:
@@ -352,84 +360,66 @@ def _lazy(sig: Any, **options: Any) -> Any:
     return lambda fn: _Lazy(fn, sig, **options)
 
 
+def _no_controller(t, m, v_d, omega_d):  # noqa: ANN001, ANN202
+    # the stand-in controller hook (never called: I_CTRL_HOOK is 0)
+    return 0.0, 0.0
+
+
+def _no_camera(P, I, X, t):  # noqa: ANN001, ANN202
+    # the stand-in camera hook (never called: the camera model is the point model)
+    return None
+
+
 def _roi_camera(P, I, X, t):  # noqa: ANN001, ANN202
     # defined here, not in imaging.py, so that its cache entry carries the digest of
     # every compiled source (the layout's offsets included; see _install_cache_locator)
     _imaging.roi_camera(P, I, X, t)
 
 
+no_controller_jit = _Lazy(_no_controller, CTRL_TYPE.signature, cache=True)
+no_camera_jit = _Lazy(_no_camera, CAM_TYPE.signature, cache=True)
 #: The rendered camera with the ROI detector, jitted: the compiled kernels' camera hook.
-roi_camera_jit = _Lazy(_roi_camera, types.none(_A1, _I1, _A1, _F8), cache=True,
-                       error_model="numpy")
+roi_camera_jit = _Lazy(_roi_camera, CAM_TYPE.signature, cache=True, error_model="numpy")
 
-_EP = (_A1, _I1, _A1, _A2, _A2)
-_BATCH = (_A2, _I2, _A2, _A3, _A3)
-
-
-@_lazy(types.int64(*_EP, CTRL_TYPE), cache=True, error_model="numpy", _nrt=False)
-def run_episode_kernel_ctrl(P, I, X, rec, frames, ctrl):  # noqa: ANN001, ANN201
-    """One recorded episode with a jitted user balance controller ``ctrl``."""
-    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, None)
+_EP = (_A1, _I1, _A1, _A2, _A2, types.boolean, CTRL_TYPE, CAM_TYPE)
+_BATCH = (_A2, _I2, _A2, _A3, _A3, CTRL_TYPE, CAM_TYPE)
 
 
-@_lazy(types.int64(*_EP, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
-def run_episode_kernel_cam(P, I, X, rec, frames, cam):  # noqa: ANN001, ANN201
-    """One recorded episode with the jitted camera ``cam`` (the rendered camera)."""
-    return _episode.run_episode(P, I, X, rec, frames, True, None, None, None, None, None, cam)
+@_lazy(types.int64(*_EP), cache=True, error_model="numpy", _nrt=False)
+def run_episode_kernel(P, I, X, rec, frames, record, ctrl, cam):  # noqa: ANN001, ANN201
+    """One episode (recorded when ``record``); its end status code. ``ctrl``, ``cam``: the
+    jitted hooks (:func:`hooks`)."""
+    return _episode.run_episode(P, I, X, rec, frames, record, ctrl, None, None, None, None,
+                                cam)
 
 
-@_lazy(types.int64(*_EP, CTRL_TYPE, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
-def run_episode_kernel_ctrl_cam(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
-    """One recorded episode with a jitted user controller and the jitted camera."""
-    return _episode.run_episode(P, I, X, rec, frames, True, ctrl, None, None, None, None, cam)
-
-
-def run_episode_kernel_hooks(P, I, X, rec, frames, ctrl, cam):  # noqa: ANN001, ANN201
-    """One recorded episode with jitted hooks (either may be ``None``)."""
-    if ctrl is None and cam is None:
-        return call_kernel(run_episode_kernel, P, I, X, rec, frames)
-    if cam is None:
-        return call_kernel(run_episode_kernel_ctrl, P, I, X, rec, frames, ctrl)
-    if ctrl is None:
-        return call_kernel(run_episode_kernel_cam, P, I, X, rec, frames, cam)
-    return call_kernel(run_episode_kernel_ctrl_cam, P, I, X, rec, frames, ctrl, cam)
-
-
-@_cjit(cache=True, parallel=True, error_model="numpy", _nrt=False)
-def _batch_parallel(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
+@_lazy(types.none(*_BATCH), cache=True, parallel=True, error_model="numpy", _nrt=False)
+def _batch_kernel(PP, II, XX, REC, FRAMES, ctrl, cam):  # noqa: ANN001, ANN201
     n = XX.shape[0]
     for e in prange(n):
-        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
-                             None, None, None, None)
-
-
-@_cjit(cache=True, error_model="numpy", _nrt=False)
-def _batch_serial(PP, II, XX, REC, FRAMES):  # noqa: ANN001, ANN201
-    n = XX.shape[0]
-    for e in range(n):
-        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
-                             None, None, None, None)
-
-
-@_lazy(types.none(*_BATCH, CTRL_TYPE), cache=True, error_model="numpy", _nrt=False)
-def _batch_ctrl(PP, II, XX, REC, FRAMES, ctrl):  # noqa: ANN001, ANN201
-    for e in range(XX.shape[0]):
-        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
-                             None, None, None, None)
-
-
-@_lazy(types.none(*_BATCH, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
-def _batch_cam(PP, II, XX, REC, FRAMES, cam):  # noqa: ANN001, ANN201
-    for e in range(XX.shape[0]):
-        _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, None, None,
-                             None, None, None, cam)
-
-
-@_lazy(types.none(*_BATCH, CTRL_TYPE, CAM_TYPE), cache=True, error_model="numpy", _nrt=False)
-def _batch_ctrl_cam(PP, II, XX, REC, FRAMES, ctrl, cam):  # noqa: ANN001, ANN201
-    for e in range(XX.shape[0]):
         _episode.run_episode(PP[e], II[e], XX[e], REC[e], FRAMES[e], False, ctrl, None,
                              None, None, None, cam)
+
+
+#: Every kernel of the closed loop (what ``wipservo compile`` builds ahead).
+KERNELS = {"episode": run_episode_kernel, "batch": _batch_kernel,
+           "no_controller": no_controller_jit, "no_camera": no_camera_jit,
+           "roi_camera": roi_camera_jit}
+
+
+def hooks(ctrl: Any = None, camera: str | None = None) -> tuple[Any, Any]:
+    """The kernels' (ctrl, cam) hook arguments: a jitted user controller or the stand-in,
+    the jitted camera of an episode's ``jit_camera`` code (``"roi"``) or the stand-in
+    (compiled kernels, :class:`_Lazy`, resolved by :func:`call_kernel`)."""
+    if camera not in (None, "roi"):
+        raise ValueError(f"jit_camera = {camera!r}: allowed None, 'roi'")
+    return (ctrl if ctrl is not None else no_controller_jit,
+            roi_camera_jit if camera == "roi" else no_camera_jit)
+
+
+def run_episode_hooks(P, I, X, rec, frames, ctrl=None, camera=None):  # noqa: ANN001, ANN201
+    """One recorded episode with the jitted hooks (either may be ``None``)."""
+    return call_kernel(run_episode_kernel, P, I, X, rec, frames, True, *hooks(ctrl, camera))
 
 
 def _scratch(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -438,32 +428,18 @@ def _scratch(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.empty((n, 1, N_REC_COLS)), np.empty((n, 1, N_FRAME_COLS))
 
 
-def run_batch_kernel(PP, II, XX):  # noqa: ANN001, ANN201
+def run_batch_kernel(PP, II, XX, ctrl=None, camera=None):  # noqa: ANN001, ANN201
     """Episodes in parallel (``prange`` over the rows of P, I, X), summaries only."""
-    call_kernel(_batch_parallel, PP, II, XX, *_scratch(XX.shape[0]))
+    call_kernel(_batch_kernel, PP, II, XX, *_scratch(XX.shape[0]), *hooks(ctrl, camera))
 
 
-def run_batch_serial(PP, II, XX):  # noqa: ANN001, ANN201
-    """:func:`run_batch_kernel` on one thread (for timing and checks)."""
-    call_kernel(_batch_serial, PP, II, XX, *_scratch(XX.shape[0]))
-
-
-def run_batch_kernel_hooks(PP, II, XX, ctrl, cam):  # noqa: ANN001, ANN201
-    """:func:`run_batch_serial` with jitted hooks (a user controller and/or the camera)."""
-    REC, FRAMES = _scratch(XX.shape[0])
-    if ctrl is None and cam is None:
-        call_kernel(_batch_serial, PP, II, XX, REC, FRAMES)
-    elif cam is None:
-        call_kernel(_batch_ctrl, PP, II, XX, REC, FRAMES, ctrl)
-    elif ctrl is None:
-        call_kernel(_batch_cam, PP, II, XX, REC, FRAMES, cam)
-    else:
-        call_kernel(_batch_ctrl_cam, PP, II, XX, REC, FRAMES, ctrl, cam)
-
-
-def camera_kernel(name: str | None):  # noqa: ANN201
-    """The jitted camera hook for an episode's ``jit_camera`` code (None: none)."""
-    return {None: None, "roi": roi_camera_jit.dispatcher if name else None}[name]
+def run_batch_serial(PP, II, XX, ctrl=None, camera=None):  # noqa: ANN001, ANN201
+    """:func:`run_batch_kernel` on one thread: the episode kernel, lane by lane, unrecorded
+    (for timing and checks)."""
+    c, m = hooks(ctrl, camera)
+    rec, frames = _scratch(1)
+    for e in range(XX.shape[0]):
+        call_kernel(run_episode_kernel, PP[e], II[e], XX[e], rec[0], frames[0], False, c, m)
 
 
 # --------------------------------------------------------------------------- camera

@@ -185,14 +185,14 @@ class ActuatedWIPPlant:
         between calls (for use outside a simulator).
         """
         from . import layout as lay
-        from .pack import PACKERS, pack_context
+        from .packers import pack_actuated, pack_context
         from .stages import plant_step
 
         if self._episode is None or self._episode[0][lay.P_DT] != dt:
             P = np.zeros(lay.p_size(len(self.pushes)))
             I = np.zeros(lay.N_I, dtype=np.int64)
             P[lay.P_DT] = dt
-            PACKERS[ActuatedWIPPlant](self, P, I, pack_context())
+            pack_actuated(self, P, I, pack_context())
             self._episode = (P, I, np.zeros(lay.x_size(0)))
         P, I, X = self._episode
         X[lay.X_S:lay.X_S + 9] = s

@@ -44,9 +44,9 @@ from ..dynamics.state import N_STATE, WIPState
 from . import layout as lay
 from .config import SimConfig
 from .episode import end_message, init_state, new_records
+from .outcome import ENGINES, result_from_arrays, state_array
 from .pack import Episode, NotCompilableError, build_episode
 from .result import STATUSES, SimResult
-from .simulator import ENGINES, result_from_arrays, state_array
 
 __all__ = ["NotCompilableError", "compile_reason", "supports_compiled", "pack_episode",
            "run_compiled", "run_batch", "run_batch_packed", "BatchResult", "warmup",
@@ -112,12 +112,7 @@ def run_compiled(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0)
     for obj in (plant, controller):
         if hasattr(obj, "reset") and not hasattr(obj, "py_func"):
             obj.reset()
-    J = _jit()
-    if ep.jit_controller is not None or ep.jit_camera is not None:
-        J.run_episode_kernel_hooks(ep.P, ep.I, X, rec, frames, ep.jit_controller,
-                                   J.camera_kernel(ep.jit_camera))
-    else:
-        J.call_kernel(J.run_episode_kernel, ep.P, ep.I, X, rec, frames)
+    _jit().run_episode_hooks(ep.P, ep.I, X, rec, frames, ep.jit_controller, ep.jit_camera)
     _leave_servo(ep, X)
     res = result_from_arrays(ep, X, rec, frames, cfg, dict(meta or {}), plant)
     res.meta["engine"] = "compiled"
@@ -301,10 +296,7 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
     t0 = time.perf_counter()
     ctrl = episodes[0].jit_controller if n else None
     cam = episodes[0].jit_camera if n else None
-    if ctrl is not None or cam is not None:
-        J.run_batch_kernel_hooks(PP, II, XX, ctrl, J.camera_kernel(cam))
-    else:
-        (J.run_batch_kernel if parallel else J.run_batch_serial)(PP, II, XX)
+    (J.run_batch_kernel if parallel else J.run_batch_serial)(PP, II, XX, ctrl, cam)
     wall = time.perf_counter() - t0
     codes = XX[:, lay.X_STATUS].astype(int)
     nrec = XX[:, lay.X_NREC]
@@ -332,7 +324,8 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
 
 # --------------------------------------------------------------------------- compilation
 def warmup() -> dict[str, float]:
-    """Load (or compile) the kernels and run each once; seconds spent per kernel.
+    """Load (or compile) every kernel (:func:`wipservo.sim.precompile.compile_all`) and run
+    the episode and batch kernels once; seconds spent per step.
 
     With numba's on-disk cache (``cache=True``, in ``__pycache__`` or ``NUMBA_CACHE_DIR``)
     a second process only loads them.
@@ -340,11 +333,9 @@ def warmup() -> dict[str, float]:
     from ..control.pfl import PFLController
     from ..params import WIPParams
     from .plants import WIPPlant
+    from .precompile import compile_all
 
-    out: dict[str, float] = {}
-    t0 = time.perf_counter()
-    _jit()
-    out["import"] = time.perf_counter() - t0
+    out = compile_all()
     p = WIPParams()
     cfg = SimConfig(duration=0.01)
     t0 = time.perf_counter()

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ..control.servo import M_T_GOAL
 from ..dynamics.contact import CONTACT_LIFT_LEFT, CONTACT_LIFT_RIGHT, CONTACT_SLIP_LEFT
 from ..dynamics.state import STATE_NAMES
@@ -39,6 +40,7 @@ from .layout import (
     GOAL_TOL_R,
     GOAL_TOL_THETA,
     GOAL_TOL_V,
+    I_CTRL_HOOK,
     I_HAS_GOAL,
     I_LATENCY,
     I_N_STEPS,
@@ -52,6 +54,7 @@ from .layout import (
     N_DOTS,
     N_FMEAS,
     N_FRAME_COLS,
+    N_INFO,
     N_REC_COLS,
     P_CTRL_RATIO,
     P_DT,
@@ -68,6 +71,8 @@ from .layout import (
     P_NMIN,
     P_PTS,
     PLANT_WIP,
+    PT_X,
+    PT_Y,
     R_INFO,
     R_MEAS,
     R_REF,
@@ -85,13 +90,16 @@ from .layout import (
     ST_WHEEL_LIFT,
     ST_WHEEL_SLIP,
     X_CAUSE,
-    X_CONTACT,
+    X_CONTACT_CODE,
+    X_CONTACT_FORCE,
     X_CTRL_J,
     X_CTRL_NEXT,
     X_CTRL_RAN,
     X_DINDEX,
     X_DVALUE,
     X_FMEAS,
+    X_FMEAS_N_VISIBLE,
+    X_FMEAS_THETA_ERR,
     X_FRAME_J,
     X_FRAME_NEXT,
     X_FSTAT,
@@ -110,15 +118,24 @@ from .layout import (
     X_REF,
     X_RNG_CAM,
     X_S,
+    X_S_OMEGA,
     X_S_PRE,
+    X_S_RHO,
+    X_S_V,
+    X_S_X,
+    X_S_Y,
     X_SERVO,
     X_SERVO_RAN,
     X_STATUS,
     X_SUM_RHO2,
     X_TRACK,
     X_U,
+    X_U_LEFT,
+    X_U_RIGHT,
     X_UCMD,
-    X_VIS,
+    X_UCMD_LEFT,
+    X_UCMD_RIGHT,
+    X_VIS_THETA,
     x_size,
 )
 from .rng import N_RNG, seed_state
@@ -136,6 +153,7 @@ __all__ = ["tick", "run_episode", "init_state", "record_row", "end_message",
            "record_capacity", "frame_capacity"]
 
 
+@jitable(inline=True)
 def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
     """Append the record row at time ``t`` (when ``record``) and update the statistics."""
     if record:
@@ -143,17 +161,18 @@ def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
         row[0] = t
         for i in range(9):
             row[R_S + i] = X[X_S + i]
-        row[R_UCMD], row[R_UCMD + 1] = X[X_UCMD], X[X_UCMD + 1]
-        row[R_U], row[R_U + 1] = X[X_U], X[X_U + 1]
-        row[R_REF], row[R_REF + 1] = X[X_REF], X[X_REF + 1]
-        for i in range(7):
+        for i in range(2):
+            row[R_UCMD + i] = X[X_UCMD + i]
+            row[R_U + i] = X[X_U + i]
+            row[R_REF + i] = X[X_REF + i]
+        for i in range(N_INFO):
             row[R_INFO + i] = X[X_INFO + i]
         for i in range(9):
             row[R_MEAS + i] = X[X_MEAS + i]
     if X[X_CTRL_RAN] != 0.0:
         X[X_INFO_SEEN] = 1.0
     X[X_LAST_T] = t
-    rho, u0, u1 = X[X_S + 3], X[X_U], X[X_U + 1]
+    rho, u0, u1 = X[X_S_RHO], X[X_U_LEFT], X[X_U_RIGHT]
     ar = abs(rho)
     if ar > X[X_MAX_RHO]:
         X[X_MAX_RHO] = ar
@@ -165,6 +184,7 @@ def record_row(X: np.ndarray, rec: np.ndarray, record: bool, t: float) -> None:
     X[X_NREC] += 1.0
 
 
+@jitable
 def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: np.ndarray,
          record: bool, ctrl_hook, sens_hook, ref_hook, servo_hook,
          plant_hook, camera_hook) -> int:  # noqa: ANN001
@@ -218,7 +238,7 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
             status = st
             do_record = True
     if status == ST_RUNNING and control:
-        if ctrl_hook is None:
+        if I[I_CTRL_HOOK] == 0:
             st = balance_control(P, I, X, t)
         else:
             st = hooked_control(P, I, X, t, ctrl_hook)
@@ -251,12 +271,12 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
             X[X_DINDEX] = i
             X[X_STATUS] = ST_DIVERGED
             return ST_DIVERGED
-    if X[X_CONTACT] != 0.0:
-        c = int(X[X_CONTACT])
+    if X[X_CONTACT_CODE] != 0.0:
+        c = int(X[X_CONTACT_CODE])
         status = ST_WHEEL_LIFT if c == CONTACT_LIFT_LEFT or c == CONTACT_LIFT_RIGHT \
             else ST_WHEEL_SLIP
         X[X_DINDEX] = k  # the step the model stopped holding in
-    elif I[I_PLANT] == PLANT_WIP and abs(X[X_S + 3]) > P[P_FALL]:
+    elif I[I_PLANT] == PLANT_WIP and abs(X[X_S_RHO]) > P[P_FALL]:
         status = ST_FELL
     elif k >= I[I_N_STEPS]:
         status = ST_TIMEOUT if I[I_HAS_GOAL] != 0 else ST_COMPLETED
@@ -266,6 +286,7 @@ def tick(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray, frames: n
     return status
 
 
+@jitable
 def run_episode(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
                 frames: np.ndarray, record: bool, ctrl_hook, sens_hook, ref_hook,
                 servo_hook, plant_hook, camera_hook) -> int:  # noqa: ANN001
@@ -288,11 +309,11 @@ def init_state(P: np.ndarray, I: np.ndarray, s0: np.ndarray, seed: int) -> np.nd
     X = np.zeros(x_size(int(I[I_LATENCY])))
     X[X_S:X_S + 9] = s0
     X[X_S_PRE:X_S_PRE + 9] = math.nan
-    X[X_INFO:X_INFO + 7] = math.nan
+    X[X_INFO:X_INFO + N_INFO] = math.nan
     X[X_MEAS:X_MEAS + 9] = math.nan
     X[X_STATUS] = ST_RUNNING
     X[X_TRACK:X_TRACK + 6] = (math.nan, math.nan, 0.0, 0.0, 0.0, math.nan)
-    X[X_VIS + 2] = math.nan
+    X[X_VIS_THETA] = math.nan
     X[X_FMEAS:X_FMEAS + N_FMEAS] = math.nan
     X[X_FSTAT:X_FSTAT + 4] = math.nan
     X[X_RNG_CAM:X_RNG_CAM + 2 * N_RNG] = seed_state(seed, 2)
@@ -329,7 +350,7 @@ def _view_notes(P: np.ndarray, X: np.ndarray) -> list[str]:
 
     if P[P_IMG + IM_FORM] == FORM_SPHERES:
         return []
-    dx, dy = X[X_S] - P[P_PTS], X[X_S + 1] - P[P_PTS + 1]
+    dx, dy = X[X_S_X] - P[P_PTS + PT_X], X[X_S_Y] - P[P_PTS + PT_Y]
     d = math.hypot(dx, dy)
     if d == 0.0:
         return []
@@ -352,10 +373,10 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
         return f"ran {duration:g} s"
     if status == ST_TIMEOUT:
         msg = f"goal not reached in {duration:g} s"
-        if I[I_HAS_GOAL] and X[X_FRAME_J] > 0 and X[X_FMEAS + 4] != X[X_FMEAS + 4]:
+        if I[I_HAS_GOAL] and X[X_FRAME_J] > 0 and X[X_FMEAS_THETA_ERR] != X[X_FMEAS_THETA_ERR]:
             # the servo waits at rest while theta_tilde is unknown: say so
             msg += (f"; no angular-position estimate at the end (theta unknown; "
-                    f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots in the last frame)")
+                    f"{int(X[X_FMEAS_N_VISIBLE])} of {N_DOTS} dots in the last frame)")
         return msg
     if status == ST_DONE:
         msg = f"goal reached at t = {t:.2f} s, at rest"
@@ -370,8 +391,8 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
             ("|e_r|", abs(e_r), GOAL_TOL_R, "m"), ("|e_theta|", abs(e_th), GOAL_TOL_THETA,
                                                   "rad"),
             ("|e_beta|", abs(e_b), GOAL_TOL_BETA, "rad"),
-            ("|v|", abs(X[X_S + 4]), GOAL_TOL_V, "m/s"),
-            ("|omega|", abs(X[X_S + 5]), GOAL_TOL_OMEGA, "rad/s")) if not val <= P[g + k]]
+            ("|v|", abs(X[X_S_V]), GOAL_TOL_V, "m/s"),
+            ("|omega|", abs(X[X_S_OMEGA]), GOAL_TOL_OMEGA, "rad/s")) if not val <= P[g + k]]
         return (f"the servo stopped at t = {t:.2f} s believing the robot at the goal, but "
                 f"the true state is not: {', '.join(bad)} (its estimates were off)")
     if status == ST_LOST:
@@ -392,27 +413,28 @@ def end_message(P: np.ndarray, I: np.ndarray, X: np.ndarray, duration: float,
         else:
             shown = "in the image"
         msg = (f"landmark centre out of view at t = {t:.2f} s: {bound}; "
-               f"{int(X[X_FMEAS + 6])} of {N_DOTS} dots {shown}")
-        rho = X[X_S + 3]
+               f"{int(X[X_FMEAS_N_VISIBLE])} of {N_DOTS} dots {shown}")
+        rho = X[X_S_RHO]
         if I[I_PLANT] == PLANT_WIP and abs(rho) > 0.5 * P[P_FALL]:
             notes.append(f"the robot was falling (|rho| = {abs(rho):.3f} rad, fall_limit "
                          f"{P[P_FALL]:g})")
-        if X[X_CTRL_RAN] != 0.0 and (X[X_U] != X[X_UCMD] or X[X_U + 1] != X[X_UCMD + 1]):
+        if X[X_CTRL_RAN] != 0.0 and (X[X_U_LEFT] != X[X_UCMD_LEFT]
+                                     or X[X_U_RIGHT] != X[X_UCMD_RIGHT]):
             notes.append("the wheel command was saturated")
         return msg + "".join(f"; {n}" for n in notes)
     if status == ST_WHEEL_LIFT or status == ST_WHEEL_SLIP:
-        c = int(X[X_CONTACT])
+        c = int(X[X_CONTACT_CODE])
         wheel = "left" if c == CONTACT_LIFT_LEFT or c == CONTACT_SLIP_LEFT else "right"
         t_at = (X[X_DINDEX] - 1.0) * P[P_DT]
         if status == ST_WHEEL_LIFT:
             return (f"the {wheel} wheel would lift at t = {t_at:.3f} s (normal force "
-                    f"{X[X_CONTACT + 1]:.1f} N): the rigid two-wheel model no longer holds "
+                    f"{X[X_CONTACT_FORCE]:.1f} N): the rigid two-wheel model no longer holds "
                     "(a physics plant such as plant.model = 'mujoco' models it)")
         return (f"the {wheel} wheel would slip at t = {t_at:.3f} s (it needs a friction "
-                f"coefficient of {X[X_CONTACT + 1]:.3g}, the ground has "
+                f"coefficient of {X[X_CONTACT_FORCE]:.3g}, the ground has "
                 f"{P[P_MU]:g}): the no-slip model no longer holds")
     if status == ST_FELL:
-        return (f"|rho| = {abs(X[X_S + 3]):.3f} rad > fall_limit {P[P_FALL]} at "
+        return (f"|rho| = {abs(X[X_S_RHO]):.3f} rad > fall_limit {P[P_FALL]} at "
                 f"t = {t:.3f} s")
     if status == ST_DIVERGED:
         idx = int(X[X_DINDEX])

@@ -17,10 +17,10 @@ input, the animation's camera panel). All of it is plain Python that numba compi
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
+from .._jitable import jitable
 from ..vision.render import (
     IM_CX,
     IM_CY,
@@ -62,7 +62,7 @@ from .layout import (
 from .rng import rng_normal
 
 __all__ = ["sensor_dn", "roi_window", "roi_windows", "roi_detect_image",
-           "render_detect_roi", "render_frame", "render_view", "pack_view", "predicted_dots",
+           "render_detect_roi", "render_frame", "predicted_dots",
            "DETECT_CODES"]
 
 _NAN = math.nan
@@ -71,6 +71,7 @@ DETECT_CODES = ("found", "no dark pixel", "cut by the image border", "merged / t
                 "too small", "behind the camera", "outside the image")
 
 
+@jitable
 def sensor_dn(out: np.ndarray, G: np.ndarray, X: np.ndarray, rng_off: int) -> None:
     """Electrons -> 8-bit DN in place: shot noise, read noise, gain, rounding, saturation.
 
@@ -92,6 +93,7 @@ def sensor_dn(out: np.ndarray, G: np.ndarray, X: np.ndarray, rng_off: int) -> No
             out[i, j] = 0.0 if dn < 0.0 else (255.0 if dn > 255.0 else dn)
 
 
+@jitable
 def roi_window(G: np.ndarray, px: float, py: float, pz: float, s: np.ndarray,
                axle_h: float, mount_h: float, lam: float
                ) -> tuple[int, int, int, int, float, float, int]:
@@ -131,6 +133,7 @@ def roi_window(G: np.ndarray, px: float, py: float, pz: float, s: np.ndarray,
     return i0, i1, j0, j1, pc, pr, 0
 
 
+@jitable
 def _detect_blob_hn(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float, pr: float,
                     lam: float) -> tuple[float, float, int, float, float, float]:
     """(h, n, code) of the region's blob and its distorted centroid (col, row) and area."""
@@ -144,6 +147,7 @@ def _detect_blob_hn(G: np.ndarray, img: np.ndarray, i0: int, j0: int, pc: float,
     return lam * xu, lam * yu, 0, col, row, area
 
 
+@jitable
 def roi_windows(P: np.ndarray, X: np.ndarray) -> np.ndarray:
     """Every dot's :func:`roi_window` at the state in ``X``: rows (i0, i1, j0, j1, pc, pr,
     code), shape (5, 7)."""
@@ -159,12 +163,14 @@ def roi_windows(P: np.ndarray, X: np.ndarray) -> np.ndarray:
     return win
 
 
+@jitable
 def _merged(win: np.ndarray, i: int, col: float, row: float, area: float) -> bool:
     """:func:`~wipservo.vision.render.blob_holds_other_dot` with the windows' predictions
     (nan behind the camera)."""
     return blob_holds_other_dot(win[:, 4], win[:, 5], i, col, row, area)
 
 
+@jitable
 def _detect_in_window(G: np.ndarray, img: np.ndarray, win: np.ndarray, i: int,
                       lam: float) -> tuple[float, float, int]:
     """Dot ``i``'s blob in its region ``img`` (rows/cols from ``win[i]``): (h, n, code);
@@ -176,6 +182,7 @@ def _detect_in_window(G: np.ndarray, img: np.ndarray, win: np.ndarray, i: int,
     return h, n, code
 
 
+@jitable
 def roi_detect_image(P: np.ndarray, X: np.ndarray, img: np.ndarray, out: np.ndarray) -> None:
     """The ROI detector on a whole image ``img``: (h, n, code) of each dot into ``out``.
 
@@ -195,6 +202,7 @@ def roi_detect_image(P: np.ndarray, X: np.ndarray, img: np.ndarray, out: np.ndar
         out[i, 0], out[i, 1], out[i, 2] = h, n, c
 
 
+@jitable
 def render_detect_roi(P: np.ndarray, X: np.ndarray) -> None:
     """The ROI camera of one frame: each dot's detection into ``X_FH``/``X_FN``/``X_FVIS``.
 
@@ -233,6 +241,7 @@ def render_detect_roi(P: np.ndarray, X: np.ndarray) -> None:
         X[X_FVIS + i] = 1.0 if code == 0 else 0.0
 
 
+@jitable
 def roi_camera(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
     """The rendered camera with the ROI detector as the tick's camera hook.
 
@@ -244,6 +253,7 @@ def roi_camera(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
     render_detect_roi(P, X)
 
 
+@jitable
 def render_frame(P: np.ndarray, X: np.ndarray, img: np.ndarray, noise: bool) -> None:
     """The whole image (height, width) of the frame at the state in ``X`` into ``img``.
 
@@ -278,72 +288,3 @@ def predicted_dots(P: np.ndarray, X: np.ndarray) -> np.ndarray:
         if zc > 0.0:
             out[i, 0], out[i, 1] = col, row
     return out
-
-
-def pack_view(robot: Any = None, camera: Any = None, landmark: Any = None,
-              image: Any = None) -> tuple[Any, Any, Any, Any, np.ndarray, np.ndarray]:
-    """The packed parameters ``P``, ``I`` of the rendered camera alone (no episode), with
-    the defaults of :func:`render_view` filled in; returns (robot, camera, landmark,
-    image, P, I). The package's renderer is packed whatever ``image.model`` says."""
-    from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
-    from . import layout as lay
-    from . import pack as pk
-    from .visual import VisualServoSource
-
-    robot = robot if robot is not None else WIPParams.segway_rmp200()
-    camera = camera if camera is not None else CameraParams.for_robot(robot)
-    landmark = (landmark if landmark is not None
-                else LandmarkParams(position_xy=(0.0, 0.0), facing=-math.pi / 2))
-    image = image if image is not None else ImageParams(model="rendered")
-    if image.model != "rendered":
-        image = image.replace(model="rendered")
-    src = VisualServoSource(lambda m: None, camera, landmark, robot, image=image)
-    P = np.zeros(lay.p_size(0))
-    I = np.zeros(lay.N_I, dtype=np.int64)
-    pk._pack_visual(src, P, I, pk._Ctx())
-    return robot, camera, landmark, image, P, I
-
-
-def render_view(state: np.ndarray, *, robot: object = None, camera: object = None,
-                landmark: object = None, image: object = None, seed: int = 0,
-                noise: bool = True) -> np.ndarray:
-    """The camera image of the landmark seen from one robot state (a convenience).
-
-    Parameters
-    ----------
-    state : array_like, shape (9,)
-        Robot state in the order of :data:`wipservo.dynamics.state.STATE_NAMES`
-        (x, y, psi [rad], rho [rad], v [m/s], omega [rad/s], rho_dot [rad/s], wheel
-        angles); the rates give the motion blur of the exposure.
-    robot : WIPParams, optional
-        Default :meth:`WIPParams.segway_rmp200` (its wheel radius is the axle height).
-    camera : CameraParams, optional
-        Default :meth:`CameraParams.for_robot`.
-    landmark : LandmarkParams, optional
-        Default: at the origin, facing -y.
-    image : ImageParams, optional
-        Default ``ImageParams(model="rendered")``.
-    seed : int
-        Seed of the camera's noise stream (the loop's MRG32k3a stream).
-    noise : bool
-        With the sensor (shot and read noise, 8 bits; ``uint8`` result) or the mean
-        level in DN (``float64``, not rounded).
-
-    Returns
-    -------
-    ndarray, shape (height_px, width_px)
-    """
-    from . import _jit
-    from .episode import init_state
-
-    s = np.asarray(state, dtype=float).reshape(-1)
-    if s.shape != (9,) or not np.all(np.isfinite(s)):
-        raise ValueError(f"state = {state!r}: expected 9 finite numbers "
-                         "(x, y, psi, rho, v, omega, rho_dot, phi_r, phi_l)")
-    robot, camera, landmark, image, P, I = pack_view(robot, camera, landmark, image)
-    X = init_state(P, I, s, int(seed))
-    img = np.zeros((int(camera.height_px), int(camera.width_px)))
-    _jit.render_frame_kernel(P, X, img, bool(noise))
-    if noise:
-        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    return img

@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ..dynamics.trig import sincos
 
 __all__ = ["M1", "M2", "N_RNG", "mrg32k3a_next", "rng_uniform", "rng_normal", "seed_state"]
@@ -46,6 +47,7 @@ _TWO_PI = 2.0 * math.pi
 N_RNG = 8
 
 
+@jitable
 def mrg32k3a_next(X: np.ndarray, o: int) -> float:
     """Advance the stream at ``X[o:o + 6]`` one step; the uniform deviate in (0, 1).
 
@@ -66,11 +68,13 @@ def mrg32k3a_next(X: np.ndarray, o: int) -> float:
     return (p1 - p2 + M1) * _NORM if p1 <= p2 else (p1 - p2) * _NORM
 
 
+@jitable
 def rng_uniform(X: np.ndarray, o: int) -> float:
     """A uniform deviate in (0, 1) from the stream at ``X[o:o + 6]``."""
     return mrg32k3a_next(X, o)
 
 
+@jitable
 def rng_normal(X: np.ndarray, o: int) -> float:
     """A standard normal deviate from the stream at ``X[o:o + 8]``.
 

@@ -209,9 +209,9 @@ class NoisySensors:
             seed = int(rng.spawn(1)[0].integers(0, 2**63))
         P = np.zeros(lay.N_P_FIXED)
         I = np.zeros(lay.N_I, dtype=np.int64)
-        from .pack import PACKERS, pack_context
+        from .packers import pack_context, pack_noisy
 
-        PACKERS[NoisySensors](self, P, I, pack_context())
+        pack_noisy(self, P, I, pack_context())
         X = np.zeros(lay.x_size(0))
         X[lay.X_RNG_SENS:lay.X_RNG_SENS + N_RNG] = seed_state(seed, 2)[N_RNG:]
         self._episode = (P, I, X)

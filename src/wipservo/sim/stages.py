@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ..control import servo as _servo
 from ..control.lqr import lqr_law, lqr_reference_rates
 from ..control.pfl import pfl_law, pfl_outer_loop
@@ -43,6 +44,10 @@ from ..dynamics.contact import (
 )
 from ..dynamics.integrate import wip_rk4_dist_scalar
 from ..dynamics.kinematics import unicycle_step
+from ..dynamics.state import N_STATE, S_OMEGA, S_RHODOT, S_V
+from ..params.robot import N_PARAMS
+from ..params.robot import P_R as RP_R
+from ..params.robot import P_W as RP_W
 from ..vision._kernels import (
     bearing_point,
     ibvs_two_dots,
@@ -60,16 +65,21 @@ from .layout import (
     CAUSE_CONTROLLER,
     CTRL_LQR,
     CTRL_NONE,
+    F_DOT_H,
+    F_DOT_HC,
+    F_DOT_N,
+    F_DOT_NC,
     F_DOTS,
     F_MEAS,
     F_SERVO,
+    F_SERVO_BETA_T,
+    F_SERVO_BETA_USED,
+    F_SERVO_D,
+    F_SERVO_MODE,
+    F_SERVO_OMEGA_D,
+    F_SERVO_T_USED,
+    F_SERVO_V_D,
     FINAL_B,
-    GOAL_RSTAR,
-    GOAL_TOL_BETA,
-    GOAL_TOL_OMEGA,
-    GOAL_TOL_R,
-    GOAL_TOL_THETA,
-    GOAL_TOL_V,
     I_CAMERA_MODEL,
     I_CTRL,
     I_ENC_COUNTS,
@@ -97,8 +107,11 @@ from .layout import (
     LOST_UNDETECTED,
     METHOD_EXACT,
     METHOD_FIRST_ORDER,
+    N_DOT_COLS,
     N_DOTS,
     N_FMEAS,
+    N_FRAME_SERVO,
+    N_PT_FIELDS,
     N_PUSH_FIELDS,
     N_Q_FIELDS,
     P_AXLE,
@@ -108,10 +121,20 @@ from .layout import (
     P_DROPOUT,
     P_FACING,
     P_G,
-    P_GOAL,
+    P_GOAL_R_STAR,
+    P_GOAL_TOL_BETA,
+    P_GOAL_TOL_OMEGA,
+    P_GOAL_TOL_R,
+    P_GOAL_TOL_THETA,
+    P_GOAL_TOL_V,
     P_HMAX,
     P_HMIN,
-    P_IBVS,
+    P_IBVS_DEPTH_I,
+    P_IBVS_DEPTH_J,
+    P_IBVS_GAIN,
+    P_IBVS_H_GOAL_I,
+    P_IBVS_H_GOAL_J,
+    P_IBVS_R_STAR,
     P_K,
     P_K1,
     P_K2,
@@ -135,7 +158,8 @@ from .layout import (
     P_RHO_MAX,
     P_S_GYRO_BIAS,
     P_S_GYRO_STD,
-    P_S_ODO_BIAS,
+    P_S_ODO_BIAS_LEFT,
+    P_S_ODO_BIAS_RIGHT,
     P_S_ODO_STD,
     P_S_PITCH_BIAS,
     P_S_PITCH_STD,
@@ -147,10 +171,26 @@ from .layout import (
     P_TAN_SLOPE,
     P_TAU_CTRL,
     P_TAU_PLANT,
-    P_TRACKER,
-    P_UNI,
+    P_TRACKER_GATE,
+    P_TRACKER_LLR_LOCK,
+    P_TRACKER_MAX_ACQUIRE_FRAMES,
+    P_TRACKER_MIN_QUALITY,
+    P_TRACKER_ON,
+    P_TRACKER_PROCESS_STD,
+    P_TRACKER_SIGMA_B,
+    P_UNI_OMEGA_LIMIT,
+    P_UNI_R,
+    P_UNI_V_LIMIT,
+    P_UNI_W,
     P_VPITCH_STD,
     PLANT_WIP,
+    PT_X,
+    PT_Y,
+    PT_Z,
+    PUSH_DURATION,
+    PUSH_FORCE,
+    PUSH_HEIGHT,
+    PUSH_T,
     Q_BETA,
     Q_HC,
     Q_NC,
@@ -166,41 +206,124 @@ from .layout import (
     ST_LOST,
     ST_OFF_GOAL,
     ST_RUNNING,
-    X_APPLIED,
+    X_APPLIED_LEFT,
+    X_APPLIED_RIGHT,
     X_CAUSE,
-    X_CONTACT,
+    X_CONTACT_CODE,
+    X_CONTACT_FORCE,
     X_CTRL_RAN,
     X_DINDEX,
     X_DVALUE,
-    X_ESTAT,
+    X_ESTAT_FRAMES,
+    X_ESTAT_RHO_MAX_ERR,
+    X_ESTAT_RHO_SUM_ERR2,
+    X_ESTAT_THETA_FRAMES,
+    X_ESTAT_THETA_MAX_ERR,
+    X_ESTAT_THETA_SUM_ERR2,
+    X_ESTAT_V_MAX_ERR,
+    X_ESTAT_V_SUM_ERR2,
     X_FH,
     X_FHC,
+    X_FHC_BOTTOM_MINUS,
+    X_FHC_BOTTOM_PLUS,
+    X_FHC_CENTRE,
+    X_FHC_TOP_MINUS,
+    X_FHC_TOP_PLUS,
     X_FMEAS,
+    X_FMEAS_BETA,
+    X_FMEAS_BETA_TRUE,
+    X_FMEAS_N_VISIBLE,
+    X_FMEAS_OMEGA_MEAS,
+    X_FMEAS_OMEGA_TRUE,
+    X_FMEAS_R,
+    X_FMEAS_R_TRUE,
+    X_FMEAS_RHO_MEAS,
+    X_FMEAS_RHO_TRUE,
+    X_FMEAS_THETA_ERR,
+    X_FMEAS_THETA_ERR_TRUE,
+    X_FMEAS_V_MEAS,
+    X_FMEAS_V_TRUE,
     X_FN,
     X_FNC,
-    X_FSTAT,
+    X_FSTAT_MAX_ABS_BETA_TRUE,
+    X_FSTAT_MAX_R_TRUE,
+    X_FSTAT_MIN_DOTS_IN_IMAGE,
+    X_FSTAT_MIN_R_TRUE,
     X_FVIS,
-    X_INFO,
+    X_FVIS_BOTTOM_MINUS,
+    X_FVIS_BOTTOM_PLUS,
+    X_FVIS_CENTRE,
+    X_FVIS_TOP_MINUS,
+    X_FVIS_TOP_PLUS,
+    X_INFO_ALPHA,
+    X_INFO_H21,
+    X_INFO_H21_GUARD,
+    X_INFO_H22,
+    X_INFO_LQR_RHO_D,
+    X_INFO_LQR_SATURATED,
+    X_INFO_LQR_TAU_SUM_RAW,
+    X_INFO_LQR_THETA_L_REF,
+    X_INFO_LQR_THETA_R_REF,
+    X_INFO_RHO_D,
+    X_INFO_SATURATED,
+    X_INFO_TAU_SUM_RAW,
     X_K,
     X_LOST_NMAX,
     X_LOST_WHY,
-    X_LQR,
+    X_LQR_DTH_L_REF,
+    X_LQR_DTH_R_REF,
+    X_LQR_OK,
+    X_LQR_T_PREV,
+    X_LQR_TH_L_REF,
+    X_LQR_TH_R_REF,
     X_MEAS,
-    X_Q,
+    X_MEAS_OMEGA,
+    X_MEAS_RHO,
+    X_MEAS_RHODOT,
+    X_MEAS_THETA_LW,
+    X_MEAS_THETA_RW,
+    X_MEAS_V,
+    X_Q_HEAD,
+    X_Q_LENGTH,
     X_QUEUE,
-    X_REF,
+    X_REF_OMEGA,
+    X_REF_V,
     X_RNG_CAM,
     X_RNG_SENS,
     X_S,
+    X_S_OMEGA,
     X_S_PRE,
-    X_SENS,
+    X_S_PSI,
+    X_S_RHO,
+    X_S_RHODOT,
+    X_S_THETA_LW,
+    X_S_THETA_RW,
+    X_S_V,
+    X_S_X,
+    X_S_Y,
+    X_SENS_GYRO_PREV,
+    X_SENS_OK,
+    X_SENS_RHO_HAT,
+    X_SENS_T_PREV,
+    X_SENS_TH_L_PREV,
+    X_SENS_TH_R_PREV,
     X_SERVO,
-    X_SERVO_OUT,
+    X_SERVO_OUT_BETA_USED,
+    X_SERVO_OUT_T_USED,
     X_SERVO_RAN,
-    X_TRACK,
-    X_U,
-    X_UCMD,
-    X_VIS,
+    X_TRACK_EST,
+    X_TRACK_LLR,
+    X_TRACK_N_ACQ,
+    X_TRACK_PHASE,
+    X_TRACK_T_PREV,
+    X_TRACK_VAR,
+    X_U_LEFT,
+    X_U_RIGHT,
+    X_UCMD_LEFT,
+    X_UCMD_RIGHT,
+    X_VIS_LOST,
+    X_VIS_LOST_SINCE,
+    X_VIS_THETA,
 )
 from .rng import rng_normal, rng_uniform
 
@@ -219,11 +342,13 @@ def py_hypot(a: float, b: float) -> float:
     return math.hypot(a, b)
 
 
+@jitable
 def clip(x: float, lim: float) -> float:
     """``np.clip(x, -lim, lim)`` for a finite x."""
     return -lim if x < -lim else (lim if x > lim else x)
 
 
+@jitable(inline=True)
 def next_event_k(j: float, ratio: float) -> float:
     """Plant step of event ``j`` of a period ``ratio`` plant steps long.
 
@@ -239,6 +364,7 @@ def next_event_k(j: float, ratio: float) -> float:
 
 
 # --------------------------------------------------------------------------- sensors
+@jitable(inline=True)
 def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
     """The balance controller's measured state ``X[X_MEAS:]`` at control time ``t``.
 
@@ -253,45 +379,44 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         X[X_MEAS + i] = X[X_S + i]
     if I[I_SENSORS] == 0:
         return
-    o = X_SENS
-    first = X[o] == 0.0
-    h = 0.0 if first else t - X[o + 1]
+    first = X[X_SENS_OK] == 0.0
+    h = 0.0 if first else t - X[X_SENS_T_PREV]
     bias, gstd = P[P_S_GYRO_BIAS], P[P_S_GYRO_STD]
-    gyro = X[X_S + 6] + bias
+    gyro = X[X_S_RHODOT] + bias
     if gstd != 0.0:
         gyro += gstd * rng_normal(X, X_RNG_SENS)
     if bias != 0.0 or gstd != 0.0:
-        X[X_MEAS + 6] = gyro
-    incl = X[X_S + 3] + P[P_S_PITCH_BIAS]
+        X[X_MEAS_RHODOT] = gyro
+    incl = X[X_S_RHO] + P[P_S_PITCH_BIAS]
     if P[P_S_PITCH_STD] != 0.0:
         incl += P[P_S_PITCH_STD] * rng_normal(X, X_RNG_SENS)
     if I[I_PITCH_GYRO] != 0:
         if first:
-            rho_hat = X[X_S + 3]
+            rho_hat = X[X_S_RHO]
         else:
-            rho_hat = X[o + 2] + 0.5 * h * (X[o + 3] + gyro)
+            rho_hat = X[X_SENS_RHO_HAT] + 0.5 * h * (X[X_SENS_GYRO_PREV] + gyro)
             tau = P[P_S_TILT_TAU]
             if tau > 0.0:
                 a = tau / (tau + h)
                 rho_hat = a * rho_hat + (1.0 - a) * incl
-        X[o + 2] = rho_hat
-        X[X_MEAS + 3] = rho_hat
+        X[X_SENS_RHO_HAT] = rho_hat
+        X[X_MEAS_RHO] = rho_hat
     else:
-        X[X_MEAS + 3] = incl
-    X[o + 3] = gyro
+        X[X_MEAS_RHO] = incl
+    X[X_SENS_GYRO_PREV] = gyro
     counts = I[I_ENC_COUNTS]
     if counts > 0:
         q = _TWO_PI / counts
-        X[X_MEAS + 7] = q * np.rint(X[X_S + 7] / q)
-        X[X_MEAS + 8] = q * np.rint(X[X_S + 8] / q)
+        X[X_MEAS_THETA_LW] = q * np.rint(X[X_S_THETA_LW] / q)
+        X[X_MEAS_THETA_RW] = q * np.rint(X[X_S_THETA_RW] / q)
     ostd = P[P_S_ODO_STD]
-    b_l, b_r = P[P_S_ODO_BIAS], P[P_S_ODO_BIAS + 1]
+    b_l, b_r = P[P_S_ODO_BIAS_LEFT], P[P_S_ODO_BIAS_RIGHT]
     if I[I_RATES_ENC] != 0 or ostd != 0.0 or b_l != 0.0 or b_r != 0.0:
         R, W = P[P_S_R], P[P_S_W]
-        v, w = X[X_S + 4], X[X_S + 5]
+        v, w = X[X_S_V], X[X_S_OMEGA]
         if I[I_RATES_ENC] != 0 and not first and h > 0.0:
-            dl = (X[X_MEAS + 7] - X[o + 4]) / h
-            dr = (X[X_MEAS + 8] - X[o + 5]) / h
+            dl = (X[X_MEAS_THETA_LW] - X[X_SENS_TH_L_PREV]) / h
+            dr = (X[X_MEAS_THETA_RW] - X[X_SENS_TH_R_PREV]) / h
         else:
             dl, dr = (v - 0.5 * W * w) / R, (v + 0.5 * W * w) / R
         dl += b_l
@@ -299,14 +424,15 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
         if ostd != 0.0:
             dl += ostd * rng_normal(X, X_RNG_SENS)
             dr += ostd * rng_normal(X, X_RNG_SENS)
-        X[X_MEAS + 4] = 0.5 * R * (dl + dr)
-        X[X_MEAS + 5] = R * (dr - dl) / W
-    X[o + 4], X[o + 5] = X[X_MEAS + 7], X[X_MEAS + 8]
-    X[o + 1] = t
-    X[o] = 1.0
+        X[X_MEAS_V] = 0.5 * R * (dl + dr)
+        X[X_MEAS_OMEGA] = R * (dr - dl) / W
+    X[X_SENS_TH_L_PREV], X[X_SENS_TH_R_PREV] = X[X_MEAS_THETA_LW], X[X_MEAS_THETA_RW]
+    X[X_SENS_T_PREV] = t
+    X[X_SENS_OK] = 1.0
 
 
 # --------------------------------------------------------------------------- camera
+@jitable
 def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
                   camera_hook) -> bool:  # noqa: ANN001 - a Python callable or None
     """Image, range and pose-error measurement of the current state (equations.md 5).
@@ -329,14 +455,14 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     # the camera (a sensor model) sees the landmark from the true pose; everything that
     # estimates from it reads measurements only: the pitch of the correction is the IMU
     # estimate the balance controller uses (X_MEAS), the tracker's speed is odometry
-    x, y, psi, rho = X[X_S], X[X_S + 1], X[X_S + 2], X[X_S + 3]
+    x, y, psi, rho = X[X_S_X], X[X_S_Y], X[X_S_PSI], X[X_S_RHO]
     lam, axle_h, mount_h = P[P_LAM], P[P_AXLE], P[P_MOUNT]
     h_min, h_max, n_min, n_max = P[P_HMIN], P[P_HMAX], P[P_NMIN], P[P_NMAX]
     pix_std, dropout = P[P_PIX_STD], P[P_DROPOUT]
     pitch_std = P[P_VPITCH_STD]
     method = I[I_METHOD]
-    v_meas = X[X_MEAS + 4]
-    rho_meas = X[X_MEAS + 3] + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0
+    v_meas = X[X_MEAS_V]
+    rho_meas = X[X_MEAS_RHO] + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0
                                 else 0.0)
     nvis = 0
     n_in = 0
@@ -346,8 +472,8 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
         # compiled mode, or the OpenCV reference): detections into X_FH/X_FN/X_FVIS
         camera_hook(P, I, X, t)
     for i in range(N_DOTS):
-        o = P_PTS + 3 * i
-        hi, ni, zc = project_point(P[o], P[o + 1], P[o + 2], x, y, psi, rho, axle_h,
+        o = P_PTS + N_PT_FIELDS * i
+        hi, ni, zc = project_point(P[o + PT_X], P[o + PT_Y], P[o + PT_Z], x, y, psi, rho, axle_h,
                                    mount_h, lam)
         why_h, why_n = hi, ni  # where the dot is (for the message of a loss)
         found = True
@@ -401,83 +527,84 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     r = r_true + (rstd * rng_normal(X, X_RNG_CAM) if rstd != 0.0 else 0.0)
     theta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) - P[P_FACING])
     beta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) + math.pi - psi)
-    centre = X[X_FVIS] != 0.0
-    beta = bearing_point(X[X_FHC], lam) if centre else _NAN
-    cols_ok = centre and X[X_FVIS + 1] != 0.0 and X[X_FVIS + 4] != 0.0 and \
-        X[X_FVIS + 2] != 0.0 and X[X_FVIS + 3] != 0.0
+    centre = X[X_FVIS_CENTRE] != 0.0
+    beta = bearing_point(X[X_FHC_CENTRE], lam) if centre else _NAN
+    cols_ok = centre and X[X_FVIS_TOP_PLUS] != 0.0 and X[X_FVIS_BOTTOM_PLUS] != 0.0 and \
+        X[X_FVIS_TOP_MINUS] != 0.0 and X[X_FVIS_BOTTOM_MINUS] != 0.0
     size = P[P_SIZE]
     if I[I_THETA_TRUE] != 0:
         theta = theta_true
-    elif P[P_TRACKER] != 0.0:
+    elif P[P_TRACKER_ON] != 0.0:
         c1 = c2 = c3 = c4 = _NAN
         if cols_ok:
-            b_plus = bearing_point((X[X_FHC + 1] + X[X_FHC + 4]) / 2.0, lam)
-            b_minus = bearing_point((X[X_FHC + 2] + X[X_FHC + 3]) / 2.0, lam)
+            b_plus = bearing_point((X[X_FHC_TOP_PLUS] + X[X_FHC_BOTTOM_PLUS]) / 2.0, lam)
+            b_minus = bearing_point((X[X_FHC_TOP_MINUS] + X[X_FHC_BOTTOM_MINUS]) / 2.0, lam)
             c1, c2, c3, c4, _cq = triangulate_theta_candidates(
                 beta, b_plus, b_minus, r, size, mount_h * math.sin(rho_meas))
-        o = X_TRACK
-        tk = P_TRACKER
-        (X[o], X[o + 1], X[o + 2], X[o + 3], X[o + 4], X[o + 5],
-         theta) = track_theta_error(X[o], X[o + 1], X[o + 2], X[o + 3], X[o + 4], X[o + 5],
-                                    t, v_meas, beta, r, size, c1, c2, c3, c4, P[tk + 1],
-                                    P[tk + 2], P[tk + 3], P[tk + 4], P[tk + 5], P[tk + 6])
-        X[X_VIS + 2] = theta
+        (X[X_TRACK_EST], X[X_TRACK_VAR], X[X_TRACK_LLR], X[X_TRACK_PHASE], X[X_TRACK_N_ACQ],
+         X[X_TRACK_T_PREV], theta) = track_theta_error(
+            X[X_TRACK_EST], X[X_TRACK_VAR], X[X_TRACK_LLR], X[X_TRACK_PHASE],
+            X[X_TRACK_N_ACQ], X[X_TRACK_T_PREV], t, v_meas, beta, r, size, c1, c2, c3, c4,
+            P[P_TRACKER_SIGMA_B], P[P_TRACKER_PROCESS_STD], P[P_TRACKER_MIN_QUALITY],
+            P[P_TRACKER_GATE], P[P_TRACKER_LLR_LOCK], P[P_TRACKER_MAX_ACQUIRE_FRAMES])
+        X[X_VIS_THETA] = theta
     else:
         if cols_ok:
-            b_plus = bearing_point((X[X_FHC + 1] + X[X_FHC + 4]) / 2.0, lam)
-            b_minus = bearing_point((X[X_FHC + 2] + X[X_FHC + 3]) / 2.0, lam)
+            b_plus = bearing_point((X[X_FHC_TOP_PLUS] + X[X_FHC_BOTTOM_PLUS]) / 2.0, lam)
+            b_minus = bearing_point((X[X_FHC_TOP_MINUS] + X[X_FHC_BOTTOM_MINUS]) / 2.0, lam)
             est = triangulate_theta_error(beta, b_plus, b_minus, r, size,
                                           mount_h * math.sin(rho_meas))
             if math.isfinite(est):
-                X[X_VIS + 2] = est
-        theta = X[X_VIS + 2]
-    f = X_FMEAS
-    X[f], X[f + 1], X[f + 2], X[f + 3] = beta, beta_true, r, r_true
-    X[f + 4], X[f + 5], X[f + 6], X[f + 7] = theta, theta_true, float(nvis), rho_meas
-    X[f + 8], X[f + 9], X[f + 10] = rho, v_meas, X[X_S + 4]
-    X[f + 11], X[f + 12] = X[X_MEAS + 5], X[X_S + 5]
+                X[X_VIS_THETA] = est
+        theta = X[X_VIS_THETA]
+    X[X_FMEAS_BETA], X[X_FMEAS_BETA_TRUE] = beta, beta_true
+    X[X_FMEAS_R], X[X_FMEAS_R_TRUE] = r, r_true
+    X[X_FMEAS_THETA_ERR], X[X_FMEAS_THETA_ERR_TRUE] = theta, theta_true
+    X[X_FMEAS_N_VISIBLE] = float(nvis)
+    X[X_FMEAS_RHO_MEAS], X[X_FMEAS_RHO_TRUE] = rho_meas, rho
+    X[X_FMEAS_V_MEAS], X[X_FMEAS_V_TRUE] = v_meas, X[X_S_V]
+    X[X_FMEAS_OMEGA_MEAS], X[X_FMEAS_OMEGA_TRUE] = X[X_MEAS_OMEGA], X[X_S_OMEGA]
     # running frame statistics (the study metrics of a run without a recording);
     # ``not (a <= b)`` also replaces the nan of the first frame
-    s = X_FSTAT
     ab = abs(beta_true)
-    if not ab <= X[s]:
-        X[s] = ab
-    if not r_true >= X[s + 1]:
-        X[s + 1] = r_true
-    if not r_true <= X[s + 2]:
-        X[s + 2] = r_true
-    if not float(n_in) >= X[s + 3]:
-        X[s + 3] = float(n_in)
+    if not ab <= X[X_FSTAT_MAX_ABS_BETA_TRUE]:
+        X[X_FSTAT_MAX_ABS_BETA_TRUE] = ab
+    if not r_true >= X[X_FSTAT_MIN_R_TRUE]:
+        X[X_FSTAT_MIN_R_TRUE] = r_true
+    if not r_true <= X[X_FSTAT_MAX_R_TRUE]:
+        X[X_FSTAT_MAX_R_TRUE] = r_true
+    if not float(n_in) >= X[X_FSTAT_MIN_DOTS_IN_IMAGE]:
+        X[X_FSTAT_MIN_DOTS_IN_IMAGE] = float(n_in)
     # estimation errors (a run's study row reports them without a recording)
-    e = X_ESTAT
     if math.isfinite(theta) and math.isfinite(theta_true):
         d = vision_wrap_angle(theta - theta_true)
-        X[e] += 1.0
-        if abs(d) > X[e + 1]:
-            X[e + 1] = abs(d)
-        X[e + 2] += d * d
-    X[e + 3] += 1.0
-    dv, dr = v_meas - X[X_S + 4], rho_meas - rho
-    if abs(dv) > X[e + 4]:
-        X[e + 4] = abs(dv)
-    X[e + 5] += dv * dv
-    if abs(dr) > X[e + 6]:
-        X[e + 6] = abs(dr)
-    X[e + 7] += dr * dr
+        X[X_ESTAT_THETA_FRAMES] += 1.0
+        if abs(d) > X[X_ESTAT_THETA_MAX_ERR]:
+            X[X_ESTAT_THETA_MAX_ERR] = abs(d)
+        X[X_ESTAT_THETA_SUM_ERR2] += d * d
+    X[X_ESTAT_FRAMES] += 1.0
+    dv, dr = v_meas - X[X_S_V], rho_meas - rho
+    if abs(dv) > X[X_ESTAT_V_MAX_ERR]:
+        X[X_ESTAT_V_MAX_ERR] = abs(dv)
+    X[X_ESTAT_V_SUM_ERR2] += dv * dv
+    if abs(dr) > X[X_ESTAT_RHO_MAX_ERR]:
+        X[X_ESTAT_RHO_MAX_ERR] = abs(dr)
+    X[X_ESTAT_RHO_SUM_ERR2] += dr * dr
     return centre
 
 
+@jitable
 def _final_b(P: np.ndarray, I: np.ndarray, X: np.ndarray, q: int) -> tuple[float, float]:
     """FINAL variant B: the h-only IBVS on two dots of the queued frame at ``X[q:]``."""
     i, j = I[I_IBVS_I], I[I_IBVS_J]
-    g = P_IBVS
-    scale = X[q + Q_R] / P[g + 5]  # depths ~ goal depths scaled by r / r*
-    v, w, _ok = ibvs_two_dots(X[q + Q_HC + i], X[q + Q_HC + j], P[g], P[g + 1],
-                              P[g + 2] * scale, P[g + 3] * scale, P[P_LAM], P[g + 4])
-    gains = P_G
-    return clip(v, P[gains + _servo.G_V0]), clip(w, P[gains + _servo.G_WMAX])
+    scale = X[q + Q_R] / P[P_IBVS_R_STAR]  # depths ~ goal depths scaled by r / r*
+    v, w, _ok = ibvs_two_dots(X[q + Q_HC + i], X[q + Q_HC + j], P[P_IBVS_H_GOAL_I],
+                              P[P_IBVS_H_GOAL_J], P[P_IBVS_DEPTH_I] * scale,
+                              P[P_IBVS_DEPTH_J] * scale, P[P_LAM], P[P_IBVS_GAIN])
+    return clip(v, P[P_G + _servo.G_V0]), clip(w, P[P_G + _servo.G_WMAX])
 
 
+@jitable
 def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
                  servo_hook, camera_hook) -> int:  # noqa: ANN001 - callables or None
     """One camera frame of the visual loop: measure, delay, servo; the frame's status.
@@ -493,22 +620,22 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     status = ST_RUNNING
     vd = wd = 0.0
     if not visible:
-        if X[X_VIS] == 0.0:
-            X[X_VIS] = 1.0
-            X[X_VIS + 1] = t
-        if t - X[X_VIS + 1] >= P[P_LOST_TIMEOUT]:
-            X[X_DVALUE] = X[X_FMEAS + 1]
-            X[X_REF], X[X_REF + 1] = 0.0, 0.0
+        if X[X_VIS_LOST] == 0.0:
+            X[X_VIS_LOST] = 1.0
+            X[X_VIS_LOST_SINCE] = t
+        if t - X[X_VIS_LOST_SINCE] >= P[P_LOST_TIMEOUT]:
+            X[X_DVALUE] = X[X_FMEAS_BETA_TRUE]
+            X[X_REF_V], X[X_REF_OMEGA] = 0.0, 0.0
             return ST_LOST
     else:
-        X[X_VIS] = 0.0
+        X[X_VIS_LOST] = 0.0
     # the latency ring
     qlen = I[I_LATENCY] + 1
-    head, n = int(X[X_Q]), int(X[X_Q + 1])
+    head, n = int(X[X_Q_HEAD]), int(X[X_Q_LENGTH])
     q = X_QUEUE + N_Q_FIELDS * ((head + n) % qlen)
-    f = X_FMEAS
-    X[q + Q_T], X[q + Q_R], X[q + Q_V] = t, X[f + 2], X[f + 9]
-    X[q + Q_THETA], X[q + Q_BETA], X[q + Q_W] = X[f + 4], X[f], X[f + 11]
+    X[q + Q_T], X[q + Q_R], X[q + Q_V] = t, X[X_FMEAS_R], X[X_FMEAS_V_MEAS]
+    X[q + Q_THETA], X[q + Q_BETA] = X[X_FMEAS_THETA_ERR], X[X_FMEAS_BETA]
+    X[q + Q_W] = X[X_FMEAS_OMEGA_MEAS]
     for i in range(N_DOTS):
         X[q + Q_HC + i] = X[X_FHC + i]
         X[q + Q_NC + i] = X[X_FNC + i]
@@ -536,7 +663,7 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
                 if int(m[M_MODE]) == DONE:
                     status = ST_DONE
             X[X_SERVO_RAN] = 1.0
-            X[X_SERVO_OUT], X[X_SERVO_OUT + 1] = X[q + Q_T], X[q + Q_BETA]
+            X[X_SERVO_OUT_T_USED], X[X_SERVO_OUT_BETA_USED] = X[q + Q_T], X[q + Q_BETA]
             if status == ST_DONE:
                 status = judge_goal(P, X)
         elif visible and math.isfinite(X[q + Q_BETA]):
@@ -544,11 +671,12 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
             # turn toward the landmark centre instead of waiting at rest
             kind = -3
             vd, wd = acquire_law(P[P_G:P_G + _servo.N_GAINS], X[q + Q_BETA])
-    X[X_Q], X[X_Q + 1] = float(head), float(n)
-    X[X_REF], X[X_REF + 1] = vd, wd
+    X[X_Q_HEAD], X[X_Q_LENGTH] = float(head), float(n)
+    X[X_REF_V], X[X_REF_OMEGA] = vd, wd
     return status if status != ST_RUNNING else kind
 
 
+@jitable
 def judge_goal(P: np.ndarray, X: np.ndarray) -> int:
     """The end rule of a DONE: the *true* state at the goal and at rest, else off_goal.
 
@@ -557,23 +685,24 @@ def judge_goal(P: np.ndarray, X: np.ndarray) -> int:
     goal judge's tolerances (``P_GOAL``, :class:`~wipservo.sim.visual.GoalTolerance`).
     """
     e_r, e_th, e_b = goal_errors(P, X)
-    g = P_GOAL
-    ok = (abs(e_r) <= P[g + GOAL_TOL_R] and abs(e_th) <= P[g + GOAL_TOL_THETA]
-          and abs(e_b) <= P[g + GOAL_TOL_BETA] and abs(X[X_S + 4]) <= P[g + GOAL_TOL_V]
-          and abs(X[X_S + 5]) <= P[g + GOAL_TOL_OMEGA])
+    ok = (abs(e_r) <= P[P_GOAL_TOL_R] and abs(e_th) <= P[P_GOAL_TOL_THETA]
+          and abs(e_b) <= P[P_GOAL_TOL_BETA] and abs(X[X_S_V]) <= P[P_GOAL_TOL_V]
+          and abs(X[X_S_OMEGA]) <= P[P_GOAL_TOL_OMEGA])
     return ST_DONE if ok else ST_OFF_GOAL
 
 
+@jitable
 def goal_errors(P: np.ndarray, X: np.ndarray) -> tuple[float, float, float]:
     """True (e_r, e_theta, e_beta) of the plant state against the task's goal [m, rad]."""
-    dx, dy = X[X_S] - P[P_LX], X[X_S + 1] - P[P_LY]
+    dx, dy = X[X_S_X] - P[P_LX], X[X_S_Y] - P[P_LY]
     ang = math.atan2(dy, dx)
-    e_r = py_hypot(dx, dy) - P[P_GOAL + GOAL_RSTAR]
+    e_r = py_hypot(dx, dy) - P[P_GOAL_R_STAR]
     e_th = vision_wrap_angle(ang - P[P_FACING])
-    e_b = vision_wrap_angle(ang + math.pi - X[X_S + 2])
+    e_b = vision_wrap_angle(ang + math.pi - X[X_S_PSI])
     return e_r, e_th, e_b
 
 
+@jitable
 def frame_row(X: np.ndarray, row: np.ndarray, t: float, kind: int) -> None:
     """Write the frame record ``row`` (columns :data:`~wipservo.sim.layout.FRAME_COLUMNS`);
     ``kind``: the servo ran (>= -1), ACQUIRE (-3), or no command (-2: rest)."""
@@ -581,24 +710,27 @@ def frame_row(X: np.ndarray, row: np.ndarray, t: float, kind: int) -> None:
     for i in range(N_FMEAS):
         row[F_MEAS + i] = X[X_FMEAS + i]
     for i in range(N_DOTS):
-        row[F_DOTS + 4 * i] = X[X_FH + i]
-        row[F_DOTS + 4 * i + 1] = X[X_FN + i]
-        row[F_DOTS + 4 * i + 2] = X[X_FHC + i]
-        row[F_DOTS + 4 * i + 3] = X[X_FNC + i]
+        c = F_DOTS + N_DOT_COLS * i
+        row[c + F_DOT_H] = X[X_FH + i]
+        row[c + F_DOT_N] = X[X_FN + i]
+        row[c + F_DOT_HC] = X[X_FHC + i]
+        row[c + F_DOT_NC] = X[X_FNC + i]
     if kind >= -1:
-        row[F_SERVO] = X[X_SERVO + M_MODE]
-        row[F_SERVO + 1] = X[X_SERVO + M_BETA_T]
-        row[F_SERVO + 2] = X[X_SERVO + M_D]
-        row[F_SERVO + 3], row[F_SERVO + 4] = X[X_REF], X[X_REF + 1]
-        row[F_SERVO + 5], row[F_SERVO + 6] = X[X_SERVO_OUT], X[X_SERVO_OUT + 1]
+        row[F_SERVO_MODE] = X[X_SERVO + M_MODE]
+        row[F_SERVO_BETA_T] = X[X_SERVO + M_BETA_T]
+        row[F_SERVO_D] = X[X_SERVO + M_D]
+        row[F_SERVO_V_D], row[F_SERVO_OMEGA_D] = X[X_REF_V], X[X_REF_OMEGA]
+        row[F_SERVO_T_USED] = X[X_SERVO_OUT_T_USED]
+        row[F_SERVO_BETA_USED] = X[X_SERVO_OUT_BETA_USED]
     else:
-        for i in range(7):
+        for i in range(N_FRAME_SERVO):
             row[F_SERVO + i] = _NAN
         if kind == -3:
-            row[F_SERVO] = float(ACQUIRE)
-            row[F_SERVO + 3], row[F_SERVO + 4] = X[X_REF], X[X_REF + 1]
+            row[F_SERVO_MODE] = float(ACQUIRE)
+            row[F_SERVO_V_D], row[F_SERVO_OMEGA_D] = X[X_REF_V], X[X_REF_OMEGA]
 
 
+@jitable
 def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.ndarray,
               record: bool, ref_hook, servo_hook, camera_hook) -> int:  # noqa: ANN001
     """The reference source at a frame instant: (v_d, omega_d) into ``X_REF``; a status.
@@ -608,12 +740,12 @@ def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.n
     """
     if ref_hook is not None:
         v, w, st = ref_hook(t, X)
-        X[X_REF], X[X_REF + 1] = v, w
+        X[X_REF_V], X[X_REF_OMEGA] = v, w
         if record:
             frame[0] = t
         return st
     if I[I_REF] == REF_CONSTANT:
-        X[X_REF], X[X_REF + 1] = P[P_CONST_V], P[P_CONST_W]
+        X[X_REF_V], X[X_REF_OMEGA] = P[P_CONST_V], P[P_CONST_W]
         if record:
             frame[0] = t
         return ST_RUNNING
@@ -624,6 +756,7 @@ def reference(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, frame: np.n
 
 
 # --------------------------------------------------------------------------- control
+@jitable(inline=True)
 def builtin_law(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float
                 ) -> tuple[float, float]:
     """The built-in balance law on the measured state ``X_MEAS``: (u0, u1) unsaturated.
@@ -633,80 +766,82 @@ def builtin_law(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float
     (``CTRL_NONE``) the velocity command itself. Writes the controller's diagnostics
     (``X_INFO``) when the command is finite.
     """
-    ref0, ref1 = X[X_REF], X[X_REF + 1]
+    ref0, ref1 = X[X_REF_V], X[X_REF_OMEGA]
     ctrl = I[I_CTRL]
     if ctrl == CTRL_NONE:
         return ref0, ref1
-    m = X_MEAS
-    info = X_INFO
     if ctrl == CTRL_LQR:
-        cpa = P[P_CPA:P_CPA + 21]
-        c_R, c_W = cpa[3], cpa[4]
-        v, omega = X[m + 4], X[m + 5]
-        th_l, th_r = X[m + 7], X[m + 8]
+        cpa = P[P_CPA:P_CPA + N_PARAMS]
+        c_R, c_W = cpa[RP_R], cpa[RP_W]
+        v, omega = X[X_MEAS_V], X[X_MEAS_OMEGA]
+        th_l, th_r = X[X_MEAS_THETA_LW], X[X_MEAS_THETA_RW]
         dth_r = (v + 0.5 * c_W * omega) / c_R
         dth_l = (v - 0.5 * c_W * omega) / c_R
         dth_r_ref, dth_l_ref = lqr_reference_rates(cpa, ref0, ref1)
-        o = X_LQR
         variant = I[I_LQR_REF]
         if variant == 0:  # integrated references (A)
-            if X[o] == 0.0:
-                X[o + 2], X[o + 3] = th_r, th_l
+            if X[X_LQR_OK] == 0.0:
+                X[X_LQR_TH_R_REF], X[X_LQR_TH_L_REF] = th_r, th_l
             else:
-                hstep = t - X[o + 1]
-                X[o + 2] += X[o + 4] * hstep
-                X[o + 3] += X[o + 5] * hstep
-            th_r_ref, th_l_ref = X[o + 2], X[o + 3]
+                hstep = t - X[X_LQR_T_PREV]
+                X[X_LQR_TH_R_REF] += X[X_LQR_DTH_R_REF] * hstep
+                X[X_LQR_TH_L_REF] += X[X_LQR_DTH_L_REF] * hstep
+            th_r_ref, th_l_ref = X[X_LQR_TH_R_REF], X[X_LQR_TH_L_REF]
         elif variant == 1:  # velocity only (B)
             th_r_ref, th_l_ref = th_r, th_l
         else:  # the paper's literal (7)/(9) (C)
             th_r_ref, th_l_ref = -th_l, -th_r
-        X[o] = 1.0
-        X[o + 1] = t
-        X[o + 4], X[o + 5] = dth_r_ref, dth_l_ref
+        X[X_LQR_OK] = 1.0
+        X[X_LQR_T_PREV] = t
+        X[X_LQR_DTH_R_REF], X[X_LQR_DTH_L_REF] = dth_r_ref, dth_l_ref
         K = P[P_K:P_K + 12].reshape((2, 6))
-        c0, c1, raw_l, raw_r = lqr_law(K, th_r, dth_r, th_l, dth_l, X[m + 3], X[m + 6],
+        c0, c1, raw_l, raw_r = lqr_law(K, th_r, dth_r, th_l, dth_l, X[X_MEAS_RHO],
+                                       X[X_MEAS_RHODOT],
                                        th_r_ref, dth_r_ref, th_l_ref, dth_l_ref,
                                        P[P_TAU_CTRL])
         if math.isfinite(c0) and math.isfinite(c1):
-            X[info] = 0.0
-            X[info + 1] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
-            X[info + 2], X[info + 3] = th_r_ref, th_l_ref
-            X[info + 4] = raw_l + raw_r
+            X[X_INFO_LQR_RHO_D] = 0.0
+            X[X_INFO_LQR_SATURATED] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
+            X[X_INFO_LQR_THETA_R_REF], X[X_INFO_LQR_THETA_L_REF] = th_r_ref, th_l_ref
+            X[X_INFO_LQR_TAU_SUM_RAW] = raw_l + raw_r
         return c0, c1
-    v, omega = X[m + 4], X[m + 5]
+    v, omega = X[X_MEAS_V], X[X_MEAS_OMEGA]
     a, alpha, rho_d = pfl_outer_loop(v, omega, ref0, ref1, P[P_KRHO], P[P_RHO_MAX],
                                      P[P_KOMEGA], I[I_PFL_ZERO] != 0)
     c0, c1, raw_l, raw_r, h21, h22, guard = pfl_law(
-        P[P_CPA:P_CPA + 21], X[m + 3], v, omega, X[m + 6], a, alpha, rho_d, P[P_K1],
+        P[P_CPA:P_CPA + N_PARAMS], X[X_MEAS_RHO], v, omega, X[X_MEAS_RHODOT], a, alpha,
+        rho_d, P[P_K1],
         P[P_K2], I[I_PFL_LITERAL] != 0, P[P_TAU_CTRL])
     if math.isfinite(c0) and math.isfinite(c1):
-        X[info], X[info + 1], X[info + 2], X[info + 3] = rho_d, alpha, h21, h22
-        X[info + 4] = guard
-        X[info + 5] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
-        X[info + 6] = raw_l + raw_r
+        X[X_INFO_RHO_D], X[X_INFO_ALPHA] = rho_d, alpha
+        X[X_INFO_H21], X[X_INFO_H22] = h21, h22
+        X[X_INFO_H21_GUARD] = guard
+        X[X_INFO_SATURATED] = 1.0 if (c0 != raw_l or c1 != raw_r) else 0.0
+        X[X_INFO_TAU_SUM_RAW] = raw_l + raw_r
     return c0, c1
 
 
+@jitable(inline=True)
 def apply_command(P: np.ndarray, I: np.ndarray, X: np.ndarray, c0: float, c1: float) -> int:
     """Hold the command: ``X_UCMD``, saturated at the plant's limit into ``X_U``.
 
     Returns ``ST_DIVERGED`` (cause and input index in ``X``) for a non-finite command.
     """
-    X[X_UCMD], X[X_UCMD + 1] = c0, c1
+    X[X_UCMD_LEFT], X[X_UCMD_RIGHT] = c0, c1
     if not (math.isfinite(c0) and math.isfinite(c1)):
         X[X_CAUSE] = CAUSE_CONTROLLER
         X[X_DINDEX] = 0.0 if not math.isfinite(c0) else 1.0
         return ST_DIVERGED
     if I[I_PLANT] == PLANT_WIP:
         lim = P[P_TAU_PLANT]
-        X[X_U], X[X_U + 1] = clip(c0, lim), clip(c1, lim)
+        X[X_U_LEFT], X[X_U_RIGHT] = clip(c0, lim), clip(c1, lim)
     else:
-        X[X_U], X[X_U + 1] = clip(c0, P[P_UNI + 2]), clip(c1, P[P_UNI + 3])
+        X[X_U_LEFT], X[X_U_RIGHT] = clip(c0, P[P_UNI_V_LIMIT]), clip(c1, P[P_UNI_OMEGA_LIMIT])
     X[X_CTRL_RAN] = 1.0
     return ST_RUNNING
 
 
+@jitable
 def sensing(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
             sens_hook) -> None:  # noqa: ANN001 - a Python callable or None
     """The sensor stage at a control instant: ``X_MEAS`` from the built-in models
@@ -719,6 +854,7 @@ def sensing(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
         sense(P, I, X, t)
 
 
+@jitable(inline=True)
 def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> int:
     """The balance controller at control time ``t`` with the built-in components: the law
     (:func:`builtin_law`) on the measured state -> :func:`apply_command`."""
@@ -726,20 +862,17 @@ def balance_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> in
     return apply_command(P, I, X, c0, c1)
 
 
+@jitable
 def hooked_control(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
-                   ctrl_hook) -> int:  # noqa: ANN001 - a Python callable or None
+                   ctrl_hook) -> int:  # noqa: ANN001 - a jitted or Python callable
     """:func:`balance_control` with a user controller ``ctrl_hook(t, measured, v_d,
-    omega_d) -> (u0, u1)`` in place of the built-in one."""
-    if ctrl_hook is None and I[I_CTRL] == CTRL_NONE:
-        c0, c1 = X[X_REF], X[X_REF + 1]
-    elif ctrl_hook is not None:
-        c0, c1 = ctrl_hook(t, X[X_MEAS:X_MEAS + 9], X[X_REF], X[X_REF + 1])
-    else:
-        c0, c1 = builtin_law(P, I, X, t)
+    omega_d) -> (u0, u1)`` in place of the built-in one (``I_CTRL_HOOK`` set)."""
+    c0, c1 = ctrl_hook(t, X[X_MEAS:X_MEAS + N_STATE], X[X_REF_V], X[X_REF_OMEGA])
     return apply_command(P, I, X, c0, c1)
 
 
 # --------------------------------------------------------------------------- plant
+@jitable(inline=True)
 def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
     """Advance the plant one step ``dt`` with the held command ``X_U``.
 
@@ -748,55 +881,57 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
     exact) and the slope enter the plant's one RK4 (:func:`~wipservo.dynamics.
     integrate.wip_rk4_dist_scalar`). Unicycle: the exact arc with (v, omega) held.
     """
-    s = X_S
-    for i in range(9):
-        X[X_S_PRE + i] = X[s + i]
-    u0, u1 = X[X_U], X[X_U + 1]
+    for i in range(N_STATE):
+        X[X_S_PRE + i] = X[X_S + i]
+    u0, u1 = X[X_U_LEFT], X[X_U_RIGHT]
     if I[I_PLANT] == PLANT_WIP:
         if I[I_LAG] != 0:
             a, frac = P[P_LAG_A], P[P_LAG_FRAC]
-            l0, r0 = X[X_APPLIED], X[X_APPLIED + 1]
-            X[X_APPLIED] = u0 + (l0 - u0) * a
-            X[X_APPLIED + 1] = u1 + (r0 - u1) * a
+            l0, r0 = X[X_APPLIED_LEFT], X[X_APPLIED_RIGHT]
+            X[X_APPLIED_LEFT] = u0 + (l0 - u0) * a
+            X[X_APPLIED_RIGHT] = u1 + (r0 - u1) * a
             u0, u1 = u0 + (l0 - u0) * frac, u1 + (r0 - u1) * frac
         else:
-            X[X_APPLIED], X[X_APPLIED + 1] = u0, u1
+            X[X_APPLIED_LEFT], X[X_APPLIED_RIGHT] = u0, u1
         f_push, h_push = 0.0, P[P_PUSH_H0]
         n_push = I[I_N_PUSH]
         if n_push > 0:
             t0 = X[X_K] * dt
             for i in range(n_push):
                 o = P_PUSHES + N_PUSH_FIELDS * i
-                pt, pd = P[o], P[o + 2]
+                pt, pd = P[o + PUSH_T], P[o + PUSH_DURATION]
                 overlap = min(t0 + dt, pt + pd) - max(t0, pt)
-                f = P[o + 1] * overlap / dt if overlap > 0.0 else 0.0
+                f = P[o + PUSH_FORCE] * overlap / dt if overlap > 0.0 else 0.0
                 if f != 0.0:
                     f_push += f
-                    h_push = P[o + 3]
+                    h_push = P[o + PUSH_HEIGHT]
         tan_slope = P[P_TAN_SLOPE] if I[I_SLOPE] != 0 else 0.0
-        n = wip_rk4_dist_scalar(P, X[s], X[s + 1], X[s + 2], X[s + 3],
-                                X[s + 4], X[s + 5], X[s + 6], X[s + 7], X[s + 8], u0, u1,
-                                dt, f_push, h_push, tan_slope, P[P_SLOPE_HEADING])
+        n = wip_rk4_dist_scalar(P, X[X_S_X], X[X_S_Y], X[X_S_PSI], X[X_S_RHO], X[X_S_V],
+                                X[X_S_OMEGA], X[X_S_RHODOT], X[X_S_THETA_LW],
+                                X[X_S_THETA_RW], u0, u1, dt, f_push, h_push, tan_slope,
+                                P[P_SLOPE_HEADING])
         if f_push == 0.0 and tan_slope == 0.0:
             # does the rigid model still hold? each wheel's normal force and the friction
             # its no-slip constraint needs, with the step's mean acceleration (flat
             # ground, no push: the contact model's assumptions)
             code, n_l, n_r, q_l, q_r = contact_check(
-                P, X[s + 3], X[s + 4], X[s + 5], X[s + 6], u0, u1, (n[4] - X[s + 4]) / dt,
-                (n[5] - X[s + 5]) / dt, (n[6] - X[s + 6]) / dt, P[P_MU])
+                P, X[X_S_RHO], X[X_S_V], X[X_S_OMEGA], X[X_S_RHODOT], u0, u1,
+                (n[S_V] - X[X_S_V]) / dt, (n[S_OMEGA] - X[X_S_OMEGA]) / dt,
+                (n[S_RHODOT] - X[X_S_RHODOT]) / dt, P[P_MU])
             if code != CONTACT_OK:
-                X[X_CONTACT] = code
+                X[X_CONTACT_CODE] = code
                 lift = code == CONTACT_LIFT_LEFT or code == CONTACT_LIFT_RIGHT
-                X[X_CONTACT + 1] = (n_l if code == CONTACT_LIFT_LEFT else n_r) if lift \
+                X[X_CONTACT_FORCE] = (n_l if code == CONTACT_LIFT_LEFT else n_r) if lift \
                     else (q_l if code == CONTACT_SLIP_LEFT else q_r)
-        for i in range(9):
-            X[s + i] = n[i]
+        for i in range(N_STATE):
+            X[X_S + i] = n[i]
     else:
-        R, W = P[P_UNI], P[P_UNI + 1]
-        X[s], X[s + 1], X[s + 2] = unicycle_step(X[s], X[s + 1], X[s + 2], u0, u1, dt)
-        X[s + 4], X[s + 5] = u0, u1
-        X[s + 7] += (u0 - 0.5 * W * u1) / R * dt
-        X[s + 8] += (u0 + 0.5 * W * u1) / R * dt
+        R, W = P[P_UNI_R], P[P_UNI_W]
+        X[X_S_X], X[X_S_Y], X[X_S_PSI] = unicycle_step(X[X_S_X], X[X_S_Y], X[X_S_PSI], u0,
+                                                       u1, dt)
+        X[X_S_V], X[X_S_OMEGA] = u0, u1
+        X[X_S_THETA_LW] += (u0 - 0.5 * W * u1) / R * dt
+        X[X_S_THETA_RW] += (u0 + 0.5 * W * u1) / R * dt
 
 
 __all__ = ["builtin_law", "apply_command", "hooked_control", "sense", "sensing",

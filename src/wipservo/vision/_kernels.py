@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import math
 
+from .._jitable import jitable
+
 __all__ = [
     "camera_centre_point",
     "project_point",
@@ -44,6 +46,7 @@ def camera_centre_point(
             axle_height + mount_height * math.cos(rho))
 
 
+@jitable
 def project_point(
     px: float,
     py: float,
@@ -83,11 +86,13 @@ def project_point(
     return focal_px * xc / zc, focal_px * yc / zc, zc
 
 
+@jitable
 def in_image(h: float, n: float, h_min: float, h_max: float, n_min: float, n_max: float) -> bool:
     """Image-border rule: True iff h_min <= h <= h_max and n_min <= n <= n_max (nan -> False)."""
     return (h_min <= h <= h_max) and (n_min <= n <= n_max)
 
 
+@jitable
 def pitch_correct_exact_point(
     h: float, n: float, rho: float, focal_px: float
 ) -> tuple[float, float]:
@@ -106,6 +111,7 @@ def pitch_correct_exact_point(
     return focal_px * xn / den, focal_px * (yn * c + s) / den
 
 
+@jitable
 def pitch_correct_first_order_point(
     h: float, n: float, rho: float, focal_px: float
 ) -> tuple[float, float]:
@@ -114,16 +120,19 @@ def pitch_correct_first_order_point(
     return h + h * n / focal_px * rho, n + (focal_px * focal_px + n * n) / focal_px * rho
 
 
+@jitable
 def bearing_point(h: float, focal_px: float) -> float:
     """Bearing of a feature, CCW positive from the optical axis: beta = -atan(h/lambda)."""
     return -math.atan(h / focal_px)
 
 
+@jitable
 def wrap_angle(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+@jitable
 def triangulate_theta_candidates(
     beta_c: float,
     beta_plus: float,
@@ -205,6 +214,7 @@ def triangulate_theta_candidates(
     return th1, res1, th2, res2, sq / half
 
 
+@jitable
 def triangulate_theta_error(
     beta_c: float,
     beta_plus: float,
@@ -247,6 +257,7 @@ _TRACK_MEAS_K = 1.2
 _TRACK_RES_K = 2.2
 
 
+@jitable
 def track_theta_error(
     est: float, var: float, llr: float, phase: float, n_acq: float, t_prev: float,
     t: float, v: float, beta: float, r: float, size: float,
@@ -355,6 +366,7 @@ def track_theta_error(
     return est, var, llr, phase, n_acq, t_prev, out
 
 
+@jitable
 def ibvs_two_dots(h1: float, h2: float, h1_star: float, h2_star: float, z1: float,
                   z2: float, lam: float, gain: float) -> tuple[float, float, bool]:
     """The h-only IBVS law on two dots, [v, omega] = -k L_h^-1 (h - h*) (5.5).

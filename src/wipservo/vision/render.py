@@ -47,6 +47,7 @@ import math
 
 import numpy as np
 
+from .._jitable import jitable
 from ._kernels import project_point
 
 __all__ = ["IM_CX", "IM_CY", "IM_W", "IM_H", "IM_K1", "IM_K2", "IM_EXPOSURE", "IM_PLATE_E",
@@ -70,6 +71,7 @@ FORM_PLATE, FORM_SPHERES = 0.0, 1.0
 _NAN = float("nan")
 
 
+@jitable
 def distort_point(xu: float, yu: float, k1: float, k2: float) -> tuple[float, float]:
     """Radial distortion of normalized coordinates: x_d = x_u (1 + k1 r^2 + k2 r^4)."""
     r2 = xu * xu + yu * yu
@@ -77,6 +79,7 @@ def distort_point(xu: float, yu: float, k1: float, k2: float) -> tuple[float, fl
     return xu * f, yu * f
 
 
+@jitable
 def undistort_point(xd: float, yd: float, k1: float, k2: float) -> tuple[float, float]:
     """Inverse of :func:`distort_point` by fixed-point iteration (20 steps)."""
     if k1 == 0.0 and k2 == 0.0:
@@ -89,6 +92,7 @@ def undistort_point(xd: float, yd: float, k1: float, k2: float) -> tuple[float, 
     return xu, yu
 
 
+@jitable
 def pose_basis(x: float, y: float, psi: float, rho: float, axle_h: float, mount_h: float,
                lx: float, ly: float, lz: float, facing: float) -> tuple[float, ...]:
     """Coefficients of the ray -> landmark-plane map for one camera pose.
@@ -115,6 +119,7 @@ def pose_basis(x: float, y: float, psi: float, rho: float, axle_h: float, mount_
             ox * nx + oy * ny, ox * tx + oy * ty, oz)
 
 
+@jitable
 def _sphere_miss(b: tuple[float, ...], xn: float, yn: float, du: float, dv: float
                  ) -> tuple[float, float]:
     """Distance [m] of the ball centre (0, du, dv) (landmark normal, tangent, up) from the
@@ -132,6 +137,7 @@ def _sphere_miss(b: tuple[float, ...], xn: float, yn: float, du: float, dv: floa
     return math.sqrt(ex * ex + ey * ey + ez * ez), s
 
 
+@jitable
 def _level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray
            ) -> float:
     """Electrons of the scene point seen along the ray (xn, yn) for the pose ``b``."""
@@ -161,6 +167,7 @@ def _level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
     return G[IM_PLATE_E]
 
 
+@jitable
 def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray,
            lam: float) -> bool:
     """True when the pixel at (xn, yn) may straddle an outline (needs supersampling)."""
@@ -195,6 +202,7 @@ def _mixed(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.n
     return False
 
 
+@jitable
 def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
                  out: np.ndarray, r0: int, c0: int) -> None:
     """Mean electrons of the pixels ``out[i, j]`` = image pixel (r0 + i, c0 + j).
@@ -263,6 +271,7 @@ def render_patch(G: np.ndarray, dots: np.ndarray, poses: np.ndarray, lam: float,
             out[i, j] = acc * inv_ss * inv_ss / m
 
 
+@jitable
 def _ball_footprint(s: float, d2: float, lam: float, G: np.ndarray) -> float:
     """Half-width [m] of the supersampling band about a ball's outline for the ray
     parameter ``s`` and |(x_n, y_n, 1)|^2 = ``d2``: one pixel spans about s d2 / lambda
@@ -271,6 +280,7 @@ def _ball_footprint(s: float, d2: float, lam: float, G: np.ndarray) -> float:
     return _BAND * s * d2 / lam * (1.0 + 4.0 * (abs(G[IM_K1]) + abs(G[IM_K2])))
 
 
+@jitable
 def _ball_sweeps(poses: np.ndarray, dots: np.ndarray, ref: int) -> np.ndarray:
     """Per ball, the largest distance [m] its centre moves in the camera frame between
     sub-instant ``ref`` and any other of the exposure (a bound on how far the ray of a
@@ -285,6 +295,7 @@ def _ball_sweeps(poses: np.ndarray, dots: np.ndarray, ref: int) -> np.ndarray:
     return out
 
 
+@jitable
 def _ball_in_camera(b: tuple[float, ...], du: float, dv: float
                     ) -> tuple[float, float, float]:
     """The ball centre (0, du, dv) (landmark normal, tangent, up) in the camera frame of
@@ -295,6 +306,7 @@ def _ball_in_camera(b: tuple[float, ...], du: float, dv: float
             b[2] * w0 + b[5] * w1 + b[8] * w2)
 
 
+@jitable
 def _far_level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: np.ndarray,
                lam: float, sweep: np.ndarray) -> float:
     """The pixel's level when every ball's outline stays clear of it over the whole
@@ -320,12 +332,14 @@ def _far_level(b: tuple[float, ...], xn: float, yn: float, G: np.ndarray, dots: 
     return G[IM_DOT_E] if inside else G[IM_BG_E]
 
 
+@jitable
 def _pose(poses: np.ndarray, p: int) -> tuple[float, ...]:
     """Row ``p`` of the exposure's pose table as a tuple (:func:`pose_basis`)."""
     return (poses[p, 0], poses[p, 1], poses[p, 2], poses[p, 3], poses[p, 4], poses[p, 5],
             poses[p, 6], poses[p, 7], poses[p, 8], poses[p, 9], poses[p, 10], poses[p, 11])
 
 
+@jitable
 def detect_blob(img: np.ndarray, r0: int, c0: int, width: int, height: int,
                 pred_col: float, pred_row: float, thresh: float, min_area: float,
                 work: np.ndarray) -> tuple[float, float, float, int]:
@@ -411,6 +425,7 @@ def detect_blob(img: np.ndarray, r0: int, c0: int, width: int, height: int,
     return swx / sw, swy / sw, float(area), 0
 
 
+@jitable
 def blob_holds_other_dot(pred_col: np.ndarray, pred_row: np.ndarray, i: int, col: float,
                          row: float, area: float) -> bool:
     """True when a dot other than ``i`` is predicted (continuous image coordinates, nan:
@@ -426,6 +441,7 @@ def blob_holds_other_dot(pred_col: np.ndarray, pred_row: np.ndarray, i: int, col
     return False
 
 
+@jitable
 def predict_dot(G: np.ndarray, px: float, py: float, pz: float, x: float, y: float,
                 psi: float, rho: float, axle_h: float, mount_h: float, lam: float
                 ) -> tuple[float, float, float]:
@@ -437,6 +453,7 @@ def predict_dot(G: np.ndarray, px: float, py: float, pz: float, x: float, y: flo
     return G[IM_CX] + lam * xd, G[IM_CY] + lam * yd, zc
 
 
+@jitable
 def exposure_poses(G: np.ndarray, s: np.ndarray, axle_h: float, mount_h: float,
                    lx: float, ly: float, lz: float, facing: float) -> np.ndarray:
     """:func:`pose_basis` at the ``blur_samples`` sub-instants of the exposure, (m, 12)."""
@@ -455,6 +472,7 @@ def exposure_poses(G: np.ndarray, s: np.ndarray, axle_h: float, mount_h: float,
     return out
 
 
+@jitable
 def plane_dots(pts: np.ndarray, facing: float) -> np.ndarray:
     """Dot centres (5, 2) in plane coordinates (tangent, up) about the centre dot."""
     tx, ty = -math.sin(facing), math.cos(facing)

@@ -262,7 +262,7 @@ class CameraPanel:
     Points model: the dots are the recorded raw image coordinates h_i, n_i (filled) and
     the goal image's (hollow), the landmark seen from the goal pose. Rendered camera
     (``meta["task"]["image"]["model"] == "rendered"``): the frame's image is rendered
-    with :func:`wipservo.sim.imaging.render_view` at the record of the frame time (noise
+    with :func:`wipservo.sim.view.render_view` at the record of the frame time (noise
     on, seeded by the frame index; rendered once per camera frame shown and cached) and
     the recorded detections are drawn on it (re-distorted with k1, k2). Older runs
     without ``meta["robot"]`` use the Segway RMP200 preset (the default of
@@ -383,7 +383,7 @@ class CameraPanel:
 
     def render(self, j: int) -> np.ndarray:
         """The rendered image of camera frame ``j`` (uint8, height x width)."""
-        from ..sim.imaging import render_view
+        from ..sim.view import render_view
 
         k = int(np.searchsorted(self.res.t, self.frame_t[j] + 1e-9, side="right")) - 1
         return render_view(self.res.states[max(k, 0)], robot=self.robot, camera=self.camera,

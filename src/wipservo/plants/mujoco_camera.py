@@ -1,12 +1,13 @@
-"""The MuJoCo camera of the interpreted mode: MuJoCo's offscreen image of its own plant.
+"""The MuJoCo camera: MuJoCo's offscreen image of its own plant, beside that plant.
 
 With ``camera.image.model = "mujoco"`` and the MuJoCo plant
-(:class:`wipservo.plants.mujoco.MuJoCoPlant`), each frame of
-:func:`wipservo.sim.stages.measure_frame` is MuJoCo's render of the landmark plate (or
-balls) from the body camera at the plant's current full 3-D pose (roll included: the
-free joint's ``qpos``, not the analytic state), detected by the OpenCV reference
-detector (:func:`wipservo.vision.detect.detect_dots`); the labelled centroids go into
-``X_FH``/``X_FN``/``X_FVIS`` for the loop's unchanged correction, bearing and estimation.
+(:class:`wipservo.plants.mujoco.MuJoCoPlant`), each frame is MuJoCo's render of the
+landmark plate (or balls) from the body camera at the plant's current full 3-D pose
+(roll included: the free joint's ``qpos``, not the analytic state), detected by the
+OpenCV reference detector (:func:`wipservo.vision.detect.detect_dots`). The closed loop
+takes the labelled centroids through its camera hook
+(:class:`wipservo.sim.camera_hooks.MuJoCoCameraHook`) for its unchanged correction,
+bearing and estimation; this module knows nothing of the loop's layout.
 
 The image is flat-shaded (headlight only; no sensor noise, blur or distortion: those are
 ``camera.image.model = "rendered"``'s). Rendering is offscreen GL (EGL, or OSMesa where
@@ -21,14 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from . import layout as lay
-from .opencv_camera import write_detection
-
-__all__ = ["MuJoCoCameraHook"]
+__all__ = ["MuJoCoCamera"]
 
 
-class MuJoCoCameraHook:
-    """``camera_hook(P, I, X, t)`` of the interpreted tick (see the module docstring).
+class MuJoCoCamera:
+    """Render and detect one frame from the plant's pose (see the module docstring).
 
     Parameters
     ----------
@@ -59,8 +57,8 @@ class MuJoCoCameraHook:
                 "camera.image.model = 'mujoco': the images are MuJoCo's render of its own "
                 f"plant, and this run's plant is {type(plant).__name__}; allowed: "
                 "plant.model = 'mujoco', or camera.image.model = 'rendered' | 'points'")
-        from ..plants.mujoco import GLUnavailableError, MuJoCoPlant, gl_backend
         from ..vision.detect import _cv2
+        from .mujoco import GLUnavailableError, MuJoCoPlant, gl_backend
 
         _cv2()  # a clear error now when OpenCV is not installed
         cam = source.camera
@@ -113,9 +111,8 @@ class MuJoCoCameraHook:
             return float("nan")
         return 1e3 * (self.render_s + self.detect_s) / self.frames
 
-    def _pose_view(self, X: np.ndarray) -> None:
+    def _pose_view(self, s: np.ndarray) -> None:
         pl, v = self.plant, self.view
-        s = np.array(X[lay.X_S:lay.X_S + 9])
         if pl._need_init or not np.array_equal(s, pl._last):
             # the plant has not stepped from this state yet (the frame at t = 0): it
             # will start MuJoCo from s, so the view does the same
@@ -124,13 +121,15 @@ class MuJoCoCameraHook:
             v.data.qpos[:] = pl.data.qpos
             v.data.qvel[:] = pl.data.qvel
 
-    def __call__(self, P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
-        from ..plants.mujoco import render_gray
+    def frame(self, state: np.ndarray, predicted: np.ndarray) -> dict[str, Any]:
+        """The detection (:func:`~wipservo.vision.detect.detect_dots`) of the frame seen
+        from the plant at ``state`` (9 entries, :data:`wipservo.dynamics.state.
+        STATE_NAMES`), its dots labelled by their ``predicted`` image positions."""
         from ..vision.detect import detect_dots
-        from .imaging import predicted_dots
+        from .mujoco import render_gray
 
         t0 = time.perf_counter()
-        self._pose_view(X)
+        self._pose_view(np.array(state, dtype=float))
         img = render_gray(self.view, self.camera, self.renderer)
         t1 = time.perf_counter()
         im = self.image
@@ -143,9 +142,9 @@ class MuJoCoCameraHook:
             thr = 0.5 * float(np.percentile(u8, 5.0))
         det = detect_dots(u8, self.camera, self.landmark, threshold=thr,
                           min_area=getattr(im, "min_area", 3.0),
-                          predicted=predicted_dots(P, X))  # the loop's correspondence
+                          predicted=predicted)  # the loop's correspondence
         self.render_s += t1 - t0
         self.detect_s += time.perf_counter() - t1
         self.frames += 1
         self.last = det
-        write_detection(X, det)
+        return det

@@ -1,5 +1,11 @@
-"""The reference camera of the interpreted mode: the whole rendered image, detected by
-OpenCV (:func:`wipservo.vision.detect.detect_dots`).
+"""The camera hooks of the interpreted mode: detectors without a compiled form.
+
+:class:`OpenCVCameraHook`: the whole rendered image, detected by OpenCV
+(:func:`wipservo.vision.detect.detect_dots`). :class:`MuJoCoCameraHook`: MuJoCo's image
+of its own plant (:class:`wipservo.plants.mujoco_camera.MuJoCoCamera`, beside the MuJoCo
+plant). Each writes its labelled dots into the frame's ``X_FH``/``X_FN``/``X_FVIS``.
+
+The OpenCV hook
 
 It replaces the compiled ROI detector of :func:`wipservo.sim.imaging.render_detect_roi`
 inside :func:`wipservo.sim.stages.measure_frame` when ``camera.image.detector =
@@ -19,7 +25,7 @@ import numpy as np
 
 from . import layout as lay
 
-__all__ = ["OpenCVCameraHook", "write_detection"]
+__all__ = ["OpenCVCameraHook", "MuJoCoCameraHook", "write_detection"]
 
 
 def write_detection(X: np.ndarray, det: dict[str, Any]) -> None:
@@ -67,3 +73,30 @@ class OpenCVCameraHook:
                           min_area=getattr(im, "min_area", 3.0))
         self.last = det
         write_detection(X, det)
+
+
+class MuJoCoCameraHook:
+    """``camera_hook(P, I, X, t)``: MuJoCo's image of its plant at the frame
+    (:class:`~wipservo.plants.mujoco_camera.MuJoCoCamera`), labelled by the loop's
+    predicted dots.
+
+    Raises
+    ------
+    ValueError
+        When ``plant`` is not the MuJoCo plant, or no offscreen GL backend starts.
+    """
+
+    def __init__(self, source: Any, plant: Any) -> None:
+        from ..plants.mujoco_camera import MuJoCoCamera
+
+        self.camera = MuJoCoCamera(source, plant)
+
+    def __getattr__(self, name: str) -> Any:  # frames, render_s, ms_per_frame, last, close
+        if name == "camera":
+            raise AttributeError(name)
+        return getattr(self.camera, name)
+
+    def __call__(self, P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
+        from .imaging import predicted_dots
+
+        write_detection(X, self.camera.frame(X[lay.X_S:lay.X_S + 9], predicted_dots(P, X)))

@@ -98,3 +98,29 @@ def test_compile_command_builds_every_kernel() -> None:
     assert all(not _jit.is_cold(k) for k in _jit.KERNELS.values())
     again = CliRunner().invoke(cli, ["compile"], catch_exceptions=False)
     assert again.exit_code == 0 and "every kernel was cached already" in again.stdout
+
+
+def test_reproduce_names_the_compile_as_its_own_stage(monkeypatch) -> None:
+    """Cold kernels: a stage that says it compiles, before the scenario stages; warm, or
+    the interpreted engine: no such stage."""
+    import wipservo.sim.precompile as pc
+    from wipservo.experiments.reproduce import compile_stage
+
+    built: list[object] = []
+    monkeypatch.setattr(pc, "compile_all", lambda progress=None, names=None: built.append(names))
+    said: list[str] = []
+    monkeypatch.setattr(pc, "cold_kernels", lambda: ["episode", "roi_camera"])
+    monkeypatch.delenv("WIPSERVO_ENGINE", raising=False)
+    assert compile_stage(said.append) is True
+    assert said == ["compiling the closed loop (once: it is cached afterwards; about 40 s "
+                    "on 2 cores)"]
+    assert built == [pc.LOOP_KERNELS]
+    assert compile_stage(said.append, extended=True) and built[-1] is None  # every kernel
+    monkeypatch.setattr(pc, "cold_kernels", lambda: ["roi_camera"])
+    assert compile_stage(said.append) is False  # the camera only for --extended
+    monkeypatch.setattr(pc, "cold_kernels", lambda: [])
+    assert compile_stage(said.append, extended=True) is False
+    monkeypatch.setattr(pc, "cold_kernels", lambda: ["episode"])
+    monkeypatch.setenv("WIPSERVO_ENGINE", "python")
+    assert compile_stage(said.append) is False
+    assert len(said) == 2

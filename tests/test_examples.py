@@ -32,8 +32,10 @@ def test_every_example_is_covered():
 def test_example_runs(script, tmp_path):
     out = tmp_path / "out"
     env = {**os.environ, "MPLBACKEND": "Agg"}
+    # the limit leaves room for a cold compile of the closed loop (about 45 s of CPU) on a
+    # loaded 2-core runner: a stuck example, not a slow machine, should fail here
     proc = subprocess.run([sys.executable, str(EXAMPLES / script), str(out)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120, env=env)
+                          capture_output=True, text=True, timeout=900, env=env)
     assert proc.returncode == 0, proc.stderr
     for name in CASES[script]:
         f = out / name

@@ -62,6 +62,9 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
 
+    t = time.perf_counter()
+    if compile_stage(say, extended):
+        timings["compile"] = time.perf_counter() - t
     say("balance and constant-velocity scenarios (Figs. 2, 3; claims C1-C6)")
     t = time.perf_counter()
     claims = list(balance_claims(quick, out_dir=out))
@@ -123,6 +126,22 @@ def reproduce(out_dir: str | Path = "results", *, quick: bool = False,
     write_text(out / "report.md", render_report(metrics))
     write_text(out / "report.html", render_report_html(metrics))
     return metrics
+
+
+def compile_stage(say: Callable[[str], None], extended: bool = False) -> bool:
+    """Compile the closed loop's kernels as a stage of its own when they are cold (the
+    first compiled run would otherwise compile inside the first scenario stage, with no
+    word of it); whether it compiled. Nothing for ``$WIPSERVO_ENGINE=python``."""
+    from ..sim.precompile import LOOP_KERNELS, cold_kernels, compile_all
+    from ._engine import default_engine
+
+    if default_engine() == "python":
+        return False
+    if not [k for k in cold_kernels() if k in LOOP_KERNELS or extended]:
+        return False
+    say("compiling the closed loop (once: it is cached afterwards; about 40 s on 2 cores)")
+    compile_all(names=None if extended else LOOP_KERNELS)
+    return True
 
 
 def mujoco_extension(results: Mapping[str, Any], out: Path) -> tuple[dict[str, Any],

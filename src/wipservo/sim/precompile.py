@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["compile_all", "cold_kernels"]
+__all__ = ["compile_all", "cold_kernels", "LOOP_KERNELS"]
 
 
 def cold_kernels() -> list[str]:
@@ -27,13 +27,21 @@ def cold_kernels() -> list[str]:
     return [name for name, k in _jit.KERNELS.items() if _jit.is_cold(k)]
 
 
-def compile_all(progress: Callable[[str], None] | None = None) -> dict[str, float]:
+#: The kernels every compiled run or study needs (the camera's only for rendered runs).
+LOOP_KERNELS = ("episode", "batch", "no_controller", "no_camera")
+
+
+def compile_all(progress: Callable[[str], None] | None = None,
+                names: tuple[str, ...] | None = None) -> dict[str, float]:
     """Compile (or load from the cache) every kernel; seconds per kernel.
 
     Parameters
     ----------
     progress : callable, optional
         Called with each kernel's name before it compiles.
+    names : tuple of str, optional
+        Only these kernels of :data:`wipservo.sim._jit.KERNELS` (e.g.
+        :data:`LOOP_KERNELS`), without the whole-image renderer and detector; default all.
 
     Returns
     -------
@@ -47,10 +55,14 @@ def compile_all(progress: Callable[[str], None] | None = None) -> dict[str, floa
 
     out["import"] = time.perf_counter() - t0
     for name, kernel in _jit.KERNELS.items():
+        if names is not None and name not in names:
+            continue
         say(name)
         t0 = time.perf_counter()
         kernel.dispatcher  # noqa: B018 - compiles, or loads from the cache
         out[name] = time.perf_counter() - t0
+    if names is not None:
+        return out
     from .view import pack_view
 
     _, camera, _, _, P, I = pack_view()

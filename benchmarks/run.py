@@ -16,7 +16,10 @@ d. MuJoCo: an MJCF of the same robot (body + two wheel bodies on hinge joints, c
    wheels on a ground plane with friction contact), ``mj_step`` alone and with the LQR
    law in Python;
 e. the parallel batch kernel against ``mujoco.rollout`` (open-loop controls, all cores);
-f. a 1,000-run realistic annulus study (``run_study``, 2 jobs, compiled runs).
+f. a 1,000-run realistic annulus study (``run_study``, 2 jobs, compiled runs);
+h. time to first result: a fresh install's first ``wipservo run --scenario annulus`` (empty
+   kernel cache), the same run warm, and a jitted user controller's first use
+   (``--only first-result``); ``--only loop`` runs the compiled rows of (a) alone.
 """
 
 from __future__ import annotations
@@ -115,7 +118,8 @@ def _kernel_call(ep: Any, s0: WIPState, seed: int = 0) -> Any:
     return call
 
 
-def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
+def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool,
+                              python_rows: bool = True) -> None:
     cfg10 = SimConfig(duration=10.0)
     rep = 3 if quick else 7
     for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
@@ -143,6 +147,8 @@ def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool) -> None:
         _row(rows, f"(a) compiled annulus task {name}, every realistic option on, kernel",
              sec, steps_r, group="a", task="annulus_realistic", controller=name,
              status=res.status)
+    if not python_rows:
+        return
     # (b) the pure-Python loop
     dur = 1.0 if quick else 3.0
     for name, ctrl in (("PFL", PFLController(P)), ("LQR", LQRController(P))):
@@ -423,13 +429,69 @@ def compile_times() -> dict[str, Any]:
     return out
 
 
+#: A jitted user balance controller's first use, in a process whose loop is cached.
+_USER_HOOK = """
+import json, time
+import numba
+from wipservo import WIPParams
+from wipservo.sim import SimConfig, WIPPlant, WIPState
+from wipservo.sim.compiled import run_compiled
+p = WIPParams()
+@numba.njit
+def ctrl(t, m, v_d, omega_d):
+    u = -60.0 * m[3] - 8.0 * m[6]
+    return u, u
+t0 = time.perf_counter()
+run_compiled(WIPPlant(p), ctrl, (0.0, 0.0), SimConfig(duration=0.05), WIPState(rho=0.01))
+print(json.dumps({"user_controller_first_use_s": time.perf_counter() - t0}))
+"""
+
+
+def first_result_times(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Time to first result (issue 20): a fresh install's first ``wipservo run --scenario
+    annulus`` (empty kernel cache, a new process: import, compile, the 68 s task), the
+    same run warm, and a jitted user controller's first use once the loop is cached."""
+    from wipservo.sim import _jit
+
+    exe = [sys.executable, "-c", "from wipservo.cli.main import main; main()"]
+    out: dict[str, Any] = {"kernels": sorted(_jit.KERNELS)}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "cache"))
+        for label in ("cold", "warm"):
+            t0 = time.perf_counter()
+            subprocess.run([*exe, "run", "--scenario", "annulus", "--out",
+                            os.path.join(tmp, label)], env=env, capture_output=True,
+                           text=True, check=False)
+            out[f"run_annulus_{label}_s"] = time.perf_counter() - t0
+        res = subprocess.run([sys.executable, "-c", _USER_HOOK], env=env,
+                             capture_output=True, text=True, check=True)
+        out.update(json.loads(res.stdout.strip().splitlines()[-1]))
+    for key in ("run_annulus_cold_s", "run_annulus_warm_s", "user_controller_first_use_s"):
+        rows.append({"name": f"(h) time to first result: {key[:-2]}", "seconds": out[key],
+                     "group": "h", "ns_per_step": math.nan, "steps_per_s": math.nan})
+        print(f"  (h) {key}: {out[key]:.1f} s", flush=True)
+    print(f"  (h) kernels of the closed loop: {len(out['kernels'])} ({', '.join(out['kernels'])})")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     ap.add_argument("--json", default="benchmarks/results.json", help="output file")
     ap.add_argument("--no-compile-time", action="store_true")
-    ap.add_argument("--only", choices=("camera",), help="run one group only (camera: (g))")
+    ap.add_argument("--only", choices=("camera", "first-result", "loop"),
+                    help="run one group only (camera: (g); first-result: (h), the compile "
+                    "and first-run times; loop: (a), the compiled loop's ns/step)")
     args = ap.parse_args(argv)
+    if args.only == "first-result":
+        rows_h: list[dict[str, Any]] = []
+        print(json.dumps(first_result_times(rows_h), indent=2))
+        return 0
+    if args.only == "loop":
+        warmup()
+        rows_a: list[dict[str, Any]] = []
+        bench_compiled_and_python(rows_a, args.quick, python_rows=False)
+        return 0
     if args.only == "camera":
         warmup()
         rows0: list[dict[str, Any]] = []
@@ -444,10 +506,11 @@ def main(argv: list[str] | None = None) -> int:
     import numba
 
     info["numba"] = numba.__version__
+    rows: list[dict[str, Any]] = []
     if not args.no_compile_time:
         info["compile_s"] = compile_times()
+        info["first_result"] = first_result_times(rows)
     warmup()
-    rows: list[dict[str, Any]] = []
     print("per-step timings (best of several runs):")
     bench_compiled_and_python(rows, args.quick)
     bench_solve_ivp(rows, args.quick)
@@ -480,6 +543,9 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         sp = r.get("speedup_vs_mujoco_python_ctrl")
         th = r.get("throughput_vs_mujoco_rollout")
+        if "seconds" in r:  # a time-to-first-result row
+            lines.append(f"| {r['name']} | {r['seconds']:.1f} s (wall) | | | |")
+            continue
         lines.append(f"| {r['name']} | {r['ns_per_step']:.1f} | {r['steps_per_s']:.3g} | "
                      f"{'' if sp is None else f'{sp:.2f}x'} | "
                      f"{'' if th is None else f'{th:.2f}x'} |")

@@ -21,6 +21,7 @@ from ._errors import EXIT_BAD_INPUT, EXIT_CODES_EPILOG, EXIT_FAILURE_STATUS, Wip
 from ._options import DEBUG_HELP
 from .animate_cmd import animate
 from .characterize_cmd import characterize
+from .compile_cmd import compile_kernels
 from .detect_cmd import detect
 from .mcap_cmd import mcap
 from .params_cmd import load_robot_toml, params
@@ -47,6 +48,7 @@ def cli(ctx: click.Context, debug: bool) -> None:
 # one line per command (keep them sorted)
 cli.add_command(animate)
 cli.add_command(characterize)
+cli.add_command(compile_kernels)
 cli.add_command(detect)
 cli.add_command(mcap)
 cli.add_command(params)

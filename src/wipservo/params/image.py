@@ -24,7 +24,8 @@ class ImageParams:
     rendered and the dots detected on it (``pixel_std`` is then not used); ``"mujoco"``:
     MuJoCo's offscreen image of its plant at its full 3-D pose, detected by the OpenCV
     detector (needs ``plant.model = "mujoco"`` and EGL or OSMesa; interpreted only; tens
-    of ms a frame: for single runs and figures, not studies). ``detector = "roi"``
+    of ms a frame: for single runs and figures, not studies;
+    :mod:`wipservo.plants.mujoco_camera`). ``detector = "roi"``
     renders and detects only regions around the predicted dots (compiles); ``"opencv"``
     renders the whole image and runs the OpenCV reference detector (interpreted only).
     The ``[camera.image]`` table, declared once below.

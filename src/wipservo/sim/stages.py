@@ -433,24 +433,23 @@ def sense(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float) -> None:
 
 # --------------------------------------------------------------------------- camera
 @jitable
-def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
-                  camera_hook) -> bool:  # noqa: ANN001 - a Python callable or None
-    """Image, range and pose-error measurement of the current state (equations.md 5).
+def camera_capture(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
+                   camera_hook) -> tuple[float, float, float, int, int]:  # noqa: ANN001
+    """The camera, a sensor model (equations.md 5): what it delivers for one frame.
 
-    Writes the dots' raw and corrected coordinates and visibility (``X_FH`` ...
-    ``X_FVIS``) and ``X_FMEAS`` = (beta, beta_true, r, r_true, theta_err,
-    theta_err_true, n_visible, rho_meas, rho_true, v_meas, v_true, omega_meas,
-    omega_true); updates the theta_tilde estimate. Returns whether the landmark centre is
-    visible. The estimation reads the sensors' outputs ``X_MEAS`` only (the pitch of the
-    correction, the speed of the tracker's prediction); the true state is read by the
-    camera model (projection, range sensor) and for the records beside each estimate.
+    Sees the landmark from the true pose: the projected (or, ``CAMERA_RENDERED``,
+    detected through ``camera_hook``) dots with pixel noise and dropout into ``X_FH``,
+    ``X_FN``, ``X_FVIS``, the loss diagnosis, the range sensor, and the pitch estimate
+    at exposure (the IMU's ``X_MEAS`` plus ``noise.pitch_std``). Draws the camera
+    stream in this order: pitch, per dot pixel noise and dropout, range. On a robot this
+    is the robot's half of a frame (:mod:`wipservo.ros.frame_split`).
 
-    The camera model ``I[I_CAMERA_MODEL]``: ``CAMERA_POINTS`` projects the dot centres
-    and adds the Gaussian pixel noise; ``CAMERA_RENDERED`` renders the image and detects
-    the dots on it through ``camera_hook`` (:func:`wipservo.sim.imaging.roi_camera`, the
-    same source jitted in the compiled mode, or the interpreted mode's OpenCV detector);
-    its centroids (``nan`` for a dot not found) and validity flags go through the same
-    correction, bearing and estimation.
+    Returns
+    -------
+    rho_meas, r, r_true : float
+        Pitch estimate [rad], measured and true range [m].
+    n_visible, n_in_image : int
+        Dots seen, and dots inside the image before dropout.
     """
     # the camera (a sensor model) sees the landmark from the true pose; everything that
     # estimates from it reads measurements only: the pitch of the correction is the IMU
@@ -460,8 +459,6 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
     h_min, h_max, n_min, n_max = P[P_HMIN], P[P_HMAX], P[P_NMIN], P[P_NMAX]
     pix_std, dropout = P[P_PIX_STD], P[P_DROPOUT]
     pitch_std = P[P_VPITCH_STD]
-    method = I[I_METHOD]
-    v_meas = X[X_MEAS_V]
     rho_meas = X[X_MEAS_RHO] + (pitch_std * rng_normal(X, X_RNG_CAM) if pitch_std != 0.0
                                 else 0.0)
     nvis = 0
@@ -513,6 +510,35 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
         X[X_FVIS + i] = 1.0 if vis else 0.0
         X[X_FH + i] = hi
         X[X_FN + i] = ni
+    lx, ly = P[P_LX], P[P_LY]
+    r_true = py_hypot(x - lx, y - ly)
+    rstd = P[P_RANGE_STD]
+    r = r_true + (rstd * rng_normal(X, X_RNG_CAM) if rstd != 0.0 else 0.0)
+    return rho_meas, r, r_true, nvis, n_in
+
+
+@jitable
+def estimate_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, rho_meas: float,
+                   r: float, v_meas: float, theta_true: float) -> tuple[float, float, bool]:
+    """The estimation of a frame from the camera's output only (equations.md 5.2-5.5).
+
+    The pitch correction of each dot (``X_FH``, ``X_FN`` -> ``X_FHC``, ``X_FNC``, with
+    the pitch estimate ``rho_meas``), the bearing of the centre, and theta_tilde (the
+    tracker with odometry speed ``v_meas``, or the plain triangulation; ``theta_true``
+    only when ``task.theta_source = "true"``). On a robot this is the host's half
+    (:mod:`wipservo.ros.frame_split`).
+
+    Returns
+    -------
+    beta, theta : float
+        Bearing [rad] and angular position error [rad] (``nan`` while unknown).
+    centre : bool
+        Whether the landmark centre is seen.
+    """
+    lam, mount_h = P[P_LAM], P[P_MOUNT]
+    method = I[I_METHOD]
+    for i in range(N_DOTS):
+        hi, ni = X[X_FH + i], X[X_FN + i]
         if method == METHOD_EXACT:
             hc, nc = pitch_correct_exact_point(hi, ni, rho_meas, lam)
         elif method == METHOD_FIRST_ORDER:
@@ -521,12 +547,6 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
             hc, nc = hi, ni
         X[X_FHC + i] = hc
         X[X_FNC + i] = nc
-    lx, ly = P[P_LX], P[P_LY]
-    r_true = py_hypot(x - lx, y - ly)
-    rstd = P[P_RANGE_STD]
-    r = r_true + (rstd * rng_normal(X, X_RNG_CAM) if rstd != 0.0 else 0.0)
-    theta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) - P[P_FACING])
-    beta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) + math.pi - psi)
     centre = X[X_FVIS_CENTRE] != 0.0
     beta = bearing_point(X[X_FHC_CENTRE], lam) if centre else _NAN
     cols_ok = centre and X[X_FVIS_TOP_PLUS] != 0.0 and X[X_FVIS_BOTTOM_PLUS] != 0.0 and \
@@ -557,6 +577,36 @@ def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
             if math.isfinite(est):
                 X[X_VIS_THETA] = est
         theta = X[X_VIS_THETA]
+    return beta, theta, centre
+
+
+@jitable
+def measure_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
+                  camera_hook) -> bool:  # noqa: ANN001 - a Python callable or None
+    """Image, range and pose-error measurement of the current state (equations.md 5).
+
+    Writes the dots' raw and corrected coordinates and visibility (``X_FH`` ...
+    ``X_FVIS``) and ``X_FMEAS`` = (beta, beta_true, r, r_true, theta_err,
+    theta_err_true, n_visible, rho_meas, rho_true, v_meas, v_true, omega_meas,
+    omega_true); updates the theta_tilde estimate. Returns whether the landmark centre is
+    visible. The estimation reads the sensors' outputs ``X_MEAS`` only (the pitch of the
+    correction, the speed of the tracker's prediction); the true state is read by the
+    camera model (projection, range sensor) and for the records beside each estimate.
+
+    The camera model ``I[I_CAMERA_MODEL]``: ``CAMERA_POINTS`` projects the dot centres
+    and adds the Gaussian pixel noise; ``CAMERA_RENDERED`` renders the image and detects
+    the dots on it through ``camera_hook`` (:func:`wipservo.sim.imaging.roi_camera`, the
+    same source jitted in the compiled mode, or the interpreted mode's OpenCV detector);
+    its centroids (``nan`` for a dot not found) and validity flags go through the same
+    correction, bearing and estimation.
+    """
+    rho_meas, r, r_true, nvis, n_in = camera_capture(P, I, X, t, camera_hook)
+    x, y, psi, rho = X[X_S_X], X[X_S_Y], X[X_S_PSI], X[X_S_RHO]
+    lx, ly = P[P_LX], P[P_LY]
+    v_meas = X[X_MEAS_V]
+    theta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) - P[P_FACING])
+    beta_true = vision_wrap_angle(math.atan2(y - ly, x - lx) + math.pi - psi)
+    beta, theta, centre = estimate_frame(P, I, X, t, rho_meas, r, v_meas, theta_true)
     X[X_FMEAS_BETA], X[X_FMEAS_BETA_TRUE] = beta, beta_true
     X[X_FMEAS_R], X[X_FMEAS_R_TRUE] = r, r_true
     X[X_FMEAS_THETA_ERR], X[X_FMEAS_THETA_ERR_TRUE] = theta, theta_true
@@ -609,14 +659,33 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
                  servo_hook, camera_hook) -> int:  # noqa: ANN001 - callables or None
     """One camera frame of the visual loop: measure, delay, servo; the frame's status.
 
-    The measurement enters a ring of ``latency_frames + 1`` slots; the servo uses the
-    one captured ``latency_frames`` frames ago (the current one at 0). The run ends
-    ``lost_landmark`` once the centre dot has been out of the image for
-    ``lost_timeout``; while the centre is missing, or the delayed measurement has no
-    bearing or theta_tilde yet, the robot is commanded to rest. ``servo_hook`` (the
-    interpreted mode's user servo, else ``None``) replaces the switched controller.
+    :func:`measure_frame`, then :func:`servo_frame`; a DONE is judged on the true state
+    (:func:`judge_goal`), a lost landmark records its true bearing.
     """
     visible = measure_frame(P, I, X, t, camera_hook)
+    status = servo_frame(P, I, X, t, visible, servo_hook)
+    if status == ST_LOST:
+        X[X_DVALUE] = X[X_FMEAS_BETA_TRUE]
+    elif status == ST_DONE:
+        status = judge_goal(P, X)
+    return status
+
+
+@jitable
+def servo_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float, visible: bool,
+                servo_hook) -> int:  # noqa: ANN001 - a Python callable or None
+    """The frame's measurement through the latency ring to the servo; its status.
+
+    The measurement (``X_FMEAS``, ``X_FHC``, ``X_FNC``, ``X_FVIS``) enters a ring of
+    ``latency_frames + 1`` slots; the servo uses the one captured ``latency_frames``
+    frames ago (the current one at 0). ``ST_LOST`` once the centre dot has been out of
+    the image for ``lost_timeout``; while the centre is missing, or the delayed
+    measurement has no bearing or theta_tilde yet, the robot is commanded to rest (-2),
+    or turns toward the landmark (ACQUIRE, -3) when only theta is unknown. ``servo_hook``
+    (the interpreted mode's user servo, else ``None``) replaces the switched controller.
+    Reads no plant state (the host's half of a frame on a robot,
+    :mod:`wipservo.ros.frame_split`).
+    """
     status = ST_RUNNING
     vd = wd = 0.0
     if not visible:
@@ -624,7 +693,6 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
             X[X_VIS_LOST] = 1.0
             X[X_VIS_LOST_SINCE] = t
         if t - X[X_VIS_LOST_SINCE] >= P[P_LOST_TIMEOUT]:
-            X[X_DVALUE] = X[X_FMEAS_BETA_TRUE]
             X[X_REF_V], X[X_REF_OMEGA] = 0.0, 0.0
             return ST_LOST
     else:
@@ -664,8 +732,6 @@ def camera_frame(P: np.ndarray, I: np.ndarray, X: np.ndarray, t: float,
                     status = ST_DONE
             X[X_SERVO_RAN] = 1.0
             X[X_SERVO_OUT_T_USED], X[X_SERVO_OUT_BETA_USED] = X[q + Q_T], X[q + Q_BETA]
-            if status == ST_DONE:
-                status = judge_goal(P, X)
         elif visible and math.isfinite(X[q + Q_BETA]):
             # the angular position is not known yet (corner dots outside the image):
             # turn toward the landmark centre instead of waiting at rest

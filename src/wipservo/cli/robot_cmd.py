@@ -14,6 +14,7 @@ from typing import Any
 
 import click
 
+from ..errors import InputError
 from ._errors import EXIT_CODES_EPILOG, EXIT_FAILURE_STATUS, exit_for_status, handle_errors
 from ._options import (
     Number,
@@ -35,13 +36,13 @@ def _remaps(items: tuple[str, ...]) -> dict[str, str]:
     for item in items:
         src, sep, dst = item.partition("=")
         if not sep:
-            raise ValueError(f"--remap {item!r}: expected FROM=TO, e.g. "
+            raise InputError(f"--remap {item!r}: expected FROM=TO, e.g. "
                              "/cmd_vel=/robot/cmd_vel")
         for name in (src, dst):
             try:
                 dds_topic(name)
             except ValueError as exc:
-                raise ValueError(f"--remap {item!r}: {exc}") from None
+                raise InputError(f"--remap {item!r}: {exc}") from None
         out[src if src.startswith("/") else "/" + src] = dst
     return out
 

@@ -32,6 +32,7 @@ import scipy.linalg as sla
 from .._jitable import jitable
 from ..dynamics.linear import linearize
 from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_THL, S_THR, S_V
+from ..errors import InputError
 from ..params._validate import check_real
 from ..params.robot import P_R, P_W, WIPParams
 from .base import ControlOutput
@@ -59,13 +60,13 @@ def _as_matrix(name: str, M: object, shape: tuple[int, int]) -> np.ndarray:
     try:
         arr = np.array(M, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"lqr_gains: {name} is not a real matrix ({exc})") from None
+        raise InputError(f"lqr_gains: {name} is not a real matrix ({exc})") from None
     if arr.ndim == 0 and shape == (1, 1):
         arr = arr.reshape(1, 1)
     if arr.shape != shape:
-        raise ValueError(f"lqr_gains: {name} has shape {arr.shape}, expected {shape}")
+        raise InputError(f"lqr_gains: {name} has shape {arr.shape}, expected {shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"lqr_gains: {name} contains non-finite entries")
+        raise InputError(f"lqr_gains: {name} contains non-finite entries")
     return arr
 
 
@@ -73,16 +74,16 @@ def _check_weight(name: str, M: np.ndarray, *, definite: bool) -> None:
     scale = max(1.0, float(np.max(np.abs(M))))
     asym = float(np.max(np.abs(M - M.T)))
     if asym > 1e-10 * scale:
-        raise ValueError(
+        raise InputError(
             f"lqr_gains: {name} must be symmetric (max |{name} - {name}^T| = {asym:.3g})"
         )
     lam_min = float(np.min(np.linalg.eigvalsh(0.5 * (M + M.T))))
     if definite and lam_min <= 1e-12 * scale:
-        raise ValueError(
+        raise InputError(
             f"lqr_gains: {name} must be positive definite (smallest eigenvalue {lam_min:.3g})"
         )
     if not definite and lam_min < -1e-10 * scale:
-        raise ValueError(
+        raise InputError(
             f"lqr_gains: {name} must be positive semidefinite (smallest eigenvalue "
             f"{lam_min:.3g})"
         )
@@ -99,7 +100,7 @@ def _check_stabilizable(A: np.ndarray, B: np.ndarray, discrete: bool) -> None:
         M = np.hstack([A - lam * np.eye(n), B])
         sv = np.linalg.svd(M, compute_uv=False)
         if sv[-1] <= 1e-9 * scale:
-            raise ValueError(
+            raise InputError(
                 f"lqr_gains: (A, B) is not stabilizable: the mode lambda = {lam:.6g} of A is "
                 "not controllable through B"
             )
@@ -162,14 +163,14 @@ def lqr_gains(
     """
     A = np.array(A, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise ValueError(f"lqr_gains: A has shape {A.shape}, expected a square matrix")
+        raise InputError(f"lqr_gains: A has shape {A.shape}, expected a square matrix")
     n = A.shape[0]
     A = _as_matrix("A", A, (n, n))
     B = np.array(B, dtype=float)
     if B.ndim == 1:
         B = B.reshape(n, 1) if B.shape[0] == n else B
     if B.ndim != 2 or B.shape[0] != n:
-        raise ValueError(f"lqr_gains: B has shape {B.shape}, expected ({n}, m)")
+        raise InputError(f"lqr_gains: B has shape {B.shape}, expected ({n}, m)")
     m = B.shape[1]
     B = _as_matrix("B", B, (n, m))
     Q = _as_matrix("Q", Q, (n, n))
@@ -194,11 +195,11 @@ def lqr_gains(
             eigs = np.linalg.eigvals(Ad - Bd @ K)
             ok = bool(np.all(np.abs(eigs) < 1.0))
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ValueError(
+        raise InputError(
             f"lqr_gains: no stabilizing Riccati solution for (A, B, Q, R): {exc}"
         ) from None
     if not ok or not np.all(np.isfinite(K)):
-        raise ValueError(
+        raise InputError(
             "lqr_gains: the Riccati solution is not stabilizing; check that (Q, A) is "
             "detectable (Q must weight every unstable mode)"
         )
@@ -293,9 +294,9 @@ class LQRController:
         dt: float = 1e-3,
     ) -> None:
         if not isinstance(params, WIPParams):
-            raise ValueError(f"LQRController.params: expected WIPParams, got {type(params)}")
+            raise InputError(f"LQRController.params: expected WIPParams, got {type(params)}")
         if reference not in REFERENCE_VARIANTS:
-            raise ValueError(
+            raise InputError(
                 f"LQRController.reference = {reference!r}: allowed "
                 f"{', '.join(REFERENCE_VARIANTS)}"
             )

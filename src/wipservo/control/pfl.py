@@ -35,6 +35,7 @@ from .._jitable import jitable
 from ..dynamics.state import S_OMEGA, S_RHO, S_RHODOT, S_V
 from ..dynamics.trig import sincos
 from ..dynamics.wip import generalized_forces, torque_free_row_sc, xi_bias_sc
+from ..errors import InputError
 from ..params._validate import check_real
 from ..params.robot import P_BETA, P_IA, P_IP, P_IPSI0, P_L, P_MB, P_MX, P_R, P_W, WIPParams
 from .base import ControlOutput
@@ -215,7 +216,7 @@ def check_pfl_gains(
     kv = m["k_v"]
     if kv >= K1:
         h21_0, h22_0 = _upright_h(p)
-        raise ValueError(
+        raise InputError(
             f"{owner}.k_rho = {k_rho!r}: equivalent k_v = {kv:.4g} must be < K1 = {K1:g} "
             f"(k_rho < {K1 * h21_0 / (h22_0 * K2):.4g}, equations.md 3.3)"
         )
@@ -223,7 +224,7 @@ def check_pfl_gains(
         # largest k_v with (K1 - k_v) K2 > k_v g_term  ->  k_v < K1 K2 / (K2 + g_term)
         kv_max = K1 * K2 / (K2 + m["gravity_term"])
         h21_0, h22_0 = _upright_h(p)
-        raise ValueError(
+        raise InputError(
             f"{owner}.k_rho = {k_rho!r}: unstable outer loop, equivalent k_v = {kv:.4g} "
             f"violates (K1 - k_v) K2 > k_v M_b g L / h22(0) (needs k_v < {kv_max:.4g}, "
             f"i.e. k_rho < {kv_max * h21_0 / (h22_0 * K2):.4g}, with K1 = {K1:g}, K2 = {K2:g})"
@@ -316,11 +317,11 @@ class PFLController:
         variant: str = "exact",
     ) -> None:
         if not isinstance(params, WIPParams):
-            raise ValueError(f"PFLController.params: expected WIPParams, got {type(params)}")
+            raise InputError(f"PFLController.params: expected WIPParams, got {type(params)}")
         if mode not in PFL_MODES:
-            raise ValueError(f"PFLController.mode = {mode!r}: allowed {', '.join(PFL_MODES)}")
+            raise InputError(f"PFLController.mode = {mode!r}: allowed {', '.join(PFL_MODES)}")
         if variant not in PFL_VARIANTS:
-            raise ValueError(
+            raise InputError(
                 f"PFLController.variant = {variant!r}: allowed {', '.join(PFL_VARIANTS)}"
             )
         self.K1, self.K2, self.k_rho = check_pfl_gains(params, K1, K2, k_rho)

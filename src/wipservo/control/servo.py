@@ -479,7 +479,7 @@ class SwitchedServoController:
         self.g = self.params.gains()
         self.m = np.zeros(N_MEM)
         if self.params.final == "B" and (h_goal is None or goal_depths is None):
-            raise ValueError("h_goal: FINAL variant B needs the goal image h and depths")
+            raise InputError("h_goal: FINAL variant B needs the goal image h and depths")
         self.h_goal = None if h_goal is None else np.asarray(h_goal, dtype=float)
         self.goal_depths = None if goal_depths is None else np.asarray(goal_depths, float)
         self.focal_px = focal_px

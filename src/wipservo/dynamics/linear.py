@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import WIPParams
 from .wip import generalized_forces
 
@@ -69,7 +70,7 @@ def linearize_ss(p: WIPParams, outputs: str = "state") -> Any:
     from .._optional import require
 
     if outputs != "state":
-        raise ValueError(f"outputs = {outputs!r}: allowed 'state'")
+        raise InputError(f"outputs = {outputs!r}: allowed 'state'")
     ct = require("control", "linearize_ss (a python-control StateSpace)")
     A, B = linearize(p)
     n, m = B.shape

@@ -12,6 +12,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["WIPState", "STATE_NAMES", "N_STATE",
            "S_X", "S_Y", "S_PSI", "S_RHO", "S_V", "S_OMEGA", "S_RHODOT", "S_THL", "S_THR"]
 
@@ -43,7 +45,7 @@ class WIPState:
         """Build from a vector in ``STATE_NAMES`` order."""
         s = np.asarray(s, dtype=float)
         if s.shape != (N_STATE,):
-            raise ValueError(f"state: expected shape ({N_STATE},), got {s.shape}")
+            raise InputError(f"state: expected shape ({N_STATE},), got {s.shape}")
         return cls(*map(float, s))
 
     def to_dict(self) -> dict[str, float]:

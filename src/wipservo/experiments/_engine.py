@@ -12,6 +12,8 @@ import contextlib
 import os
 from collections.abc import Iterator
 
+from ..errors import InputError
+
 ENGINES = ("python", "compiled", "auto")
 
 
@@ -19,7 +21,7 @@ def default_engine() -> str:
     """``$WIPSERVO_ENGINE`` if set (python, compiled or auto), else ``"auto"``."""
     engine = os.environ.get("WIPSERVO_ENGINE", "auto")
     if engine not in ENGINES:
-        raise ValueError(f"WIPSERVO_ENGINE = {engine!r}: allowed {', '.join(ENGINES)}")
+        raise InputError(f"WIPSERVO_ENGINE = {engine!r}: allowed {', '.join(ENGINES)}")
     return engine
 
 
@@ -43,7 +45,7 @@ def use_engine(engine: str | None) -> Iterator[str]:
         yield default_engine()
         return
     if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+        raise InputError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
     old = os.environ.get("WIPSERVO_ENGINE")
     os.environ["WIPSERVO_ENGINE"] = engine
     try:

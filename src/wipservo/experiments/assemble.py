@@ -98,7 +98,7 @@ def _angle_fields(d: dict[str, Any], owner: str, names: tuple[str, ...]) -> dict
     for n in names:
         if f"{n}_deg" in d:
             if n in d:
-                raise ValueError(f"{owner}: give {n} or {n}_deg, not both")
+                raise InputError(f"{owner}: give {n} or {n}_deg, not both")
             d[n] = math.radians(float(d.pop(f"{n}_deg")))
     return d
 
@@ -125,7 +125,7 @@ def build_annulus(spec: ScenarioSpec, plant: str | None = None) -> dict[str, Any
     task = AnnulusTask(landmark=lm, servo=servo, noise=noise, image=image, **task_d)
     sim_d = dict(t.get("sim", {}))
     if "duration" in sim_d:
-        raise ValueError("sim.duration: set the annulus time limit as task.duration")
+        raise InputError("sim.duration: set the annulus time limit as task.duration")
     config = SimConfig.from_dict(sim_d)
     out = {"robot": robot, "camera": camera, "task": task, "config": config,
            "controller_options": controller_options(t, plant or spec.plant or "pfl")}

@@ -31,6 +31,7 @@ from .._atomic import write_json
 from ..control.lqr import LQRController
 from ..control.pfl import PFLController, pfl_equivalent_kv
 from ..dynamics.state import WIPState
+from ..errors import InputError
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
 from ..sim import SimConfig, SimResult, simulate
@@ -93,14 +94,14 @@ def make_controller(kind: str, params: WIPParams, opts: Mapping[str, Any] | None
     controller's prefix.
     """
     if kind not in ("lqr", "pfl"):
-        raise ValueError(f"plant = {kind!r}: allowed 'lqr', 'pfl'")
+        raise InputError(f"plant = {kind!r}: allowed 'lqr', 'pfl'")
     o = dict(opts or {})
     prefix = f"{kind}_"
     own = {k[len(prefix):]: v for k, v in o.items() if k.startswith(prefix)}
     if kind == "pfl":
         own.setdefault("k_rho", K_RHO_KV1)
     elif own.get("weights", "default") not in LQR_WEIGHTS:
-        raise ValueError(f"lqr_weights = {own['weights']!r}: allowed {', '.join(LQR_WEIGHTS)}")
+        raise InputError(f"lqr_weights = {own['weights']!r}: allowed {', '.join(LQR_WEIGHTS)}")
     return build_controller(kind, params, own, o.get("control_dt", 1e-3))
 
 
@@ -109,7 +110,7 @@ def _plants(plant: str) -> list[str]:
         return ["lqr", "pfl"]
     if plant in ("lqr", "pfl"):
         return [plant]
-    raise ValueError(f"plant = {plant!r}: allowed 'lqr', 'pfl', 'both'")
+    raise InputError(f"plant = {plant!r}: allowed 'lqr', 'pfl', 'both'")
 
 
 def scenario_options(scenario: str, friction: bool, overrides: Mapping[str, Any]
@@ -117,7 +118,7 @@ def scenario_options(scenario: str, friction: bool, overrides: Mapping[str, Any]
     """The full option set of a scenario: its defaults, friction, then ``overrides``
     (unknown names raise ``ValueError``)."""
     if scenario not in SCENARIOS:
-        raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(SCENARIOS)}")
+        raise InputError(f"scenario = {scenario!r}: allowed {', '.join(SCENARIOS)}")
     check_unknown_keys(f"{scenario} scenario", dict(overrides), _OVERRIDES)
     o = {k: v for k, v in SCENARIOS[scenario].items() if k not in ("figure", "title")}
     o.update({"dt": 1e-3, "control_dt": 1e-3, "controller_friction": True,

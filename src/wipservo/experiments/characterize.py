@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 #: Images per cell at most (the arrays are allocated per cell).
 MAX_SAMPLES = 10**5
 
@@ -114,23 +116,23 @@ class CharacterizeConfig:
         set_ = object.__setattr__
         if isinstance(self.samples, bool) or not isinstance(self.samples, (int, np.integer)) \
                 or self.samples < 2:
-            raise ValueError(f"samples = {self.samples!r}: expected an integer >= 2")
+            raise InputError(f"samples = {self.samples!r}: expected an integer >= 2")
         if self.samples > MAX_SAMPLES:
-            raise ValueError(f"samples = {self.samples!r}: more than the cap of "
+            raise InputError(f"samples = {self.samples!r}: more than the cap of "
                              f"{MAX_SAMPLES} images per cell")
         set_(self, "samples", int(self.samples))
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or \
                 not 0 <= int(self.seed) < 2 ** 64:
-            raise ValueError(f"seed = {self.seed!r}: expected an integer in [0, 2^64)")
+            raise InputError(f"seed = {self.seed!r}: expected an integer in [0, 2^64)")
         for name, low in (("ranges", 0.3), ("rates", 0.0), ("exposures", 0.0)):
             vals = tuple(float(v) for v in getattr(self, name))
             if not all(math.isfinite(v) and v >= low for v in vals):
-                raise ValueError(f"{name} = {vals!r}: expected finite values >= {low}")
+                raise InputError(f"{name} = {vals!r}: expected finite values >= {low}")
             set_(self, name, vals)
         if not (math.isfinite(self.fixed_range) and self.fixed_range >= 0.3):
-            raise ValueError(f"fixed_range = {self.fixed_range!r}: expected >= 0.3 m")
+            raise InputError(f"fixed_range = {self.fixed_range!r}: expected >= 0.3 m")
         if len(self.jitter) != 4 or not all(math.isfinite(j) and j >= 0 for j in self.jitter):
-            raise ValueError(f"jitter = {self.jitter!r}: expected four values >= 0")
+            raise InputError(f"jitter = {self.jitter!r}: expected four values >= 0")
         image = self.image if self.image is not None else ImageParams(model="rendered")
         if image.model != "rendered":  # the package's renderer is what is measured
             image = image.replace(model="rendered")
@@ -392,7 +394,7 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
 
     for d in detectors:
         if d not in DETECTORS:
-            raise ValueError(f"detector {d!r}: allowed {', '.join(DETECTORS)}")
+            raise InputError(f"detector {d!r}: allowed {', '.join(DETECTORS)}")
     if "opencv" in detectors:
         from ..vision.detect import detect_dots
     robot, camera, landmark, image, P, I = pack_view(robot, camera, landmark, image)
@@ -414,7 +416,7 @@ def cell_errors(range_m: float, rho_dot: float = 0.0, *, image: Any = None,
 
     nominal = project(pose(0.0, 0.0, 0.0, 0.0))
     if not np.all(np.isfinite(nominal)):
-        raise ValueError(f"range {range_m} m, pitch {pitch} rad: a dot is behind the camera")
+        raise InputError(f"range {range_m} m, pitch {pitch} rad: a dot is behind the camera")
     cam = camera
     if crop:
         cam = _crop_camera(camera, nominal, landmark, image, range_m, rho_dot, jitter)

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "STATUSES", "REPRODUCED", "PARTIAL", "NOT_REPRODUCED", "Claim", "status_all_any",
     "status_primary_fallback", "status_count", "jsonable", "claims_table_markdown",
@@ -61,7 +63,7 @@ class Claim:
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
-            raise ValueError(f"Claim.status = {self.status!r}: allowed {', '.join(STATUSES)}")
+            raise InputError(f"Claim.status = {self.status!r}: allowed {', '.join(STATUSES)}")
 
     def to_dict(self) -> dict[str, Any]:
         """The SPEC.md 6 record, JSON-able."""
@@ -74,7 +76,7 @@ def status_all_any(checks: Sequence[bool]) -> str:
     """``reproduced`` if all checks hold, ``partial`` if some do, else ``not_reproduced``."""
     checks = [bool(c) for c in checks]
     if not checks:
-        raise ValueError("checks: at least one check is needed")
+        raise InputError("checks: at least one check is needed")
     if all(checks):
         return REPRODUCED
     return PARTIAL if any(checks) else NOT_REPRODUCED
@@ -92,7 +94,7 @@ def status_primary_fallback(primary: bool, fallback: bool | Iterable[bool]) -> s
 def status_count(n_true: int, n_total: int) -> str:
     """Like :func:`status_all_any` from a count of passed checks."""
     if n_total <= 0:
-        raise ValueError(f"n_total = {n_total}: must be positive")
+        raise InputError(f"n_total = {n_total}: must be positive")
     if n_true >= n_total:
         return REPRODUCED
     return PARTIAL if n_true > 0 else NOT_REPRODUCED
@@ -125,12 +127,12 @@ def validate_claim_dict(d: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` unless ``d`` has the SPEC.md 6 keys and a valid status."""
     missing = [k for k in _KEYS if k not in d]
     if missing:
-        raise ValueError(f"claim record: missing key(s) {', '.join(missing)}")
+        raise InputError(f"claim record: missing key(s) {', '.join(missing)}")
     if d["status"] not in STATUSES:
-        raise ValueError(f"claim {d.get('id')!r}: status = {d['status']!r}, allowed "
+        raise InputError(f"claim {d.get('id')!r}: status = {d['status']!r}, allowed "
                          f"{', '.join(STATUSES)}")
     if not isinstance(d["measured"], Mapping) or not isinstance(d["parameters"], Mapping):
-        raise ValueError(f"claim {d.get('id')!r}: measured and parameters must be dicts")
+        raise InputError(f"claim {d.get('id')!r}: measured and parameters must be dicts")
 
 
 def _fmt(v: Any) -> str:

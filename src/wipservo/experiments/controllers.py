@@ -17,6 +17,7 @@ import numpy as np
 
 from ..control.lqr import Q_DEFAULT, Q_MILD, R_DEFAULT, R_MILD, LQRController
 from ..control.pfl import PFLController
+from ..errors import InputError
 from ..params import WIPParams
 from ..params._validate import check_unknown_keys
 from ..params.declare import declared, param, validate
@@ -109,14 +110,14 @@ def make_controller(kind: str, params: WIPParams, options: Mapping[str, Any] | N
     opts = dict(options or {})
     if kind == "kinematic":
         if opts:
-            raise ValueError(f"controller: the kinematic plant takes no options, got {opts}")
+            raise InputError(f"controller: the kinematic plant takes no options, got {opts}")
         return None
     if kind == "lqr":
         check_unknown_keys("controller (lqr)", opts, set(LQR_OPTIONS))
         LQROptions(**opts)  # the declared ranges
         wname = opts.pop("weights", "default")
         if wname not in LQR_WEIGHTS:
-            raise ValueError(f"controller.weights = {wname!r}: allowed "
+            raise InputError(f"controller.weights = {wname!r}: allowed "
                              f"{', '.join(LQR_WEIGHTS)}")
         Q, R = LQR_WEIGHTS[wname]
         if "Q_diag" in opts:
@@ -130,4 +131,4 @@ def make_controller(kind: str, params: WIPParams, options: Mapping[str, Any] | N
         check_unknown_keys("controller (pfl)", opts, set(PFL_OPTIONS))
         PFLOptions(**opts)  # the declared ranges
         return PFLController(params, **opts)
-    raise ValueError(f"plant = {kind!r}: allowed kinematic, lqr, pfl")
+    raise InputError(f"plant = {kind!r}: allowed kinematic, lqr, pfl")

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["SCHEDULERS", "run_chunk", "chunked", "execute", "default_chunk_size",
            "WorkerLostError", "check_address"]
 
@@ -182,9 +184,9 @@ def execute(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str, Any]]
         Called with a one-line description of where the chunks run.
     """
     if scheduler not in SCHEDULERS:
-        raise ValueError(f"scheduler = {scheduler!r}: allowed {', '.join(SCHEDULERS)}")
+        raise InputError(f"scheduler = {scheduler!r}: allowed {', '.join(SCHEDULERS)}")
     if address is not None and scheduler != "dask":
-        raise ValueError(f"address = {address!r}: needs scheduler = 'dask'")
+        raise InputError(f"address = {address!r}: needs scheduler = 'dask'")
     if not chunks:
         return
     if scheduler == "dask":
@@ -281,7 +283,7 @@ def _execute_dask(ctx: Mapping[str, Any], chunks: Sequence[Sequence[Mapping[str,
         try:
             client = Client(address, timeout=HANDSHAKE_TIMEOUT_S)
         except (OSError, TimeoutError) as exc:
-            raise ValueError(f"--address {address!r}: no Dask scheduler there ({exc})") \
+            raise InputError(f"--address {address!r}: no Dask scheduler there ({exc})") \
                 from None
     if on_start is not None:
         on_start(f"dask scheduler {client.scheduler.address}")
@@ -388,29 +390,29 @@ def check_address(scheduler: str, address: str | None,
     if address is None:
         return
     if scheduler != "dask":
-        raise ValueError(f"--address {address!r}: needs --scheduler dask")
+        raise InputError(f"--address {address!r}: needs --scheduler dask")
     if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise ValueError(f"--address {address!r}: expected tcp://HOST:PORT")
+        raise InputError(f"--address {address!r}: expected tcp://HOST:PORT")
     if not address.startswith("tcp://"):
         return  # tls/ucx/inproc: the client's own handshake (with its timeout) decides
     hostport = address[len("tcp://"):].rstrip("/")
     host, _, port_s = hostport.rpartition(":")
     host = host.strip("[]")
     if not host or not port_s.isdigit() or not 0 < int(port_s) < 65536:
-        raise ValueError(f"--address {address!r}: expected tcp://HOST:PORT with a port "
+        raise InputError(f"--address {address!r}: expected tcp://HOST:PORT with a port "
                          "in 1..65535")
     where = f"--address {address!r}"
     deadline = time.monotonic() + timeout
     try:
         sock = socket.create_connection((host, int(port_s)), timeout=timeout)
     except ConnectionRefusedError:
-        raise ValueError(f"{where}: nothing listens there (connection refused); allowed: "
+        raise InputError(f"{where}: nothing listens there (connection refused); allowed: "
                          "the address a running Dask scheduler prints") from None
     except TimeoutError:
-        raise ValueError(f"{where}: no answer within {timeout:g} s (connect timed "
+        raise InputError(f"{where}: no answer within {timeout:g} s (connect timed "
                          "out)") from None
     except OSError as exc:
-        raise ValueError(f"{where}: cannot connect ({exc.strerror or exc})") from None
+        raise InputError(f"{where}: cannot connect ({exc.strerror or exc})") from None
     data = b""
     probed = False
     try:
@@ -433,18 +435,18 @@ def check_address(scheduler: str, address: str | None,
                 if _looks_like_dask(data) or data.startswith(b"HTTP/"):
                     break
     except OSError as exc:
-        raise ValueError(f"{where}: the connection failed during the handshake "
+        raise InputError(f"{where}: the connection failed during the handshake "
                          f"({exc.strerror or exc})") from None
     if _looks_like_dask(data):
         return
     if data.startswith(b"HTTP/"):
         first = data.split(b"\r\n", 1)[0].split(b"\n", 1)[0].decode("latin-1")[:60]
-        raise ValueError(f"{where}: an HTTP server answered ({first!r}), not a Dask "
+        raise InputError(f"{where}: an HTTP server answered ({first!r}), not a Dask "
                          "scheduler; allowed: the scheduler's tcp:// address (not its "
                          "dashboard)")
     if not data:
-        raise ValueError(f"{where}: not a Dask scheduler (the peer sent nothing within "
+        raise InputError(f"{where}: not a Dask scheduler (the peer sent nothing within "
                          f"{timeout:g} s)" if not probed or time.monotonic() >= deadline
                          else f"{where}: not a Dask scheduler (the peer closed the "
                          "connection without a handshake)")
-    raise ValueError(f"{where}: not a Dask scheduler (it answered {data[:24]!r})")
+    raise InputError(f"{where}: not a Dask scheduler (it answered {data[:24]!r})")

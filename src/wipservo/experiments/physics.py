@@ -36,6 +36,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from ..errors import InputError
 from ..params import WIPParams
 
 __all__ = ["PLANT_MODELS", "MUJOCO_ONLY", "ROW_COLUMNS", "ROW_BOOL_COLUMNS",
@@ -52,7 +53,7 @@ def plant_model(table: Mapping[str, Any] | None) -> str:
     """``"analytic"`` or ``"mujoco"`` from a ``[plant]`` table (``None``: analytic)."""
     model = (table or {}).get("model", "analytic")
     if model not in PLANT_MODELS:
-        raise ValueError(f"plant.model = {model!r}: allowed {', '.join(PLANT_MODELS)}")
+        raise InputError(f"plant.model = {model!r}: allowed {', '.join(PLANT_MODELS)}")
     return str(model)
 
 
@@ -85,7 +86,7 @@ def make_plant(robot: WIPParams, table: Mapping[str, Any] | None = None, *,
     sh = float(t.get("slope_heading", 0.0)) if slope_heading is None else float(slope_heading)
     direction = t.get("push_direction", "heading")
     if direction not in ("heading", "lateral"):
-        raise ValueError(f"plant.push_direction = {direction!r}: allowed heading, lateral")
+        raise InputError(f"plant.push_direction = {direction!r}: allowed heading, lateral")
     all_pushes = list(pushes)
     lateral = []
     if float(t.get("push_force", 0.0)) != 0.0:
@@ -97,7 +98,7 @@ def make_plant(robot: WIPParams, table: Mapping[str, Any] | None = None, *,
         if direction == "lateral":
             only.append("push_direction")
         if only:
-            raise ValueError(f"plant.{only[0]} = {t.get(only[0])!r}: not modelled by "
+            raise InputError(f"plant.{only[0]} = {t.get(only[0])!r}: not modelled by "
                              "plant.model = 'analytic'; allowed with plant.model = 'mujoco'")
         # the analytic plant checks the friction its no-slip constraint needs against
         # plant.friction (default inf: the wheel-lift check only)
@@ -107,7 +108,7 @@ def make_plant(robot: WIPParams, table: Mapping[str, Any] | None = None, *,
         return ActuatedWIPPlant(robot, motor=MotorLag(tau=motor_tau), pushes=all_pushes,
                                 slope=sl, slope_heading=sh, friction=mu)
     if motor_tau != 0.0:
-        raise ValueError(f"motor_tau = {motor_tau!r}: motor lag is not modelled by "
+        raise InputError(f"motor_tau = {motor_tau!r}: motor lag is not modelled by "
                          "plant.model = 'mujoco'; allowed 0")
     from ..plants.mujoco import GroundSpec, LateralPush, MuJoCoPlant
 

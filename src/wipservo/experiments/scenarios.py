@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .._atomic import ensure_writable_dir, save_figure, write_json
+from ..errors import InputError
 from ..params import WIPParams
 from .annulus import PLANTS
 from .assemble import ScenarioSpec, build_annulus
@@ -59,12 +60,12 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise ValueError(f"{what} {str(path)!r}: cannot read ({exc.strerror})") from None
+        raise InputError(f"{what} {str(path)!r}: cannot read ({exc.strerror})") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = raw[:exc.start].count(b"\n") + 1
-        raise ValueError(f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x}); "
+        raise InputError(f"{path}:{line}: not UTF-8 text (byte {raw[exc.start]:#04x}); "
                          "allowed: a UTF-8 TOML file") from None
     try:
         return tomllib.loads(text)
@@ -73,25 +74,25 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
         m = re.search(r"\(at line (\d+), column (\d+)\)", msg)
         if m:
             msg = msg[:m.start()].strip()
-            raise ValueError(f"{path}:{m.group(1)}: invalid TOML: {msg} (column "
+            raise InputError(f"{path}:{m.group(1)}: invalid TOML: {msg} (column "
                              f"{m.group(2)})") from None
-        raise ValueError(f"{path}: invalid TOML: {msg}") from None
+        raise InputError(f"{path}: invalid TOML: {msg}") from None
 
 
 def check_document(path: Path, data: dict[str, Any], names: tuple[str, ...],
                    extra_tables: tuple[str, ...] = ()) -> str:
     """Check the top level of a scenario or study file; return its scenario name."""
     if "scenario" not in data:
-        raise ValueError(f"{path}: missing key 'scenario' (one of {', '.join(names)})")
+        raise InputError(f"{path}: missing key 'scenario' (one of {', '.join(names)})")
     name = data["scenario"]
     if not isinstance(name, str) or name not in names:
-        raise ValueError(f"{path}:{toml_line(path, 'scenario') or 1}: scenario = {name!r}: "
+        raise InputError(f"{path}:{toml_line(path, 'scenario') or 1}: scenario = {name!r}: "
                          f"allowed {', '.join(names)}")
     for key in ("plant", "description"):
         if key == "plant" and isinstance(data.get(key), dict):
             continue  # a [plant] table (model, controller, ...): checked with the tables
         if key in data and not isinstance(data[key], str):
-            raise ValueError(f"{path}:{toml_line(path, key) or 1}: {key} = {data[key]!r} "
+            raise InputError(f"{path}:{toml_line(path, key) or 1}: {key} = {data[key]!r} "
                              f"({type(data[key]).__name__}): expected a word")
     tables = {k: v for k, v in flatten_tables(data).items()
               if k not in ("scenario", "description") and (k != "plant" or isinstance(v, dict))}
@@ -135,7 +136,7 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
     """
     name = spec.scenario
     if name not in SCENARIO_NAMES:
-        raise ValueError(f"scenario = {name!r}: allowed {', '.join(SCENARIO_NAMES)}")
+        raise InputError(f"scenario = {name!r}: allowed {', '.join(SCENARIO_NAMES)}")
     t = spec.tables
     plant = plant or spec.plant or t.get("plant", {}).get("controller")
     check_tables(t, source=spec.source, scenario=name)
@@ -149,10 +150,10 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
     if name == "annulus":
         plant = plant or "pfl"
         if plant not in PLANTS:
-            raise ValueError(f"plant = {plant!r}: allowed {', '.join(PLANTS)} for annulus")
+            raise InputError(f"plant = {plant!r}: allowed {', '.join(PLANTS)} for annulus")
         extra = set(t) - set(SCENARIO_TABLES["annulus"])
         if extra:
-            raise ValueError(f"annulus scenario: tables {sorted(extra)} do not apply")
+            raise InputError(f"annulus scenario: tables {sorted(extra)} do not apply")
         from .assemble import assemble, run_assembled
 
         # the one assembly: the same tables and seed give a study's or a sweep's bits
@@ -172,10 +173,10 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
 
         plant = plant or "both"
         if plant not in _BALANCE_PLANTS:
-            raise ValueError(f"plant = {plant!r}: allowed {', '.join(_BALANCE_PLANTS)} for {name}")
+            raise InputError(f"plant = {plant!r}: allowed {', '.join(_BALANCE_PLANTS)} for {name}")
         extra = set(t) - set(SCENARIO_TABLES[name])
         if extra:
-            raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
+            raise InputError(f"{name} scenario: tables {sorted(extra)} do not apply")
         opts = dict(t.get("options", {}))
         world = {k: v for k, v in t.items() if k in WORLD_TABLES or k == "plant"}
         if world:
@@ -192,10 +193,10 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         from . import vision_scenarios as vs
 
         if plant not in (None, "lqr"):
-            raise ValueError(f"plant = {plant!r}: {name} uses the LQR-balanced robot only")
+            raise InputError(f"plant = {plant!r}: {name} uses the LQR-balanced robot only")
         extra = set(t) - {"options"}
         if extra:
-            raise ValueError(f"{name} scenario: tables {sorted(extra)} do not apply")
+            raise InputError(f"{name} scenario: tables {sorted(extra)} do not apply")
         fn = vs.run_pitch_correction if name == "pitch_correction" else vs.run_feature_errors
         summary = fn(out_dir=out, **t.get("options", {}))
         summary.setdefault("status", "completed")

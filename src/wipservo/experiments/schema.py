@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ..control.servo import ServoParams
+from ..errors import InputError
 from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
 from ..params.declare import BIG, Param, declared
 from ..params.world import (
@@ -63,7 +64,7 @@ def _max_record_bytes() -> int:
     try:
         gib = float(raw)
     except ValueError:
-        raise ValueError(f"WIPSERVO_MAX_RECORD_GIB = {raw!r}: expected a number of GiB") from None
+        raise InputError(f"WIPSERVO_MAX_RECORD_GIB = {raw!r}: expected a number of GiB") from None
     return int(gib * 2**30)
 
 
@@ -280,29 +281,29 @@ def check_tables(tables: Mapping[str, Any], *, source: str = "<flags>",
         w = _where(source, table)
         if table not in allowed_tables:
             what = f"the {scenario} scenario" if scenario else "a scenario"
-            raise ValueError(f"{w}[{table}]: not a table of {what}; allowed tables: "
+            raise InputError(f"{w}[{table}]: not a table of {what}; allowed tables: "
                              f"{', '.join(allowed_tables)}")
         fields = _fields(table, scenario)
         if not isinstance(values, dict):
-            raise ValueError(f"{w}{table} = {values!r} ({type(values).__name__}): expected "
+            raise InputError(f"{w}{table} = {values!r} ({type(values).__name__}): expected "
                              f"a table [{table}] with keys {', '.join(sorted(fields))}")
         for key, value in values.items():
             wk = _where(source, table, key)
             if key not in fields:
                 if f"{table}.{key}" in SUBTABLES:
-                    raise ValueError(f"{wk}{table}.{key} = {value!r}: a table "
+                    raise InputError(f"{wk}{table}.{key} = {value!r}: a table "
                                      f"[{table}.{key}] belongs here; set its keys as "
                                      f"{table}.{key}.KEY")
                 if table == "robot" and key in ("mass", "M_b"):
                     hint = " (body_mass?)"
                 else:
                     hint = ""
-                raise ValueError(f"{wk}{table}.{key}: unknown key{hint}; allowed: "
+                raise InputError(f"{wk}{table}.{key}: unknown key{hint}; allowed: "
                                  f"{', '.join(sorted(fields))}")
             check_table_value(table, key, value, fields[key], wk)
         for (t, a), b in SYNONYMS.items():
             if t == table and a in values and b in values:
-                raise ValueError(f"{w}{table}.{a} = {values[a]!r} and {table}.{b} = "
+                raise InputError(f"{w}{table}.{a} = {values[a]!r} and {table}.{b} = "
                                  f"{values[b]!r}: the same value given twice; give one")
 
 
@@ -349,7 +350,7 @@ def _check_memory(where: str, duration: float, dt: float, record_every: int = 1,
     limit = _max_record_bytes()
     need = record_bytes(duration, dt, record_every, frame_dt)
     if need > limit:
-        raise ValueError(
+        raise InputError(
             f"{where}duration = {duration:g} s at dt = {dt:g} s: the record would need "
             f"about {need / 2**30:.3g} GiB, above the limit of {limit / 2**30:.3g} GiB; "
             "allowed: a shorter duration, a larger sim.record_every, or "
@@ -361,12 +362,12 @@ def check_robot(where: str, robot: Any) -> None:
     try:
         derived = robot.derived()
     except (OverflowError, ZeroDivisionError, ValueError) as exc:
-        raise ValueError(f"{where}robot: the derived quantities cannot be computed ({exc}); "
+        raise InputError(f"{where}robot: the derived quantities cannot be computed ({exc}); "
                          "allowed: physically consistent masses, lengths and inertias"
                          ) from None
     bad = [k for k, v in derived.items() if not math.isfinite(float(v))]
     if bad:
-        raise ValueError(f"{where}robot: derived {', '.join(bad)} not finite; allowed: "
+        raise InputError(f"{where}robot: derived {', '.join(bad)} not finite; allowed: "
                          "physically consistent masses, lengths and inertias")
 
 
@@ -392,7 +393,7 @@ def check_physics(scenario: str, tables: Mapping[str, Mapping[str, Any]],
         allow = bool(tables.get("task", {}).get("allow_outside_annulus", False))
         s = task.servo
         if not allow and not (s.r_min <= task.r0 <= s.r_max):
-            raise ValueError(f"{where}task.r0 = {task.r0:g}: the start lies outside the "
+            raise InputError(f"{where}task.r0 = {task.r0:g}: the start lies outside the "
                              f"annulus; allowed [{s.r_min:g}, {s.r_max:g}] (servo.r_min, "
                              "servo.r_max), or set task.allow_outside_annulus = true")
         _check_memory(f"{where}task.", task.duration, config.dt, config.record_every,

@@ -89,7 +89,7 @@ def prepare_out_dir(out_dir: str | Path, *, resume: bool, overwrite: bool,
     from . import outdir
 
     if resume and overwrite:
-        raise ValueError("--resume and --overwrite: give at most one")
+        raise InputError("--resume and --overwrite: give at most one")
     d = Path(out_dir)
     if d.exists() and not d.is_dir():
         raise OutputError(20, f"{what} {str(d)!r}: is a file, expected a folder")
@@ -97,7 +97,7 @@ def prepare_out_dir(out_dir: str | Path, *, resume: bool, overwrite: bool,
     has_store = STORE_NAME in entries
     manifest = outdir.read_manifest(d) if d.is_dir() else None
     if resume and not has_store:
-        raise ValueError(f"--resume: {what} {str(d)!r} holds no run store ({STORE_NAME}): "
+        raise InputError(f"--resume: {what} {str(d)!r} holds no run store ({STORE_NAME}): "
                          "nothing to continue; allowed: the --out of a stopped study or "
                          "sweep, or leave out --resume")
     if resume:
@@ -107,10 +107,10 @@ def prepare_out_dir(out_dir: str | Path, *, resume: bool, overwrite: bool,
     if mine and not (resume or overwrite):
         kind = ("holds a study store (runs.sqlite)" if has_store
                 else f"is not empty ({len(mine)} entries)")
-        raise ValueError(f"{what} {str(d)!r}: {kind}; allowed: an empty folder, "
+        raise InputError(f"{what} {str(d)!r}: {kind}; allowed: an empty folder, "
                          "--resume (continue that study) or --overwrite (replace it)")
     if overwrite and mine and not has_store and manifest is None:
-        raise ValueError(f"--overwrite: {what} {str(d)!r} is not a wipservo output folder "
+        raise InputError(f"--overwrite: {what} {str(d)!r} is not a wipservo output folder "
                          f"(no {STORE_NAME}, no {outdir.MANIFEST_NAME}), and --overwrite "
                          "deletes only files wipservo wrote; allowed: an empty or new folder")
     ensure_writable_dir(d, what)

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from .._atomic import save_figure, write_json
+from ..errors import InputError
 from ..params._validate import check_int
 from .claims import jsonable
 from .schema import TABLES, split_key
@@ -58,17 +59,17 @@ MAX_RUNS = 10**7
 def _axis_values(spec: str, where: str) -> list[float]:
     parts = spec.split(":")
     if len(parts) != 3:
-        raise ValueError(f"{where} = {spec!r}: expected START:STOP:N, e.g. 2:6:4")
+        raise InputError(f"{where} = {spec!r}: expected START:STOP:N, e.g. 2:6:4")
     try:
         lo, hi = float(parts[0]), float(parts[1])
         n = int(parts[2])
     except ValueError:
-        raise ValueError(f"{where} = {spec!r}: expected numbers START:STOP:N "
+        raise InputError(f"{where} = {spec!r}: expected numbers START:STOP:N "
                          "(N an integer >= 1)") from None
     if n < 1 or not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError(f"{where} = {spec!r}: N must be >= 1 and START, STOP finite")
+        raise InputError(f"{where} = {spec!r}: N must be >= 1 and START, STOP finite")
     if n > MAX_POINTS:
-        raise ValueError(f"{where} = {spec!r}: N = {n} is more than the cap of {MAX_POINTS} "
+        raise InputError(f"{where} = {spec!r}: N = {n} is more than the cap of {MAX_POINTS} "
                          "grid points")
     return [float(v) for v in np.linspace(lo, hi, n)]
 
@@ -81,7 +82,7 @@ def parse_grid(items: Sequence[str] | Mapping[str, str]) -> dict[str, list[float
     else:
         for it in items:
             if "=" not in it:
-                raise ValueError(f"--grid {it!r}: expected TABLE.KEY=START:STOP:N, "
+                raise InputError(f"--grid {it!r}: expected TABLE.KEY=START:STOP:N, "
                                  "e.g. task.r0=2:6:4")
             k, v = (s.strip() for s in it.split("=", 1))
             pairs.append((k, v))
@@ -89,14 +90,14 @@ def parse_grid(items: Sequence[str] | Mapping[str, str]) -> dict[str, list[float
     for k, v in pairs:
         t, name = split_key(k)
         if k not in PSEUDO_AXES and (not t or not name or t not in TABLES):
-            raise ValueError(f"--grid {k!r}: expected TABLE.KEY, e.g. task.r0")
+            raise InputError(f"--grid {k!r}: expected TABLE.KEY, e.g. task.r0")
         if k in grid:
-            raise ValueError(f"--grid {k!r}: given twice")
+            raise InputError(f"--grid {k!r}: given twice")
         grid[k] = _axis_values(v, f"--grid {k}")
     if not grid:
-        raise ValueError("--grid: give at least one axis TABLE.KEY=START:STOP:N")
+        raise InputError("--grid: give at least one axis TABLE.KEY=START:STOP:N")
     if math.prod(len(v) for v in grid.values()) > MAX_POINTS:
-        raise ValueError(f"--grid: more than {MAX_POINTS} points")
+        raise InputError(f"--grid: more than {MAX_POINTS} points")
     return grid
 
 
@@ -219,13 +220,13 @@ chunk_size, export, figure
     seed = check_int("sweep", "seed", seed, low=0)
     n_jobs = check_int("sweep", "n_jobs", n_jobs, low=1)
     if engine not in st.ENGINES:
-        raise ValueError(f"engine = {engine!r}: allowed {', '.join(st.ENGINES)}")
+        raise InputError(f"engine = {engine!r}: allowed {', '.join(st.ENGINES)}")
     if scenario not in st.STUDY_SCENARIOS:
-        raise ValueError(f"scenario = {scenario!r}: allowed {', '.join(st.STUDY_SCENARIOS)}")
+        raise InputError(f"scenario = {scenario!r}: allowed {', '.join(st.STUDY_SCENARIOS)}")
     grid = {str(k): [float(x) for x in v] for k, v in grid.items()}
     for k in grid:
         if k in PSEUDO_AXES and scenario not in PSEUDO_AXES[k][2]:
-            raise ValueError(f"--grid {k}: applies to {', '.join(PSEUDO_AXES[k][2])}, "
+            raise InputError(f"--grid {k}: applies to {', '.join(PSEUDO_AXES[k][2])}, "
                              f"not {scenario!r}")
     base = {k: dict(v) for k, v in (base or {}).items()}
     dists = st.parse_perturbations(perturbations)
@@ -233,7 +234,7 @@ chunk_size, export, figure
     axes = list(grid)
     n_points = math.prod(len(grid[a]) for a in axes)
     if n_points * runs_per_point > MAX_RUNS:
-        raise ValueError(f"--grid x --runs-per-point: {n_points} points x {runs_per_point} "
+        raise InputError(f"--grid x --runs-per-point: {n_points} points x {runs_per_point} "
                          f"= {n_points * runs_per_point} runs, more than the cap of "
                          f"{MAX_RUNS} runs of a sweep")
     points = [dict(zip(axes, combo, strict=True))
@@ -244,7 +245,7 @@ chunk_size, export, figure
             check_tables(tb, scenario=scenario,
                          allowed_tables=tuple(sorted(st._BASE_TABLES[scenario])))
         except ValueError as exc:
-            raise ValueError(f"--grid point {jsonable(p)}: {exc}") from None
+            raise InputError(f"--grid point {jsonable(p)}: {exc}") from None
     n_total = len(points) * runs_per_point
     jobs = []
     for i, child in enumerate(np.random.SeedSequence(seed).spawn(n_total)):
@@ -260,7 +261,7 @@ chunk_size, export, figure
         try:
             st._build(scenario, plant, tables[p], j["values"], j["seed"])
         except ValueError as exc:
-            raise ValueError(f"--grid point {jsonable(points[p])}: {exc}") from None
+            raise InputError(f"--grid point {jsonable(points[p])}: {exc}") from None
     ctx = {"scenario": scenario, "plant": plant, "base": base, "engine": engine,
            "theta_tol": theta_tol}
     store = None

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ._validate import check_unknown_keys
 from .declare import param, validate
 
@@ -95,7 +96,7 @@ class LandmarkParams:
         if self.height is not None:
             return self.height
         if camera is None or robot is None:
-            raise ValueError(
+            raise InputError(
                 "LandmarkParams.height = None: the camera and robot parameters are needed "
                 "to put the landmark at camera height"
             )

@@ -116,7 +116,7 @@ class WIPParams:
         """Return a preset by name (``"segway_rmp200"`` or ``"pathak"``)."""
         presets = {"segway_rmp200": cls.segway_rmp200, "pathak": cls.pathak}
         if name not in presets:
-            raise ValueError(f"preset = {name!r}: unknown, allowed: {', '.join(presets)}")
+            raise InputError(f"preset = {name!r}: unknown, allowed: {', '.join(presets)}")
         return presets[name]()
 
     # ----------------------------------------------------------------- copies and I/O
@@ -147,7 +147,7 @@ class WIPParams:
             data = tomllib.load(fh)
         if table is not None:
             if table not in data:
-                raise ValueError(f"{path}: no [{table}] table")
+                raise InputError(f"{path}: no [{table}] table")
             data = data[table]
         return cls.from_dict(data)
 

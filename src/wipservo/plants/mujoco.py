@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import WIPParams
 from ..params._validate import check_real
 
@@ -237,7 +238,7 @@ def wip_mjcf(p: WIPParams, *, timestep: float = 2.5e-4, integrator: str = "RK4",
         The MJCF document. A height field's data are filled by :func:`compile_model`.
     """
     if integrator not in _INTEGRATORS:
-        raise ValueError(f"integrator = {integrator!r}: allowed {', '.join(_INTEGRATORS)}")
+        raise InputError(f"integrator = {integrator!r}: allowed {', '.join(_INTEGRATORS)}")
     g = ground or GroundSpec()
     R, W, L = p.wheel_radius, p.track_width, p.com_height
     sl, hd = g.slope, g.slope_heading
@@ -448,7 +449,7 @@ class MuJoCoPlant:
                  camera: Any = None) -> None:
         self.mujoco = require_mujoco()
         if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
-            raise ValueError(f"substeps = {substeps!r}: allowed an integer >= 1")
+            raise InputError(f"substeps = {substeps!r}: allowed an integer >= 1")
         self.params = params
         self.limit = params.torque_limit
         self.ground = ground or GroundSpec()
@@ -778,7 +779,7 @@ def render_gray(plant: MuJoCoPlant, camera: Any, renderer: Any = None) -> np.nda
     gl_backend()
     mj = plant.mujoco
     if abs(camera.cx - camera.width_px / 2) > 1e-9 or abs(camera.cy - camera.height_px / 2) > 1e-9:
-        raise ValueError(f"camera.cx, cy = {camera.cx:g}, {camera.cy:g}: the MuJoCo renderer "
+        raise InputError(f"camera.cx, cy = {camera.cx:g}, {camera.cy:g}: the MuJoCo renderer "
                          "needs the principal point at the image centre; allowed "
                          f"{camera.width_px / 2:g}, {camera.height_px / 2:g}")
     try:

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["MuJoCoCamera"]
 
 
@@ -53,7 +55,7 @@ class MuJoCoCamera:
 
     def __init__(self, source: Any, plant: Any) -> None:
         if getattr(plant, "name", "") != "mujoco":
-            raise ValueError(
+            raise InputError(
                 "camera.image.model = 'mujoco': the images are MuJoCo's render of its own "
                 f"plant, and this run's plant is {type(plant).__name__}; allowed: "
                 "plant.model = 'mujoco', or camera.image.model = 'rendered' | 'points'")
@@ -63,7 +65,7 @@ class MuJoCoCamera:
         _cv2()  # a clear error now when OpenCV is not installed
         cam = source.camera
         if abs(cam.cx - cam.width_px / 2) > 1e-9 or abs(cam.cy - cam.height_px / 2) > 1e-9:
-            raise ValueError(f"camera.cx, cy = {cam.cx:g}, {cam.cy:g}: camera.image.model = "
+            raise InputError(f"camera.cx, cy = {cam.cx:g}, {cam.cy:g}: camera.image.model = "
                              "'mujoco' needs the principal point at the image centre; "
                              f"allowed {cam.width_px / 2:g}, {cam.height_px / 2:g}")
         self.plant = plant
@@ -86,7 +88,7 @@ class MuJoCoCamera:
                                          "allowed: MUJOCO_GL=egl or osmesa with its "
                                          "library") from None
         except GLUnavailableError as exc:
-            raise ValueError(f"camera.image.model = 'mujoco': {exc}") from None
+            raise InputError(f"camera.image.model = 'mujoco': {exc}") from None
         self.frames = 0
         self.render_s = 0.0
         self.detect_s = 0.0

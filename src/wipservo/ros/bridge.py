@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..experiments.annulus import AnnulusTask, annulus_parts
 from ..experiments.world import world_objects
 from ..params import CameraParams, WIPParams
@@ -117,7 +118,7 @@ def setup_from_scenario(scenario_file: str | None, name: str | None, plant: str 
 
     spec = load_scenario(scenario_file) if scenario_file else ScenarioSpec(name or "annulus")
     if spec.scenario != "annulus":
-        raise ValueError(f"scenario = {spec.scenario!r}: the robot bridge runs the annulus "
+        raise InputError(f"scenario = {spec.scenario!r}: the robot bridge runs the annulus "
                          "task; allowed annulus (or an annulus scenario file)")
     merge_sets(spec.tables, sets or {})
     check_tables(spec.tables, source=spec.source, scenario="annulus")

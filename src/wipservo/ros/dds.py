@@ -38,6 +38,8 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
+from ..errors import InputError
+
 __all__ = ["Time", "Header", "Vector3", "Point", "Quaternion", "Pose", "PoseWithCovariance",
            "Twist", "TwistWithCovariance", "Imu", "JointState", "Odometry", "Image", "Clock",
            "ROS_TYPES", "TOPIC_TYPES", "ros_type_name", "dds_topic", "qos_default",
@@ -274,7 +276,7 @@ def dds_topic(ros_name: str, remap: Mapping[str, str] | None = None) -> str:
     ok = bool(body) and all(c.isalnum() or c in "_/" for c in body) and (
         "//" not in body and not body.endswith("/") and not body[0].isdigit())
     if not ok:
-        raise ValueError(f"topic name {name!r}: expected a ROS 2 name such as /cmd_vel "
+        raise InputError(f"topic name {name!r}: expected a ROS 2 name such as /cmd_vel "
                          "(letters, digits, _ and /; not starting with a digit)")
     return f"rt/{body}"
 
@@ -473,13 +475,13 @@ class Participant:
     def _resolve(self, ros_name: str, cls: type | None) -> tuple[Topic, type]:
         cls = cls or TOPIC_TYPES.get(ros_name)
         if cls is None:
-            raise ValueError(f"topic {ros_name!r}: give its message type (known by default: "
+            raise InputError(f"topic {ros_name!r}: give its message type (known by default: "
                              f"{', '.join(TOPIC_TYPES)})")
         name = dds_topic(ros_name, self.remap)
         if name in self._topics:
             topic, known = self._topics[name]
             if known is not cls:
-                raise ValueError(f"topic {ros_name!r}: already {ros_type_name(known)}, "
+                raise InputError(f"topic {ros_name!r}: already {ros_type_name(known)}, "
                                  f"not {ros_type_name(cls)}")
             return topic, cls
         topic = Topic(self.dp, name, cls)

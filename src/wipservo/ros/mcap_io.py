@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..errors import InputError
 from ..sim.result import SimResult
 from . import frames as fr
 from .cdr import FAST_ENCODERS
@@ -141,7 +142,7 @@ def _robot_geometry(res: SimResult) -> tuple[float, float]:
     try:
         return float(robot["wheel_radius"]), float(robot["track_width"])
     except (KeyError, TypeError, ValueError):
-        raise ValueError("run record: meta has no robot wheel_radius / track_width") from None
+        raise InputError("run record: meta has no robot wheel_radius / track_width") from None
 
 
 def _camera(res: SimResult) -> dict[str, Any] | None:
@@ -381,7 +382,7 @@ def write_mcap(runs: SimResult | Mapping[str, SimResult], path: str | Path, *,
     from .._atomic import atomic_path
 
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise ValueError(f"every = {every!r}: expected an integer >= 1")
+        raise InputError(f"every = {every!r}: expected an integer >= 1")
     named = {"": runs} if isinstance(runs, SimResult) else dict(runs)
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:

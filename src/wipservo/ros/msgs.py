@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 
+from ..errors import InputError
+
 __all__ = ["MSG_DEFINITIONS", "msgdef", "dependencies", "PRIMITIVES"]
 
 PRIMITIVES = frozenset({
@@ -116,7 +118,7 @@ def _field_types(text: str) -> list[str]:
             continue
         m = _FIELD.match(line)
         if m is None:
-            raise ValueError(f"malformed .msg line {line!r}")
+            raise InputError(f"malformed .msg line {line!r}")
         if m.group(1) not in PRIMITIVES:
             out.append(m.group(1))
     return out

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..sim import layout as lay
 from ..sim.episode import end_message, init_state, new_records, tick
 from ..sim.result import SimResult
@@ -80,11 +81,11 @@ class RobotOptions:
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
-            raise ValueError(f"mode = {self.mode!r}: allowed {', '.join(MODES)}")
+            raise InputError(f"mode = {self.mode!r}: allowed {', '.join(MODES)}")
         for name in ("watchdog_s", "speed", "wait_host_s", "v_max", "omega_max"):
             val = getattr(self, name)
             if not (isinstance(val, int | float) and math.isfinite(val) and val > 0):
-                raise ValueError(f"{name} = {val!r}: allowed a number > 0")
+                raise InputError(f"{name} = {val!r}: allowed a number > 0")
 
 
 def _new_run(setup: TaskSetup) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -41,6 +41,7 @@ from numba import njit, prange, types
 from numba.extending import overload, register_jitable
 
 from .. import _jitable
+from ..errors import InputError
 from . import _cache
 from . import episode as _episode
 from . import imaging as _imaging
@@ -412,7 +413,7 @@ def hooks(ctrl: Any = None, camera: str | None = None) -> tuple[Any, Any]:
     the jitted camera of an episode's ``jit_camera`` code (``"roi"``) or the stand-in
     (compiled kernels, :class:`_Lazy`, resolved by :func:`call_kernel`)."""
     if camera not in (None, "roi"):
-        raise ValueError(f"jit_camera = {camera!r}: allowed None, 'roi'")
+        raise InputError(f"jit_camera = {camera!r}: allowed None, 'roi'")
     return (ctrl if ctrl is not None else no_controller_jit,
             roi_camera_jit if camera == "roi" else no_camera_jit)
 

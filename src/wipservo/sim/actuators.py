@@ -39,6 +39,7 @@ import numpy as np
 
 from ..dynamics.integrate import disturbance_forces
 from ..dynamics.state import S_RHO
+from ..errors import InputError
 from ..params import WIPParams
 from ..params._validate import check_positive_or_inf, check_real, check_unknown_keys
 
@@ -156,7 +157,7 @@ class ActuatedWIPPlant:
         self.pushes = tuple(pushes)
         for p in self.pushes:
             if not isinstance(p, Push):
-                raise ValueError(f"pushes: expected Push objects, got {p!r}")
+                raise InputError(f"pushes: expected Push objects, got {p!r}")
         self.slope = check_real("ActuatedWIPPlant", "slope", slope, low=-0.5, high=0.5,
                                 low_inclusive=True, high_inclusive=False)
         self.slope_heading = check_real("ActuatedWIPPlant", "slope_heading", slope_heading)

@@ -16,6 +16,7 @@ flat arrays, whose fields are declared here once, with names and units:
 The offsets are module constants (numba folds them into the compiled code); the
 variable-length tails (latency ring in ``X``, pushes in ``P``) start at the end of their
 fixed blocks and are sized by ``I``. Column names, info keys and status messages come
+from ..errors import InputError
 from these declarations only.
 """
 

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..dynamics.state import N_STATE, STATE_NAMES, WIPState
+from ..errors import InputError
 from . import layout as lay
 from .config import SimConfig
 from .episode import end_message
@@ -29,7 +30,7 @@ def state_array(state0: WIPState | np.ndarray | None) -> np.ndarray:
     s = state0.to_array() if isinstance(state0, WIPState) else (
         np.zeros(N_STATE) if state0 is None else np.array(state0, dtype=float))
     if s.shape != (N_STATE,) or not np.all(np.isfinite(s)):
-        raise ValueError(f"state0: expected {N_STATE} finite values {STATE_NAMES}, got {s}")
+        raise InputError(f"state0: expected {N_STATE} finite values {STATE_NAMES}, got {s}")
     return s
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..control.servo import ServoMeasurement, SwitchedServoController
+from ..errors import InputError
 from . import layout as lay
 from . import packers
 from .config import SimConfig
@@ -102,7 +103,7 @@ class ReferenceHook:
         code = lay.ST_RUNNING
         if upd.status is not None:
             if upd.status not in STATUSES:
-                raise ValueError(f"reference source returned status {upd.status!r}: allowed "
+                raise InputError(f"reference source returned status {upd.status!r}: allowed "
                                  f"{', '.join(STATUSES)}")
             code = lay.STATUS_CODES[upd.status]
             self.message = upd.message or f"{upd.status} at t = {t:.3f} s"
@@ -206,7 +207,7 @@ def _as_source(reference: Any) -> Any:
     try:
         v, w = reference
     except (TypeError, ValueError):
-        raise ValueError(f"reference = {reference!r}: expected (v_d, omega_d), a function "
+        raise InputError(f"reference = {reference!r}: expected (v_d, omega_d), a function "
                          "of time or a ReferenceSource") from None
     return ConstantReference(v, w)
 
@@ -248,7 +249,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     else:
         for attr in ("step", "name", "input_names", "needs_controller"):
             if not hasattr(plant, attr):
-                raise ValueError(f"plant: {type(plant).__name__} has no {attr!r} (a plant "
+                raise InputError(f"plant: {type(plant).__name__} has no {attr!r} (a plant "
                                  "needs step(s, u, dt), name, input_names, needs_controller)")
         # an external plant: the loop's rules (saturation, fall) use its declared limits
         I[lay.I_PLANT] = lay.PLANT_WIP if plant.needs_controller else lay.PLANT_UNICYCLE
@@ -266,10 +267,10 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
     P[lay.P_CPA:lay.P_CPA + 21] = P[lay.P_PA:lay.P_PA + 21]
     if controller is None:
         if plant.needs_controller:
-            raise ValueError(f"controller: plant {plant.name!r} needs a balance controller")
+            raise InputError(f"controller: plant {plant.name!r} needs a balance controller")
         I[lay.I_CTRL] = lay.CTRL_NONE
     elif not plant.needs_controller:
-        raise ValueError(f"controller: plant {plant.name!r} takes the velocity command "
+        raise InputError(f"controller: plant {plant.name!r} takes the velocity command "
                          "directly (no balance controller)")
     else:
         ck = _packer(controller)
@@ -287,7 +288,7 @@ def build_episode(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0
             python_only.append(f"controller: {type(controller).__name__} is a Python "
                                "callable (a numba-jitted function compiles)")
         else:
-            raise ValueError(f"controller: {controller!r} is not callable")
+            raise InputError(f"controller: {controller!r} is not callable")
     # sensors
     if sensors is not None:
         sk = _packer(sensors)

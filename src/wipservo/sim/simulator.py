@@ -18,6 +18,7 @@ import numpy as np
 
 from ..control.servo import ServoMeasurement
 from ..dynamics.state import WIPState
+from ..errors import InputError
 from . import layout as lay
 from .config import SimConfig
 from .episode import end_message, init_state, new_records, record_row, tick
@@ -76,7 +77,7 @@ class Simulator:
                  reference: Any = (0.0, 0.0), config: SimConfig | None = None,
                  sensors: Any = None, meta: dict[str, Any] | None = None) -> None:
         if plant.needs_controller and controller is None:
-            raise ValueError(f"controller: plant {plant.name!r} needs a balance controller")
+            raise InputError(f"controller: plant {plant.name!r} needs a balance controller")
         self.plant = plant
         self.controller = controller
         if isinstance(reference, ReferenceSource):
@@ -223,7 +224,7 @@ class Simulator:
         """End the run now with ``status`` (e.g. an environment's own goal test), recording
         the current state; later :meth:`step` calls return this status."""
         if status not in STATUSES:
-            raise ValueError(f"status = {status!r}: allowed {', '.join(STATUSES)}")
+            raise InputError(f"status = {status!r}: allowed {', '.join(STATUSES)}")
         self._check()
         if self.status is None:
             X = self._X
@@ -253,7 +254,7 @@ class Simulator:
         """
         self._check()
         if self._ep.frame_kind != "visual":
-            raise ValueError("observe_frame: the reference source is not a VisualServoSource")
+            raise InputError("observe_frame: the reference source is not a VisualServoSource")
         X = self._X.copy()
         P = self._ep.P
         measure_frame(P, self._ep.I, X, self.t, self._camera_hook)
@@ -305,7 +306,7 @@ def simulate(plant: Any, controller: Any = None, state0: WIPState | np.ndarray |
         ``sensors``, ``meta`` (as for :class:`Simulator`).
     """
     if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+        raise InputError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
     if engine != "python":
         from .compiled import run_compiled
 

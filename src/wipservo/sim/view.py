@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import CameraParams, ImageParams, LandmarkParams, WIPParams
 from . import layout as lay
 from .episode import init_state
@@ -75,7 +76,7 @@ def render_view(state: np.ndarray, *, robot: object = None, camera: object = Non
 
     s = np.asarray(state, dtype=float).reshape(-1)
     if s.shape != (9,) or not np.all(np.isfinite(s)):
-        raise ValueError(f"state = {state!r}: expected 9 finite numbers "
+        raise InputError(f"state = {state!r}: expected 9 finite numbers "
                          "(x, y, psi, rho, v, omega, rho_dot, phi_r, phi_l)")
     robot, camera, landmark, image, P, I = pack_view(robot, camera, landmark, image)
     X = init_state(P, I, s, int(seed))

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params import CameraParams, ImageParams, WIPParams
 from ..params._validate import check_int, check_real, check_unknown_keys
 from ..params.declare import param, validate
@@ -248,10 +249,10 @@ class VisualServoSource:
                  image: ImageParams | None = None, goal: GoalTolerance | None = None
                  ) -> None:
         if method not in FEATURE_METHODS:
-            raise ValueError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
+            raise InputError(f"method = {method!r}: allowed {', '.join(FEATURE_METHODS)}")
         theta_source = {"simulator": "true"}.get(theta_source, theta_source)
         if theta_source not in ("image", "true"):
-            raise ValueError(f"theta_source = {theta_source!r}: allowed 'image' or 'true' "
+            raise InputError(f"theta_source = {theta_source!r}: allowed 'image' or 'true' "
                              "(the simulator's value)")
         self.servo, self.camera, self.landmark, self.robot = servo, camera, landmark, robot
         self.method, self.theta_source = method, theta_source
@@ -261,13 +262,13 @@ class VisualServoSource:
         self.theta_tracking = theta_tracking or ThetaTracking()
         self.image = image or ImageParams()
         if self.image.rendered and self.noise.pixel_std > 0.0:
-            raise ValueError(f"noise.pixel_std = {self.noise.pixel_std:g}: does not apply to "
+            raise InputError(f"noise.pixel_std = {self.noise.pixel_std:g}: does not apply to "
                              f"camera.image.model = {self.image.model!r} (its pixel noise "
                              "is in the image: camera.image.read_noise, plate_flux, "
                              "exposure); allowed 0")
         if (self.image.rendered and landmark.form == "spheres"
                 and self.image.background_level <= landmark.dot_reflectance):
-            raise ValueError(f"camera.image.background_level = {self.image.background_level:g}"
+            raise InputError(f"camera.image.background_level = {self.image.background_level:g}"
                              f": the balls (landmark.dot_reflectance = "
                              f"{landmark.dot_reflectance:g}) must be darker than the "
                              "background they are seen against; allowed above "

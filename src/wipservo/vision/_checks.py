@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params._validate import check_real
 
 __all__ = ["check_focal", "check_depth", "as_float_array"]
@@ -23,13 +24,13 @@ def check_depth(owner: str, Z: Any) -> np.ndarray:
     try:
         arr = np.asarray(Z, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{owner}.Z = {Z!r}: expected finite depth(s) > 0 [m]") from exc
+        raise InputError(f"{owner}.Z = {Z!r}: expected finite depth(s) > 0 [m]") from exc
     bad = ~(np.isfinite(arr) & (arr > 0.0))
     if np.any(bad):
         first = arr[bad].flat[0] if arr.ndim else float(arr)
         where = ("" if arr.ndim == 0
                  else f" (first bad entry at index {np.argwhere(bad)[0].tolist()})")
-        raise ValueError(
+        raise InputError(
             f"{owner}.Z = {first!r}{where}: expected finite depth(s) > 0 along the optical "
             "axis [m]"
         )
@@ -41,4 +42,4 @@ def as_float_array(owner: str, name: str, value: Any) -> np.ndarray:
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{owner}.{name} = {value!r}: expected real number(s)") from exc
+        raise InputError(f"{owner}.{name} = {value!r}: expected real number(s)") from exc

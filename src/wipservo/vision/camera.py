@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..errors import InputError
 from ..params._validate import check_real
 from ._checks import as_float_array, check_focal
 
@@ -148,7 +149,7 @@ def project_world_points(
                               low_inclusive=True)
     P = as_float_array("project_world_points", "points", points)
     if P.ndim < 1 or P.shape[-1] != 3:
-        raise ValueError(
+        raise InputError(
             f"project_world_points.points: expected shape (..., 3), got {P.shape}")
     x, y, psi, rho = (as_float_array("project_world_points", k, v) for k, v in
                       (("x", x), ("y", y), ("psi", psi), ("rho", rho)))
@@ -191,7 +192,7 @@ def project_points(points: Any, state: Any, camera: Any, robot: Any) -> Projecti
     """
     s = as_float_array("project_points", "state", state)
     if s.ndim < 1 or s.shape[-1] < 4:
-        raise ValueError(f"project_points.state: expected shape (..., 9), got {s.shape}")
+        raise InputError(f"project_points.state: expected shape (..., 9), got {s.shape}")
     P = as_float_array("project_points", "points", points)
     extra = (None,) * (P.ndim - 1)
     idx = (Ellipsis,) + extra

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ._checks import as_float_array, check_focal
 
 __all__ = ["pitch_correct", "PITCH_METHODS"]
@@ -59,7 +60,7 @@ def pitch_correct(
     """
     lam = check_focal("pitch_correct", focal_px)
     if method not in PITCH_METHODS:
-        raise ValueError(
+        raise InputError(
             f"pitch_correct.method = {method!r}: expected one of {', '.join(PITCH_METHODS)}")
     h = as_float_array("pitch_correct", "h", h)
     n = as_float_array("pitch_correct", "n", n)

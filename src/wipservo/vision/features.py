@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params._validate import check_real
 from ..params.landmark import LandmarkParams
 from . import _kernels
@@ -131,14 +132,14 @@ def h_only_ibvs(h: Any, h_star: Any, Z: Any, focal_px: float, gain: float = 1.0
     k = check_real("h_only_ibvs", "gain", gain, low=0.0)
     L = h_only_interaction_matrix(h, Z, focal_px)
     if L.shape[-2] < 2:
-        raise ValueError(f"h_only_ibvs.h: need at least 2 features, got {L.shape[-2]}")
+        raise InputError(f"h_only_ibvs.h: need at least 2 features, got {L.shape[-2]}")
     e = as_float_array("h_only_ibvs", "h", h) - as_float_array("h_only_ibvs", "h_star", h_star)
     e = np.broadcast_to(e, L.shape[:-1])
     if L.shape[-2] == 2:
         det = L[..., 0, 0] * L[..., 1, 1] - L[..., 0, 1] * L[..., 1, 0]
         scale = np.abs(L[..., 0, 0] * L[..., 1, 1]) + np.abs(L[..., 0, 1] * L[..., 1, 0])
         if np.any(~(np.abs(det) > 1e-12 * scale)):
-            raise ValueError("h_only_ibvs.h: L_h is singular (features with equal h, or "
+            raise InputError("h_only_ibvs.h: L_h is singular (features with equal h, or "
                              "h1 h2 = lambda^2); choose two dots with distinct h")
         return -k * np.linalg.solve(L, e[..., None])[..., 0]
     return -k * (np.linalg.pinv(L) @ e[..., None])[..., 0]
@@ -232,7 +233,7 @@ def theta_error_from_features(
     lam = check_focal("theta_error_from_features", focal_px)
     h = as_float_array("theta_error_from_features", "h_corrected", h_corrected)
     if h.shape != (len(DOT_LABELS),):
-        raise ValueError(f"theta_error_from_features.h_corrected: expected shape (5,), "
+        raise InputError(f"theta_error_from_features.h_corrected: expected shape (5,), "
                          f"got {h.shape}")
     hp = 0.5 * (h[PLUS_COLUMN[0]] + h[PLUS_COLUMN[1]])
     hm = 0.5 * (h[MINUS_COLUMN[0]] + h[MINUS_COLUMN[1]])
@@ -303,11 +304,11 @@ def features_over_trajectory(
         Arrays with a leading time axis of length T (T = 1 for a single state).
     """
     if method not in PITCH_METHODS:
-        raise ValueError(f"features_over_trajectory.method = {method!r}: expected one of "
+        raise InputError(f"features_over_trajectory.method = {method!r}: expected one of "
                          f"{', '.join(PITCH_METHODS)}")
     s = np.atleast_2d(as_float_array("features_over_trajectory", "states", states))
     if s.ndim != 2 or s.shape[1] < 4:
-        raise ValueError(f"features_over_trajectory.states: expected shape (T, 9), "
+        raise InputError(f"features_over_trajectory.states: expected shape (T, 9), "
                          f"got {s.shape}")
     lm = LandmarkParams() if landmark is None else landmark
     pts = landmark_points(lm, camera, robot_params)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..params._validate import check_real
 from ..params.landmark import LandmarkParams
 from ._checks import as_float_array
@@ -64,7 +65,7 @@ def landmark_dots(centre_xyz: Any, facing: float, size: float) -> np.ndarray:
     """
     c = as_float_array("landmark_dots", "centre_xyz", centre_xyz)
     if c.shape != (3,):
-        raise ValueError(f"landmark_dots.centre_xyz: expected shape (3,), got {c.shape}")
+        raise InputError(f"landmark_dots.centre_xyz: expected shape (3,), got {c.shape}")
     facing = check_real("landmark_dots", "facing", facing)
     size = check_real("landmark_dots", "size", size, low=0.0)
     t = np.array([-math.sin(facing), math.cos(facing), 0.0])

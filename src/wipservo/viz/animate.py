@@ -39,6 +39,7 @@ from matplotlib.patches import Circle, Polygon, Rectangle
 from .._atomic import atomic_path
 from ..control.servo import MODE_NAMES
 from ..dynamics.state import S_PSI, S_RHO, S_THL, S_THR, S_V, S_X, S_Y
+from ..errors import InputError
 from ..sim.result import SimResult
 from .annulus_plots import PLANT_STYLE, draw_scene
 
@@ -72,9 +73,9 @@ def frame_times(t_start: float, t_end: float, fps: float, speed: float) -> np.nd
         ``t_start + k * speed / fps`` for ``k = 0 .. floor((t_end - t_start) * fps / speed)``.
     """
     if not (fps > 0 and math.isfinite(fps)):
-        raise ValueError(f"fps = {fps!r}: must be a positive finite number")
+        raise InputError(f"fps = {fps!r}: must be a positive finite number")
     if not (speed > 0 and math.isfinite(speed)):
-        raise ValueError(f"speed = {speed!r}: must be a positive finite number")
+        raise InputError(f"speed = {speed!r}: must be a positive finite number")
     span = max(0.0, float(t_end) - float(t_start))
     n = int(math.floor(span * fps / speed + 1e-9)) + 1
     return float(t_start) + np.arange(n) * (speed / fps)
@@ -96,7 +97,7 @@ def frame_indices(t: np.ndarray, fps: float, speed: float) -> np.ndarray:
     """
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or len(t) == 0:
-        raise ValueError("t: need a non-empty 1-D array of record times")
+        raise InputError("t: need a non-empty 1-D array of record times")
     ft = frame_times(t[0], t[-1], fps, speed)
     idx = np.searchsorted(t, ft + 1e-9, side="right") - 1
     return np.clip(idx, 0, len(t) - 1)
@@ -555,9 +556,9 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".gif", ".mp4"):
-        raise ValueError(f"path = {str(path)!r}: the suffix must be .gif or .mp4")
+        raise InputError(f"path = {str(path)!r}: the suffix must be .gif or .mp4")
     if len(result.t) == 0:
-        raise ValueError("result: the run has no records to animate")
+        raise InputError("result: the run has no records to animate")
     exe = ffmpeg_exe() if suffix == ".mp4" else None
     if suffix == ".mp4" and exe is None:
         from .._optional import MissingDependencyError
@@ -567,10 +568,10 @@ def animate_run(result: SimResult, path: str | Path, fps: float = 25, *,
     duration = float(result.t[-1] - result.t[0])
     speed = _auto_speed(duration) if speed is None else float(speed)
     if not (speed > 0 and math.isfinite(speed)):
-        raise ValueError(f"speed = {speed!r}: must be a positive finite number")
+        raise InputError(f"speed = {speed!r}: must be a positive finite number")
     n = math.floor(duration * fps / speed + 1e-9) + 1  # before the frame times exist
     if n > max_frames:
-        raise ValueError(f"{n} frames at --fps {fps:g}, --speed {speed:g} exceed the cap "
+        raise InputError(f"{n} frames at --fps {fps:g}, --speed {speed:g} exceed the cap "
                          f"max_frames = {max_frames}: raise --speed or lower --fps")
     idx = frame_indices(result.t, fps, speed)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -643,7 +644,7 @@ def animate_from_npz(npz_path: str | Path, out_path: str | Path | None = None,
         result = SimResult.load(npz_path)
     except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile):
         # no detail from numpy: its hints (allow_pickle) do not apply to a run file
-        raise ValueError(f"{npz_path}: not a wipservo run; wipservo runs are the .npz files "
+        raise InputError(f"{npz_path}: not a wipservo run; wipservo runs are the .npz files "
                          "that wipservo run --out, wipservo reproduce and wipservo study "
                          "--out write (e.g. annulus_pfl.npz, balance_lqr.npz, "
                          "run_0003.npz)") from None

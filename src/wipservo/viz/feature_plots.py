@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..errors import InputError
 from ..params.camera import CameraParams
 from ..params.landmark import LandmarkParams
 from ..params.robot import WIPParams
@@ -63,7 +64,7 @@ def track_from_result(
                   else CameraParams.for_robot(robot))
     if landmark is None:
         if "landmark" not in meta:
-            raise ValueError("plot_fig5.landmark: the result's meta has no 'landmark'; "
+            raise InputError("plot_fig5.landmark: the result's meta has no 'landmark'; "
                              "pass landmark=LandmarkParams(...)")
         landmark = LandmarkParams.from_dict(meta["landmark"])
     return features_over_trajectory(result.states, camera, landmark, robot, method=method)
@@ -102,14 +103,14 @@ def plot_fig5(
     if isinstance(track_or_result, FeatureTrack):
         track = track_or_result
         if t is None:
-            raise ValueError("plot_fig5.t: the times are required with a FeatureTrack")
+            raise InputError("plot_fig5.t: the times are required with a FeatureTrack")
     else:
         track = track_from_result(track_or_result, camera, landmark, robot, method)
         if t is None:
             t = track_or_result.t
     t = np.asarray(t, dtype=float)
     if t.shape != track.h.shape[:1]:
-        raise ValueError(f"plot_fig5.t: expected shape {track.h.shape[:1]}, got {t.shape}")
+        raise InputError(f"plot_fig5.t: expected shape {track.h.shape[:1]}, got {t.shape}")
 
     fig = Figure(figsize=(9, 10))
     FigureCanvasAgg(fig)  # Agg canvas, independent of the pyplot backend; no plt.show

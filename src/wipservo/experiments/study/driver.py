@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ...errors import InputError
 from ...params._validate import check_int, check_real
 from ..claims import jsonable
 from .perturb import _check_applicable, parse_perturbations, sample_run_values
@@ -135,22 +136,22 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     t0 = time.perf_counter()
     n_runs = check_int("study", "n_runs", n_runs, low=1)
     if n_runs > 10**7:  # before the seeds are spawned (issue 23)
-        raise ValueError(f"study.n_runs = {n_runs}: more than the cap of 10000000 runs")
+        raise InputError(f"study.n_runs = {n_runs}: more than the cap of 10000000 runs")
     seed = check_int("study", "seed", seed, low=0)
     if seed > 2**64 - 1:
-        raise ValueError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^64 - 1]")
+        raise InputError(f"study.seed = {seed}: out of range, allowed integer in [0, 2^64 - 1]")
     n_worst = check_int("study", "n_worst", n_worst, low=0)
     n_jobs = check_int("study", "n_jobs", n_jobs, low=1)
     if chunk_size is not None:
         chunk_size = check_int("study", "chunk_size", chunk_size, low=1)
     theta_tol = check_real("study", "theta_tol", theta_tol, low=0.0, high=math.pi)
     if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+        raise InputError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
     if scheduler not in SCHEDULERS:
-        raise ValueError(f"scheduler = {scheduler!r}: allowed {', '.join(SCHEDULERS)}")
+        raise InputError(f"scheduler = {scheduler!r}: allowed {', '.join(SCHEDULERS)}")
     for e in export:
         if e not in EXPORTS:
-            raise ValueError(f"export = {e!r}: allowed {', '.join(EXPORTS)}")
+            raise InputError(f"export = {e!r}: allowed {', '.join(EXPORTS)}")
     from ..schema import check_physics, check_tables
 
     if scenario in STUDY_SCENARIOS:
@@ -163,7 +164,7 @@ def run_study(scenario: str = "annulus", plant: str = "pfl", n_runs: int = 20,
     _check_applicable(scenario, plant, list(dists))
     model = base.get("camera.image", {}).get("model", "points")
     if scenario == "annulus" and model != "points" and "pixel_std" in dists:
-        raise ValueError(f"perturbations.pixel_std: does not apply to camera.image.model = "
+        raise InputError(f"perturbations.pixel_std: does not apply to camera.image.model = "
                          f"{model!r} (its pixel noise is in the image: camera.image."
                          "read_noise, plate_flux, exposure; the estimator's assumption is "
                          "camera.image.centroid_std)")

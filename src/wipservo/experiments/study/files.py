@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ...errors import InputError
 from ...params._validate import check_unknown_keys
 from ...sim import SimResult
 from .results import STUDY_FORMAT, runs_dataframe
@@ -31,11 +32,11 @@ def load_study(study_dir: str | Path) -> LoadedStudy:
     data = json.loads(p.read_text())
     fmt = data.get("format")
     if fmt == "wipservo-study-1":
-        raise ValueError(f"{p}: a study of format 1 (wipservo before the one-loop engine, "
+        raise InputError(f"{p}: a study of format 1 (wipservo before the one-loop engine, "
                          "whose noise came from another generator): its runs cannot be "
                          f"replayed by this version; re-run the study (format {STUDY_FORMAT})")
     if fmt != STUDY_FORMAT:
-        raise ValueError(f"{p}: not a wipservo study file (format {fmt!r})")
+        raise InputError(f"{p}: not a wipservo study file (format {fmt!r})")
     return LoadedStudy(data)
 
 
@@ -54,7 +55,7 @@ def replay_run(study_dir: str | Path, index: int, engine: str | None = None) -> 
     data = load_study(study_dir)
     rows = {r["index"]: r for r in data["runs"]}
     if index not in rows:
-        raise ValueError(f"index = {index!r}: out of range, allowed 0 .. {len(rows) - 1}")
+        raise InputError(f"index = {index!r}: out of range, allowed 0 .. {len(rows) - 1}")
     row = rows[index]
     return run_one(data["scenario"], data["plant"], row["values"], row["seed"],
                    base=data["base"], engine=engine or row.get("engine", "python"))

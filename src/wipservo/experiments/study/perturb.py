@@ -147,20 +147,20 @@ def _parse_one(key: str, spec: Any) -> _Dist:
         allowed = {"uniform": {"low", "high"}, "normal": {"mean", "std"},
                    "choice": {"values"}}
         if dist not in allowed:
-            raise ValueError(f"perturbations.{key}.dist = {dist!r}: allowed "
+            raise InputError(f"perturbations.{key}.dist = {dist!r}: allowed "
                              f"{', '.join(allowed)}")
         check_unknown_keys(f"perturbations.{key}", spec, allowed[dist])
         missing = sorted(allowed[dist] - set(spec))
         if missing:
-            raise ValueError(f"perturbations.{key}: {dist} needs {', '.join(missing)}")
+            raise InputError(f"perturbations.{key}: {dist} needs {', '.join(missing)}")
         if dist == "choice":
             vals = spec["values"]
             if not isinstance(vals, (list, tuple)) or not vals:
-                raise ValueError(f"perturbations.{key}.values = {vals!r}: expected a "
+                raise InputError(f"perturbations.{key}.values = {vals!r}: expected a "
                                  "non-empty list")
             return _Dist(key, "choice", tuple(_check_value(key, v) for v in vals))
         if kind == "bool":
-            raise ValueError(f"perturbations.{key}: a boolean takes a value or a choice, "
+            raise InputError(f"perturbations.{key}: a boolean takes a value or a choice, "
                              f"not {dist}")
         if dist == "uniform":
             return _uniform(key, spec["low"], spec["high"])
@@ -170,7 +170,7 @@ def _parse_one(key: str, spec: Any) -> _Dist:
         return _Dist(key, "normal", (mean, std))
     if isinstance(spec, (list, tuple)):
         if len(spec) != 2 or kind == "bool":
-            raise ValueError(f"perturbations.{key} = {list(spec)!r}: expected [low, high] "
+            raise InputError(f"perturbations.{key} = {list(spec)!r}: expected [low, high] "
                              "(uniform) or a table {dist = ...}")
         return _uniform(key, spec[0], spec[1])
     return _Dist(key, "fixed", (_check_value(key, spec),))
@@ -179,7 +179,7 @@ def _parse_one(key: str, spec: Any) -> _Dist:
 def _uniform(key: str, low: Any, high: Any) -> _Dist:
     lo, hi = _check_value(key, low), _check_value(key, high)
     if hi < lo:
-        raise ValueError(f"perturbations.{key}: low = {lo!r} exceeds high = {hi!r}")
+        raise InputError(f"perturbations.{key}: low = {lo!r} exceeds high = {hi!r}")
     return _Dist(key, "uniform", (lo, hi))
 
 

@@ -68,7 +68,7 @@ def clopper_pearson(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     n = check_int("clopper_pearson", "n", n, low=1)
     k = check_int("clopper_pearson", "successes", successes, low=0)
     if k > n:
-        raise ValueError(f"clopper_pearson.successes = {k}: out of range, allowed [0, {n}]")
+        raise InputError(f"clopper_pearson.successes = {k}: out of range, allowed [0, {n}]")
     conf = check_real("clopper_pearson", "confidence", confidence, low=0.0, high=1.0,
                       high_inclusive=False)
     a = 1.0 - conf

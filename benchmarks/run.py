@@ -16,7 +16,9 @@ d. MuJoCo: an MJCF of the same robot (body + two wheel bodies on hinge joints, c
    wheels on a ground plane with friction contact), ``mj_step`` alone and with the LQR
    law in Python;
 e. the parallel batch kernel against ``mujoco.rollout`` (open-loop controls, all cores);
-f. a 1,000-run realistic annulus study (``run_study``, 2 jobs, compiled runs).
+f. a 1,000-run realistic annulus study (``run_study``, 2 jobs, compiled runs);
+h. the Gymnasium environments (``envs_bench.py``): CartPole-v1, WIPBalance-v0 and
+   WIPServo-v0 on the interpreted and the compiled tick, the native vector environments.
 """
 
 from __future__ import annotations
@@ -455,6 +457,9 @@ def main(argv: list[str] | None = None) -> int:
     bench_batch(rows, args.quick)
     info.update(bench_study(rows, args.quick))
     info.update(bench_camera(rows, args.quick))
+    from envs_bench import bench_envs
+
+    info.update(bench_envs(rows, args.quick, _row))
     info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     by = {r["name"]: r for r in rows}
     ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)

@@ -19,7 +19,11 @@ CASES = {
     "05_gym_env.py": ["gym_balance_episode.png", "gym_balance_frame.png", "gym_servo.gif"],
     "06_jitted_controller.py": ["jitted_controller.png"],
     "07_rendered_camera.py": ["landmark_view.png"],
+    "08_ppo_balance.py": ["ppo_balance.json", "ppo_balance.png"],
 }
+#: Extra environment and a timeout sized for a cold compile on a loaded 2-core machine
+#: (the vector environment's kernels compile once, about a minute or two).
+SMOKE = {"08_ppo_balance.py": ({"WIPSERVO_EXAMPLE_SMOKE": "1"}, 900)}
 
 
 def test_every_example_is_covered():
@@ -31,9 +35,12 @@ def test_every_example_is_covered():
 @pytest.mark.parametrize("script", sorted(CASES))
 def test_example_runs(script, tmp_path):
     out = tmp_path / "out"
-    env = {**os.environ, "MPLBACKEND": "Agg"}
+    if script == "08_ppo_balance.py":
+        pytest.importorskip("stable_baselines3")
+    extra, timeout = SMOKE.get(script, ({}, 120))
+    env = {**os.environ, "MPLBACKEND": "Agg", **extra}
     proc = subprocess.run([sys.executable, str(EXAMPLES / script), str(out)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120, env=env)
+                          capture_output=True, text=True, timeout=timeout, env=env)
     assert proc.returncode == 0, proc.stderr
     for name in CASES[script]:
         f = out / name

@@ -16,6 +16,7 @@ pandas, pyarrow    pandas, pyarrow           data
 imageio_ffmpeg     imageio-ffmpeg            video
 control            control (python-control)  control
 playwright         playwright                report
+stable_baselines3  stable-baselines3         rl
 =================  ========================  ===================================
 """
 
@@ -40,6 +41,8 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "control": ("control", "control"),
     "playwright": ("playwright", "report"),
     "playwright.sync_api": ("playwright", "report"),
+    "stable_baselines3": ("stable-baselines3", "rl"),
+    "stable_baselines3.common.vec_env": ("stable-baselines3", "rl"),
 }
 
 

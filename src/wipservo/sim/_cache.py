@@ -60,6 +60,10 @@ def dependency_digest(root: Path = _PACKAGE_ROOT) -> bytes:
     return h.digest()
 
 
+#: The kernel files stamped so far and their digests (several modules define kernels).
+_TARGETS: dict[str, bytes] = {}
+
+
 def install_cache_locator(kernel_file: str, digest: bytes) -> None:
     """Stamp the cache of the kernels defined in ``kernel_file`` with ``digest``.
 
@@ -73,17 +77,19 @@ def install_cache_locator(kernel_file: str, digest: bytes) -> None:
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     if impl is None or not hasattr(impl, "_locator_classes"):  # pragma: no cover
         return
+    _TARGETS[os.path.abspath(kernel_file)] = digest
     impl._locator_classes = [c for c in impl._locator_classes
                              if not getattr(c, "_wipservo", False)]
     defaults = list(impl._locator_classes)
-    target = os.path.abspath(kernel_file)
+    targets = dict(_TARGETS)
 
     class _DependencyStampedLocator:
         _wipservo = True
 
         @classmethod
         def from_function(cls, py_func, py_file):  # noqa: ANN001, ANN206 - numba API
-            if os.path.abspath(py_file) != target:
+            digest = targets.get(os.path.abspath(py_file))
+            if digest is None:
                 return None
             for base in defaults:
                 loc = base.from_function(py_func, py_file)

@@ -30,23 +30,24 @@ import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from wipservo.envs import WIPBalanceVectorEnv
 from wipservo.envs.sb3 import SB3VecEnv
 
 N_ENVS = 64
 N_EVAL = 32
-ROUND = 65_536  # environment steps per training round
+ROUND = 32_768  # environment steps per training round
 
 
-def evaluate(model: PPO, seed: int) -> dict[str, object]:
+def evaluate(model: PPO, norm: VecNormalize, seed: int) -> dict[str, object]:
     """Deterministic episodes on fresh lanes: how many stay up, and their pitch."""
     venv = WIPBalanceVectorEnv(N_EVAL, normalized_actions=True, autoreset_mode="SameStep")
     obs, _ = venv.reset(seed=seed)
     alive = np.ones(N_EVAL, dtype=bool)
     rho = [obs[:, 0].astype(float)]
     for _ in range(venv._env.max_episode_steps):  # noqa: SLF001 - the episode length
-        act, _ = model.predict(obs, deterministic=True)
+        act, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
         obs, _, term, trunc, info = venv.step(act)
         now = obs[:, 0].astype(float)
         for i in np.flatnonzero(term | trunc):  # the lane's last observation
@@ -72,22 +73,29 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // 2))
 
-    venv = SB3VecEnv(WIPBalanceVectorEnv(N_ENVS, normalized_actions=True,
+    base = SB3VecEnv(WIPBalanceVectorEnv(N_ENVS, normalized_actions=True,
                                          autoreset_mode="SameStep"))
-    venv.seed(args.seed)
-    n_steps = 64 if smoke else 256
+    base.seed(args.seed)
+    # observations scaled by their running statistics (the reward as it is)
+    venv = VecNormalize(VecMonitor(base), norm_obs=True, norm_reward=False)
+    n_steps = 64
+    # a small initial exploration noise (std 0.37 of the torque limit): with std 1 the
+    # random torques throw the robot over before anything is learned
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=n_steps * N_ENVS // 4,
-                n_epochs=5 if smoke else 10, gamma=0.99, gae_lambda=0.95, learning_rate=3e-4,
-                ent_coef=0.0, clip_range=0.2, seed=args.seed, verbose=0, device="cpu")
+                n_epochs=10, gamma=0.99, gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0,
+                clip_range=0.2, policy_kwargs={"log_std_init": -1.0}, seed=args.seed,
+                verbose=0, device="cpu")
     round_steps = n_steps * N_ENVS if smoke else ROUND
     t0 = time.perf_counter()
-    trained, ev = 0, evaluate(model, 10_000)
+    trained, ev = 0, evaluate(model, venv, 10_000)
     while trained < args.max_steps:
         model.learn(total_timesteps=round_steps, reset_num_timesteps=False)
         trained = int(model.num_timesteps)
-        ev = evaluate(model, 10_000 + trained)
+        ev = evaluate(model, venv, 10_000 + trained)
         wall = time.perf_counter() - t0
-        print(f"{trained:>9,d} steps  {wall:7.1f} s  up {ev['up']}/{ev['n']}  "
+        lens = [e["l"] for e in model.ep_info_buffer]
+        print(f"{trained:>9,d} steps  {wall:7.1f} s  training episodes "
+              f"{np.mean(lens) if lens else 0:5.0f} steps  up {ev['up']}/{ev['n']}  "
               f"settled {ev['settled']}/{ev['n']}", flush=True)
         if smoke or ev["settled"] == ev["n"]:
             break

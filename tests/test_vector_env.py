@@ -48,12 +48,14 @@ def test_balance_compiled_equals_interpreted_noisy_sensors():
     assert res_a.meta["engine"] == "python" and res_b.meta["engine"] == "compiled"
 
 
-def test_balance_observation_is_what_a_controller_in_the_loop_measures():
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_balance_observation_is_what_a_controller_in_the_loop_measures(engine):
     """The Simulator runs the same loop with a Python controller that replays the
     agent's torques: the measured state it is handed at each control instant is the
     environment's observation, and the plant states agree bit for bit."""
     acts = _actions(80, 2, 6.0)
-    env = wenv.WIPBalanceEnv(sensors=NOISE, command=(0.2, -0.1), obs_dtype=np.float64)
+    env = wenv.WIPBalanceEnv(sensors=NOISE, command=(0.2, -0.1), obs_dtype=np.float64,
+                             engine=engine)
     obs, rew, res = _run(env, acts, 9)
     rng = gym.utils.seeding.np_random(9)[0]   # the env's draws at reset(seed=9)
     rho0 = rng.uniform(-env.rho0_max, env.rho0_max)

@@ -68,8 +68,10 @@ class EnvLoop:
         """A new run from the plant state ``s0`` (9 values or a WIPState) with the run
         seed ``seed``."""
         self.X = init_state(self.P, self.I, state_array(s0), seed)
-        self.Xc = np.empty_like(self.X)
-        self.rec, self.frames = new_records(self.P, self.I)
+        if self.Xc.shape != self.X.shape:
+            self.Xc = np.empty_like(self.X)
+            # the record arrays are reused from run to run (rows are written as recorded)
+            self.rec, self.frames = new_records(self.P, self.I)
         self.status, self.message = None, ""
         self.peek()
 

@@ -168,26 +168,39 @@ _servo_lanes = _jitmod._Lazy(  # noqa: SLF001
                                 SERVO_TYPE), parallel=True, **_OPTS)
 
 
+_WARM: set[int] = set()
+
+
+def _call(kernel: Any, *args: Any) -> Any:
+    """The kernel's first call through :func:`wipservo.sim._jit.call_kernel` (compile
+    announcement, damaged-cache rebuild), later calls straight to the dispatcher: an
+    environment step is a few microseconds, and the cold-cache probe costs more."""
+    if id(kernel) in _WARM:
+        return (kernel.dispatcher if isinstance(kernel, _jitmod._Lazy) else kernel)(*args)  # noqa: SLF001
+    out = _jitmod.call_kernel(kernel, *args)
+    _WARM.add(id(kernel))
+    return out
+
+
 def balance_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
                  frames: np.ndarray, record: bool, n_sub: int, Xc: np.ndarray) -> int:
     """Compiled: :func:`advance` (the torques already in ``P``), then :func:`peek_sense`
     into ``Xc``; the status code."""
-    return _jitmod.call_kernel(_balance_step, P, I, X, rec, frames, record, n_sub, Xc)
+    return _call(_balance_step, P, I, X, rec, frames, record, n_sub, Xc)
 
 
 def servo_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
                frames: np.ndarray, record: bool, n_sub: int, Xc: np.ndarray) -> int:
     """Compiled: :func:`advance` with :func:`agent_servo` (the command already in ``X``),
     then :func:`peek_frame` into ``Xc``; the status code."""
-    return _jitmod.call_kernel(_servo_step, P, I, X, rec, frames, record, n_sub, Xc,
-                               _agent_servo_jit.dispatcher)
+    return _call(_servo_step, P, I, X, rec, frames, record, n_sub, Xc,
+                 _agent_servo_jit.dispatcher)
 
 
 def _lanes(kernel: Any, PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,
            scratch: tuple[np.ndarray, np.ndarray], ACT: np.ndarray, ACTIVE: np.ndarray,
            n_sub: int, *hooks: Any) -> None:
-    _jitmod.call_kernel(kernel, PP, II, XX, XC, scratch[0], scratch[1], ACT, ACTIVE, n_sub,
-                        *hooks)
+    _call(kernel, PP, II, XX, XC, scratch[0], scratch[1], ACT, ACTIVE, n_sub, *hooks)
 
 
 def balance_lanes(PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,

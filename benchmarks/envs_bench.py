@@ -1,8 +1,10 @@
 """(h) The Gymnasium environments, side by side in one process: gymnasium's CartPole-v1
 (the reference of an environment step), ``WIPBalance-v0`` and ``WIPServo-v0`` on the
 interpreted and on the compiled tick, and the native vector environments on the compiled
-batch (all cores). Every row is per environment step, resets included (the policy is a
-constant action, so the balance episodes fall and reset as early in training).
+batch (all cores). Every row is per environment step, resets included. The action is
+constant: zero torques on a robot that starts exactly upright (``rho0_max=0``: it stays
+there, the episodes run to their truncation, so the rows time the step, not a fall), and
+a constant velocity command for the servo.
 
 Run alone: ``python benchmarks/envs_bench.py [--quick]``; ``benchmarks/run.py`` includes
 these rows.
@@ -59,7 +61,8 @@ def bench_envs(rows: list[dict[str, Any]], quick: bool, row: Any) -> dict[str, A
     cmd = np.array([0.3, 0.1], np.float32)
     out: dict[str, Any] = {"cartpole_us": 1e6 * t_cp}
     for name, make, act, n in (
-            ("WIPBalance-v0", lambda e: wenv.WIPBalanceEnv(engine=e), zero, 2000),
+            ("WIPBalance-v0", lambda e: wenv.WIPBalanceEnv(engine=e, rho0_max=0.0), zero,
+             2000),
             ("WIPServo-v0", lambda e: wenv.WIPServoEnv("pfl", engine=e), cmd, 200)):
         times = {}
         for eng, k in (("python", n // 4), ("compiled", n * 10)):
@@ -74,7 +77,8 @@ def bench_envs(rows: list[dict[str, Any]], quick: bool, row: Any) -> dict[str, A
         out[f"{name}_us"] = {k: 1e6 * v for k, v in times.items()}
     nthread = os.cpu_count() or 1
     for name, make, act, n_env, n in (
-            ("WIPBalanceVectorEnv", wenv.WIPBalanceVectorEnv, zero, 256, 400),
+            ("WIPBalanceVectorEnv", lambda n: wenv.WIPBalanceVectorEnv(n, rho0_max=0.0), zero,
+             256, 400),
             ("WIPServoVectorEnv", wenv.WIPServoVectorEnv, cmd, 64, 100)):
         venv = make(n_env)
         acts = np.tile(act, (n_env, 1))

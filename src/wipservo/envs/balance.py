@@ -252,10 +252,13 @@ class WIPBalanceEnv(SimEnv):
 
     def _obs(self) -> np.ndarray:
         s = self._loop.state if self.observe_true_state else self._loop.measured
-        raw = np.array([s[S_RHO], s[S_RHODOT], s[S_V], s[S_OMEGA], self.v_d - s[S_V],
-                        self.omega_d - s[S_OMEGA]])
-        raw = np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(raw, -BALANCE_OBS_HIGH, BALANCE_OBS_HIGH).astype(self.obs_dtype)
+        v, w = float(s[S_V]), float(s[S_OMEGA])
+        vals = [float(s[S_RHO]), float(s[S_RHODOT]), v, w, self.v_d - v, self.omega_d - w]
+        if not all(map(math.isfinite, vals)):  # only after a divergence
+            vals = [x if math.isfinite(x) else 0.0 for x in vals]
+        raw = np.array(vals)
+        np.clip(raw, -BALANCE_OBS_HIGH, BALANCE_OBS_HIGH, out=raw)
+        return raw.astype(self.obs_dtype)
 
     def _info(self) -> dict[str, Any]:
         return {"t": self._loop.t, "status": self._loop.status,

@@ -24,6 +24,7 @@ BALANCE_OBS_NAMES = ("rho", "rhodot", "v", "omega", "v_err", "omega_err")
 #: Observation bounds of :class:`WIPBalanceEnv` (|value| <=; values are clipped to them):
 #: rad, rad/s, m/s, rad/s, m/s, rad/s.
 BALANCE_OBS_HIGH = np.array([math.pi, 50.0, 20.0, 50.0, 40.0, 100.0])
+_HIGH = tuple(float(h) for h in BALANCE_OBS_HIGH)
 #: The statuses that terminate a balance episode.
 BALANCE_FAIL = ("fell", "diverged", "wheel_lift", "wheel_slip")
 #: Measured-state indices of the observation's first four entries.
@@ -256,9 +257,9 @@ class WIPBalanceEnv(SimEnv):
         vals = [float(s[S_RHO]), float(s[S_RHODOT]), v, w, self.v_d - v, self.omega_d - w]
         if not all(map(math.isfinite, vals)):  # only after a divergence
             vals = [x if math.isfinite(x) else 0.0 for x in vals]
-        raw = np.array(vals)
-        np.clip(raw, -BALANCE_OBS_HIGH, BALANCE_OBS_HIGH, out=raw)
-        return raw.astype(self.obs_dtype)
+        # np.clip's values, on floats (min and max return an operand: the same bits)
+        return np.array([min(max(x, -h), h) for x, h in zip(vals, _HIGH, strict=True)],
+                        dtype=self.obs_dtype)
 
     def _info(self) -> dict[str, Any]:
         return {"t": self._loop.t, "status": self._loop.status,

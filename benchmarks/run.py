@@ -20,6 +20,8 @@ f. a 1,000-run realistic annulus study (``run_study``, 2 jobs, compiled runs);
 h. time to first result: a fresh install's first ``wipservo run --scenario annulus`` (empty
    kernel cache), the same run warm, and a jitted user controller's first use
    (``--only first-result``); ``--only loop`` runs the compiled rows of (a) alone.
+i. the Gymnasium environments (``envs_bench.py``): CartPole-v1, WIPBalance-v0 and
+   WIPServo-v0 on the interpreted and the compiled tick, the native vector environments.
 """
 
 from __future__ import annotations
@@ -518,6 +520,9 @@ def main(argv: list[str] | None = None) -> int:
     bench_batch(rows, args.quick)
     info.update(bench_study(rows, args.quick))
     info.update(bench_camera(rows, args.quick))
+    from envs_bench import bench_envs
+
+    info.update(bench_envs(rows, args.quick, _row))
     info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     by = {r["name"]: r for r in rows}
     ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)

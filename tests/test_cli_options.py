@@ -371,8 +371,8 @@ def test_usage_errors_are_exit_2_in_both_settings(legacy, monkeypatch) -> None:
     assert invoke("study", "--nope").exit_code == 2
 
 
-def test_the_switch_is_on_until_the_raise_sites_move() -> None:
-    assert _errors.LEGACY_VALUEERROR_IS_INPUT is True
+def test_only_the_tools_own_errors_are_bad_input() -> None:
+    assert _errors.LEGACY_VALUEERROR_IS_INPUT is False
     assert issubclass(InputError, ValueError)
     assert issubclass(InputFileError, InputError) and issubclass(InputFileError,
                                                                  FileNotFoundError)

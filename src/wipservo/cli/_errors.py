@@ -19,11 +19,11 @@ exit      meaning
 What is bad input (exit 2): :class:`wipservo.errors.InputError` (the tool's own
 validation errors), click's usage errors, an output that cannot be written
 (:class:`~wipservo._atomic.OutputError`, a full disk, no permission), a missing optional
-package and ``--engine compiled`` with a component that cannot compile. While
-:data:`LEGACY_VALUEERROR_IS_INPUT` is true, any ``ValueError``, ``KeyError``,
-``FileNotFoundError`` or ``OSError`` counts too (as before issue 23 item 8); once the
-package raises :class:`~wipservo.errors.InputError` at every validation, the switch goes
-to false and everything else is an internal error (exit 3, naming ``--debug``).
+package and ``--engine compiled`` with a component that cannot compile. Everything else
+is an internal error (exit 3, one line naming ``--debug``): somebody else's
+``ValueError`` or ``KeyError`` is no verdict on the user's input.
+(:data:`LEGACY_VALUEERROR_IS_INPUT` set to true restores the earlier rule, under which any
+``ValueError``, ``KeyError``, ``FileNotFoundError`` or ``OSError`` counted too.)
 """
 
 from __future__ import annotations
@@ -49,8 +49,9 @@ __all__ = ["LEGACY_VALUEERROR_IS_INPUT", "EXIT_OK", "EXIT_FAILURE_STATUS", "EXIT
 #: anywhere is bad input (exit 2), as before issue 23 item 8. False: only the tool's own
 #: :class:`~wipservo.errors.InputError` (and the types listed in the module docstring) is;
 #: any other exception is an internal error (exit 3). Flip it once the package's raise
-#: sites raise :class:`~wipservo.errors.InputError`.
-LEGACY_VALUEERROR_IS_INPUT = True
+#: sites raise :class:`~wipservo.errors.InputError` (done: every validation of the package
+#: raises it, ``tools/strict_input_errors.py`` prints ``0 of N``).
+LEGACY_VALUEERROR_IS_INPUT = False
 
 #: ``OSError`` numbers that mean an output cannot be written (exit 2 in either setting).
 _OUTPUT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM,

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..dynamics.state import S_RHO, S_THL, S_THR, S_V
+from ..errors import InputError
 from ..params import WIPParams
 from ..sim import SimResult
 from ._loop import EnvLoop
@@ -26,7 +27,7 @@ END_FAIL = ("fell", "diverged", "lost_landmark", "off_goal", "wheel_lift", "whee
 def check_positive(name: str, value: Any) -> float:
     x = float(value)
     if not (x > 0 and math.isfinite(x)):
-        raise ValueError(f"{name} = {value!r}: must be a positive finite number")
+        raise InputError(f"{name} = {value!r}: must be a positive finite number")
     return x
 
 
@@ -34,13 +35,13 @@ def check_multiple(name: str, value: float, dt: float) -> None:
     """An action interval must be a whole number of plant steps (it is held over them)."""
     ratio = value / dt
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        raise ValueError(f"{name} = {value!r}: must be a positive integer multiple of "
+        raise InputError(f"{name} = {value!r}: must be a positive integer multiple of "
                          f"dt = {dt!r}")
 
 
 def check_steps(value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"max_episode_steps = {value!r}: must be an integer >= 1")
+        raise InputError(f"max_episode_steps = {value!r}: must be an integer >= 1")
     return int(value)
 
 
@@ -57,7 +58,7 @@ class SimEnv(gym.Env):  # type: ignore[misc]
 
     def _init_render(self, render_mode: str | None, action_dt: float) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode = {render_mode!r}: allowed None or "
+            raise InputError(f"render_mode = {render_mode!r}: allowed None or "
                              f"{', '.join(self.metadata['render_modes'])}")
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": max(1, int(round(1.0 / action_dt)))}

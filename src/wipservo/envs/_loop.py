@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..sim import layout as lay
 from ..sim import lockstep as _ls
 from ..sim.episode import init_state, new_records, record_row
@@ -29,12 +30,12 @@ ENGINES = ("auto", "compiled", "python")
 def resolve_engine(engine: str, ep: Episode) -> str:
     """``"compiled"`` or ``"python"`` for an environment's episode."""
     if engine not in ENGINES:
-        raise ValueError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+        raise InputError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
     reason = ep.compile_reason()
     if reason is None and ep.jit_camera is not None:
         reason = "the rendered camera (its kernel is not in the environment step)"
     if engine == "compiled" and reason is not None:
-        raise ValueError(f"engine = 'compiled': {reason}")
+        raise InputError(f"engine = 'compiled': {reason}")
     if engine == "auto":
         return "compiled" if reason is None else "python"
     return engine

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from ..control.pfl import PFLController
 from ..dynamics.state import N_STATE, S_OMEGA, S_RHO, S_RHODOT, S_V
+from ..errors import InputError
 from ..params import WIPParams
 from ..sim import ConstantReference, NoisySensors, SensorNoise, SimConfig, SimResult, WIPPlant
 from . import _loop
@@ -55,7 +56,7 @@ def state_from_observation(obs: np.ndarray) -> tuple[np.ndarray, float, float]:
     """
     o = np.asarray(obs, dtype=float)
     if o.shape != (len(BALANCE_OBS_NAMES),):
-        raise ValueError(f"obs: expected shape ({len(BALANCE_OBS_NAMES)},), got {o.shape}")
+        raise InputError(f"obs: expected shape ({len(BALANCE_OBS_NAMES)},), got {o.shape}")
     s = np.zeros(N_STATE)
     s[S_RHO], s[S_RHODOT], s[S_V], s[S_OMEGA] = o[0], o[1], o[2], o[3]
     return s, float(o[4] + o[2]), float(o[5] + o[3])
@@ -78,7 +79,7 @@ def draw_balance_reset(env: Any, rng: np.random.Generator, options: dict[str, An
     opts = dict(options or {})
     unknown = set(opts) - {"rho0", "state", "command"}
     if unknown:
-        raise ValueError(f"options: unknown keys {sorted(unknown)}; allowed "
+        raise InputError(f"options: unknown keys {sorted(unknown)}; allowed "
                          "'rho0', 'state', 'command'")
     if "command" in opts:
         v, w = opts["command"]
@@ -195,10 +196,10 @@ class WIPBalanceEnv(SimEnv):
         self.max_episode_steps = check_steps(max_episode_steps)
         self.rho0_max = float(rho0_max)
         if not (0.0 <= self.rho0_max < fall_limit):
-            raise ValueError(f"rho0_max = {rho0_max!r}: must be in [0, fall_limit)")
+            raise InputError(f"rho0_max = {rho0_max!r}: must be in [0, fall_limit)")
         if isinstance(command, str):
             if command != "random":
-                raise ValueError(f"command = {command!r}: a pair (v_d, omega_d) or 'random'")
+                raise InputError(f"command = {command!r}: a pair (v_d, omega_d) or 'random'")
             self.command: tuple[float, float] | str = command
         else:
             v, w = command
@@ -206,13 +207,13 @@ class WIPBalanceEnv(SimEnv):
         self.command_range = (float(command_range[0]), float(command_range[1]))
         wts = tuple(float(x) for x in reward_weights)
         if len(wts) != 4 or any(not (x >= 0 and math.isfinite(x)) for x in wts):
-            raise ValueError(f"reward_weights = {reward_weights!r}: four finite values >= 0")
+            raise InputError(f"reward_weights = {reward_weights!r}: four finite values >= 0")
         self.reward_weights = wts
         self.alive_bonus = float(alive_bonus)
         self.normalized_actions = bool(normalized_actions)
         self.obs_dtype = np.dtype(obs_dtype)
         if self.obs_dtype not in (np.float32, np.float64):
-            raise ValueError(f"obs_dtype = {obs_dtype!r}: float32 or float64")
+            raise InputError(f"obs_dtype = {obs_dtype!r}: float32 or float64")
         self.observe_true_state = bool(observe_true_state)
         self._init_render(render_mode, self.action_dt)
 
@@ -286,7 +287,7 @@ class WIPBalanceEnv(SimEnv):
         self._require_reset()
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,) or not (math.isfinite(a[0]) and math.isfinite(a[1])):
-            raise ValueError(f"action: expected 2 finite torques [tau_l, tau_r], got {action!r}")
+            raise InputError(f"action: expected 2 finite torques [tau_l, tau_r], got {action!r}")
         if self.normalized_actions:
             a = np.clip(a, -1.0, 1.0) * self.torque_limit
         tau = self._tau

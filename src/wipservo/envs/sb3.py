@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .._optional import require
+from ..errors import InputError
 
 _vec = require("stable_baselines3.common.vec_env", "wipservo.envs.sb3")
 
@@ -33,7 +34,7 @@ class SB3VecEnv(_vec.VecEnv):  # type: ignore[misc, name-defined]
         from gymnasium.vector import AutoresetMode
 
         if venv.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
-            raise ValueError("venv: needs autoreset_mode='SameStep' (stable-baselines3 "
+            raise InputError("venv: needs autoreset_mode='SameStep' (stable-baselines3 "
                              "resets a lane in the step that ends it)")
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space,

@@ -14,6 +14,7 @@ from ..control.lqr import LQRController
 from ..control.pfl import PFLController
 from ..control.servo import ServoMeasurement, SwitchedServoController
 from ..dynamics.state import S_OMEGA, S_V
+from ..errors import InputError
 from ..experiments.annulus import AnnulusTask, goal_image, start_state
 from ..params import CameraParams, WIPParams
 from ..sim import SimConfig, UnicyclePlant, VisualServoSource, WIPPlant
@@ -54,7 +55,7 @@ def draw_servo_task(env: Any, rng: np.random.Generator, options: dict[str, Any] 
     opts = dict(options or {})
     unknown = set(opts) - {"task"}
     if unknown:
-        raise ValueError(f"options: unknown keys {sorted(unknown)}; allowed 'task'")
+        raise InputError(f"options: unknown keys {sorted(unknown)}; allowed 'task'")
     task = opts.get("task", env.task)
     if "task" not in opts and env.randomize_start:
         jr, jt, jb = env.start_jitter
@@ -151,13 +152,13 @@ class WIPServoEnv(SimEnv):
                  engine: str = "auto", render_mode: str | None = None) -> None:
         super().__init__()
         if plant not in ("pfl", "lqr", "kinematic"):
-            raise ValueError(f"plant = {plant!r}: allowed 'pfl', 'lqr', 'kinematic'")
+            raise InputError(f"plant = {plant!r}: allowed 'pfl', 'lqr', 'kinematic'")
         self.plant_kind = plant
         self.robot = robot or WIPParams.segway_rmp200()
         self.camera = camera or CameraParams.for_robot(self.robot)
         self.task = task or AnnulusTask()
         if self.task.servo.beta_s >= self.camera.half_fov_h:
-            raise ValueError(f"task.servo.beta_s = {self.task.servo.beta_s:.4f} rad: must be "
+            raise InputError(f"task.servo.beta_s = {self.task.servo.beta_s:.4f} rad: must be "
                              f"below the camera's half field of view "
                              f"{self.camera.half_fov_h:.4f} rad")
         self.action_dt = check_positive("action_dt", action_dt)
@@ -264,7 +265,7 @@ class WIPServoEnv(SimEnv):
         self._require_reset()
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"action: expected 2 finite values [v_d, omega_d], got {action!r}")
+            raise InputError(f"action: expected 2 finite values [v_d, omega_d], got {action!r}")
         v_d = float(np.clip(a[0], -self.v_max, self.v_max))
         omega_d = float(np.clip(a[1], -self.omega_max, self.omega_max))
         status = self._advance((v_d, omega_d))

@@ -24,6 +24,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..errors import InputError
 from ..sim import layout as lay
 from ..sim import lockstep as _ls
 from ..sim.episode import init_state
@@ -51,14 +52,14 @@ class _LaneVectorEnv(VectorEnv):  # type: ignore[misc]
     def _setup(self, num_envs: int, env: Any, autoreset_mode: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
                 or num_envs < 1:
-            raise ValueError(f"num_envs = {num_envs!r}: must be an integer >= 1")
+            raise InputError(f"num_envs = {num_envs!r}: must be an integer >= 1")
         mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) \
             else autoreset_mode
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode = {autoreset_mode!r}: allowed 'NextStep' or "
+            raise InputError(f"autoreset_mode = {autoreset_mode!r}: allowed 'NextStep' or "
                              "'SameStep'")
         if env.engine != "compiled":
-            raise ValueError(f"{type(self).__name__}: the lanes run compiled only "
+            raise InputError(f"{type(self).__name__}: the lanes run compiled only "
                              f"(this configuration runs interpreted)")
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
@@ -107,7 +108,7 @@ class _LaneVectorEnv(VectorEnv):  # type: ignore[misc]
         else:
             seeds = list(seed)
             if len(seeds) != n:
-                raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
+                raise InputError(f"seed: expected {n} seeds, got {len(seeds)}")
         opts = dict(options or {})
         mask = opts.pop("reset_mask", None)
         if mask is None:
@@ -115,7 +116,7 @@ class _LaneVectorEnv(VectorEnv):  # type: ignore[misc]
         else:
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
-                raise ValueError(f"options['reset_mask']: a bool array of shape ({n},) with "
+                raise InputError(f"options['reset_mask']: a bool array of shape ({n},) with "
                                  "a True value")
         for i in np.flatnonzero(mask):
             self._reset_lane(int(i), self._lane_rng(int(i), seeds[i]), opts)
@@ -127,7 +128,7 @@ class _LaneVectorEnv(VectorEnv):  # type: ignore[misc]
     def _act_array(self, actions: Any) -> np.ndarray:
         a = np.asarray(actions, dtype=float)
         if a.shape != (self.num_envs, 2) or not np.all(np.isfinite(a)):
-            raise ValueError(f"actions: expected {self.num_envs} x 2 finite values, got shape "
+            raise InputError(f"actions: expected {self.num_envs} x 2 finite values, got shape "
                              f"{a.shape}")
         return a
 
@@ -282,7 +283,7 @@ class WIPServoVectorEnv(_LaneVectorEnv):
     def _reset_lane(self, i: int, rng: np.random.Generator, options: dict[str, Any] | None
                     ) -> None:
         if options and "task" in options:
-            raise ValueError("options: 'task' is not supported by the vector environment "
+            raise InputError("options: 'task' is not supported by the vector environment "
                              "(make it with task=...)")
         from ..experiments.annulus import start_state
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._atomic import atomic_path
+from ..errors import InputFileError
 
 __all__ = ["chromium_path", "check_report", "PageCheck", "WIDTHS", "CHROMIUM_ARGS"]
 
@@ -120,10 +121,10 @@ def check_report(html: str | Path, widths: Sequence[int] = WIDTHS, *,
                        "report_check)")
     path = Path(html).resolve()
     if not path.is_file():
-        raise FileNotFoundError(f"{str(path)!r}: no such report")
+        raise InputFileError(f"{str(path)!r}: no such report")
     exe = chromium_path()
     if exe is None or not os.path.exists(exe):
-        raise FileNotFoundError("no Chromium found (set $WIPSERVO_CHROMIUM, or install "
+        raise InputFileError("no Chromium found (set $WIPSERVO_CHROMIUM, or install "
                                 "Debian's chromium: apt-get install chromium)")
     out: list[PageCheck] = []
     with sync_api.sync_playwright() as pw:

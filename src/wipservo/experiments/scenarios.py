@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .._atomic import ensure_writable_dir, save_figure, write_json
-from ..errors import InputError
+from ..errors import InputError, InputFileError
 from ..params import WIPParams
 from .annulus import PLANTS
 from .assemble import ScenarioSpec, build_annulus
@@ -55,7 +55,7 @@ def read_toml(path: Path, what: str) -> dict[str, Any]:
     naming the file and the line."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{what} {str(path)!r} not found"
+        raise InputFileError(f"{what} {str(path)!r} not found"
                                 + (" (it is a folder)" if path.is_dir() else ""))
     try:
         raw = path.read_bytes()

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .._atomic import OutputError, create_shared_file
-from ..errors import InputError
+from ..errors import InputError, InputFileError
 
 __all__ = ["STORE_NAME", "STORE_FORMAT", "RunStore", "StoreMismatchError", "OUR_FILES",
            "prepare_out_dir", "finish_out_dir", "clear_worst_runs", "read_store",
@@ -454,7 +454,7 @@ def read_store(path: str | Path) -> tuple[dict[str, str], list[dict[str, Any]]]:
     """
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"{str(p)!r} not found (not a run store)")
+        raise InputFileError(f"{str(p)!r} not found (not a run store)")
     try:
         conn = sqlite3.connect(f"file:{p}?mode=ro", uri=True)
     except sqlite3.Error as exc:

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..control.servo import M_MODE, M_SWITCHES, MODE_NAMES
 from ..dynamics.state import N_STATE, WIPState
+from ..errors import InputError
 from . import layout as lay
 from .config import SimConfig
 from .episode import end_message, init_state, new_records
@@ -231,7 +232,7 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
         S0 = np.array([state_array(s) for s in states0]) if not isinstance(
             states0, np.ndarray) else np.array(states0, dtype=float)
         if S0.ndim != 2 or S0.shape[1] != N_STATE or not np.all(np.isfinite(S0)):
-            raise ValueError(f"states0: expected shape (N, {N_STATE}) finite, got {S0.shape}")
+            raise InputError(f"states0: expected shape (N, {N_STATE}) finite, got {S0.shape}")
         n_ep = S0.shape[0]
     else:
         lens = [len(x) for x, is_list in zip((plant, controller, reference, config, sensors),
@@ -245,7 +246,7 @@ def run_batch(plant: Any, controller: Any = None, reference: Any = (0.0, 0.0),
     cfgs = _per_episode(config or SimConfig(), n_ep, lists["config"])
     sens = _per_episode(sensors, n_ep, lists["sensors"])
     if seeds is not None and len(seeds) != n_ep:
-        raise ValueError(f"seeds: expected {n_ep} seeds, got {len(seeds)}")
+        raise InputError(f"seeds: expected {n_ep} seeds, got {len(seeds)}")
     packed: dict[tuple[int, ...], Episode] = {}
     eps: list[Episode] = []
     for i in range(n_ep):
@@ -278,10 +279,10 @@ def run_batch_packed(episodes: Sequence[Episode], S0: np.ndarray, seeds: Sequenc
     n = len(episodes)
     S0 = np.ascontiguousarray(S0, dtype=float)
     if S0.shape != (n, N_STATE) or len(seeds) != n:
-        raise ValueError(f"run_batch_packed: {n} episodes, S0 {S0.shape}, {len(seeds)} seeds")
+        raise InputError(f"run_batch_packed: {n} episodes, S0 {S0.shape}, {len(seeds)} seeds")
     jits = {(id(ep.jit_controller), ep.jit_camera) for ep in episodes}
     if len(jits) > 1:
-        raise ValueError("run_batch_packed: all lanes must share the jitted controller "
+        raise InputError("run_batch_packed: all lanes must share the jitted controller "
                          "and the camera model")
     n_p = max(len(ep.P) for ep in episodes)
     xs = [init_state(ep.P, ep.I, S0[i], seeds[i]) for i, ep in enumerate(episodes)]

@@ -39,7 +39,7 @@ from matplotlib.patches import Circle, Polygon, Rectangle
 from .._atomic import atomic_path
 from ..control.servo import MODE_NAMES
 from ..dynamics.state import S_PSI, S_RHO, S_THL, S_THR, S_V, S_X, S_Y
-from ..errors import InputError
+from ..errors import InputError, InputFileError
 from ..sim.result import SimResult
 from .annulus_plots import PLANT_STYLE, draw_scene
 
@@ -639,7 +639,7 @@ def animate_from_npz(npz_path: str | Path, out_path: str | Path | None = None,
     """
     npz_path = Path(npz_path)
     if not npz_path.is_file():
-        raise FileNotFoundError(f"{npz_path}: no such file")
+        raise InputFileError(f"{npz_path}: no such file")
     try:
         result = SimResult.load(npz_path)
     except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile):

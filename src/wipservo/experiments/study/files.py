@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ...errors import InputError
+from ...errors import InputError, InputFileError
 from ...params._validate import check_unknown_keys
 from ...sim import SimResult
 from .results import STUDY_FORMAT, runs_dataframe
@@ -28,7 +28,7 @@ def load_study(study_dir: str | Path) -> LoadedStudy:
     """The content of ``study_dir/study.json`` (a dict with ``to_dataframe()``)."""
     p = Path(study_dir) / "study.json"
     if not p.is_file():
-        raise FileNotFoundError(f"{str(p)!r} not found (not a study folder)")
+        raise InputFileError(f"{str(p)!r} not found (not a study folder)")
     data = json.loads(p.read_text())
     fmt = data.get("format")
     if fmt == "wipservo-study-1":

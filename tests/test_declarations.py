@@ -198,8 +198,9 @@ def test_field_lands_in_the_packed_run(table, key, p):
     if table == "camera.image" or "camera.image" in over:
         tables_a = {**base, "camera.image": {k: v for k, v in over["camera.image"].items()
                                              if k != key}}
-    ep_a, s_a = _packed(scenario, "pfl", tables_a)
-    ep_b, s_b = _packed(scenario, "pfl", tables_b)
+    plant = "lqr" if table == "controller.lqr" else "pfl"
+    ep_a, s_a = _packed(scenario, plant, tables_a)
+    ep_b, s_b = _packed(scenario, plant, tables_b)
     differs = (not np.array_equal(s_a, s_b)
                or any(not np.array_equal(np.asarray(a), np.asarray(b))
                       for a, b in zip(_arrays(ep_a), _arrays(ep_b), strict=True)))

@@ -114,7 +114,8 @@ class EnvLoop:
             servo = None if self.kind == "balance" else _ls.agent_servo
             try:
                 with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                    code = _ls.advance(P, I, X, self.rec, self.frames, True, n_sub, servo)
+                    code = _ls.advance(P, I, X, self.rec, self.frames, True, n_sub, servo, None,
+                                      None)
             except (ValueError, OverflowError, ZeroDivisionError):
                 code = self._plant_overflow()  # as Simulator.step: the plant blew up
             (_ls.peek_sense if self.kind == "balance" else _ls.peek_frame)(P, I, X, self.Xc)

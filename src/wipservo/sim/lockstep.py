@@ -69,16 +69,18 @@ def agent_servo(X: np.ndarray, q: int) -> tuple[float, float, bool]:
 
 
 def advance(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
-            frames: np.ndarray, record: bool, n_sub: int, servo) -> int:  # noqa: ANN001
+            frames: np.ndarray, record: bool, n_sub: int, servo, ctrl,
+            cam) -> int:  # noqa: ANN001
     """Up to ``n_sub`` ticks (fewer when the run ends); the status code after them.
 
     ``servo`` is ``None`` (the built-in components) or :func:`agent_servo` (compiled:
-    its jitted form).
+    its jitted form); ``ctrl``, ``cam``: the tick's controller and camera hooks (``None``
+    interpreted; compiled, the kernels' stand-ins, :func:`wipservo.sim._jit.hooks`).
     """
     st = ST_RUNNING
     for _ in range(n_sub):
-        st = _episode.tick(P, I, X, rec, frames, record, None, None, None, servo, None,
-                           None)
+        st = _episode.tick(P, I, X, rec, frames, record, ctrl, None, None, servo, None,
+                           cam)
         if st != ST_RUNNING:
             break
     return st
@@ -126,46 +128,63 @@ _agent_servo_jit = _jitmod._Lazy(agent_servo, SERVO_TYPE.signature, cache=True, 
                                  error_model="numpy", _nrt=False)
 
 
-@_cjit(**_OPTS)
-def _balance_step(P, I, X, rec, frames, record, n_sub, Xc):  # noqa: ANN001, ANN202
-    st = advance(P, I, X, rec, frames, record, n_sub, None)
+_CTRL, _CAM = _jitmod.CTRL_TYPE, _jitmod.CAM_TYPE
+
+
+def _balance_step_fn(P, I, X, rec, frames, record, n_sub, Xc, ctrl, cam):  # noqa: ANN001, ANN202
+    st = advance(P, I, X, rec, frames, record, n_sub, None, ctrl, cam)
     peek_sense(P, I, X, Xc)
     return st
 
 
-def _servo_step_fn(P, I, X, rec, frames, record, n_sub, Xc, servo):  # noqa: ANN001, ANN202
-    st = advance(P, I, X, rec, frames, record, n_sub, servo)
+_balance_step = _jitmod._Lazy(  # noqa: SLF001
+    _balance_step_fn, types.int64(_A1, _I1, _A1, _A2, _A2, types.boolean, types.int64, _A1,
+                                  _CTRL, _CAM), **_OPTS)
+
+
+def _servo_step_fn(P, I, X, rec, frames, record, n_sub, Xc, servo, ctrl, cam):  # noqa: ANN001, ANN202
+    st = advance(P, I, X, rec, frames, record, n_sub, servo, ctrl, cam)
     peek_frame(P, I, X, Xc)
     return st
 
 
 _servo_step = _jitmod._Lazy(  # noqa: SLF001
     _servo_step_fn, types.int64(_A1, _I1, _A1, _A2, _A2, types.boolean, types.int64, _A1,
-                                SERVO_TYPE), **_OPTS)
+                                SERVO_TYPE, _CTRL, _CAM), **_OPTS)
 
 
-@_cjit(parallel=True, **_OPTS)
-def _balance_lanes(PP, II, XX, XC, REC, FR, ACT, ACTIVE, n_sub):  # noqa: ANN001, ANN202
+def _balance_lanes_fn(PP, II, XX, XC, REC, FR, ACT, ACTIVE, n_sub, ctrl, cam):  # noqa: ANN001, ANN202
     for e in prange(XX.shape[0]):
         if ACTIVE[e]:
             PP[e, P_CONST_V] = ACT[e, 0]
             PP[e, P_CONST_W] = ACT[e, 1]
-            advance(PP[e], II[e], XX[e], REC[e], FR[e], False, n_sub, None)
+            advance(PP[e], II[e], XX[e], REC[e], FR[e], False, n_sub, None, ctrl, cam)
         peek_sense(PP[e], II[e], XX[e], XC[e])
 
 
-def _servo_lanes_fn(PP, II, XX, XC, REC, FR, ACT, ACTIVE, n_sub, servo):  # noqa: ANN001, ANN202
+_balance_lanes = _jitmod._Lazy(  # noqa: SLF001
+    _balance_lanes_fn, types.none(_A2, _I2, _A2, _A2, _A3, _A3, _A2, _B1, types.int64,
+                                  _CTRL, _CAM), parallel=True, **_OPTS)
+
+
+def _servo_lanes_fn(PP, II, XX, XC, REC, FR, ACT, ACTIVE, n_sub, servo, ctrl, cam):  # noqa: ANN001, ANN202
     for e in prange(XX.shape[0]):
         if ACTIVE[e]:
             XX[e, AGENT_V] = ACT[e, 0]
             XX[e, AGENT_W] = ACT[e, 1]
-            advance(PP[e], II[e], XX[e], REC[e], FR[e], False, n_sub, servo)
+            advance(PP[e], II[e], XX[e], REC[e], FR[e], False, n_sub, servo, ctrl, cam)
         peek_frame(PP[e], II[e], XX[e], XC[e])
 
 
 _servo_lanes = _jitmod._Lazy(  # noqa: SLF001
     _servo_lanes_fn, types.none(_A2, _I2, _A2, _A2, _A3, _A3, _A2, _B1, types.int64,
-                                SERVO_TYPE), parallel=True, **_OPTS)
+                                SERVO_TYPE, _CTRL, _CAM), parallel=True, **_OPTS)
+
+
+def _stand_ins() -> tuple[Any, Any]:
+    """The kernels' controller and camera hooks: the stand-ins (the environments run the
+    built-in controllers and the point camera)."""
+    return _jitmod.no_controller_jit.dispatcher, _jitmod.no_camera_jit.dispatcher
 
 
 _WARM: set[int] = set()
@@ -186,7 +205,7 @@ def balance_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
                  frames: np.ndarray, record: bool, n_sub: int, Xc: np.ndarray) -> int:
     """Compiled: :func:`advance` (the torques already in ``P``), then :func:`peek_sense`
     into ``Xc``; the status code."""
-    return _call(_balance_step, P, I, X, rec, frames, record, n_sub, Xc)
+    return _call(_balance_step, P, I, X, rec, frames, record, n_sub, Xc, *_stand_ins())
 
 
 def servo_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
@@ -194,7 +213,7 @@ def servo_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
     """Compiled: :func:`advance` with :func:`agent_servo` (the command already in ``X``),
     then :func:`peek_frame` into ``Xc``; the status code."""
     return _call(_servo_step, P, I, X, rec, frames, record, n_sub, Xc,
-                 _agent_servo_jit.dispatcher)
+                 _agent_servo_jit.dispatcher, *_stand_ins())
 
 
 def _lanes(kernel: Any, PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,
@@ -209,7 +228,7 @@ def balance_lanes(PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray
     """Every lane ``e`` with ``ACTIVE[e]``: the torques ``ACT[e]`` into ``PP[e]``, then
     :func:`advance`; every lane: :func:`peek_sense` into ``XC[e]`` (threads over the
     lanes)."""
-    _lanes(_balance_lanes, PP, II, XX, XC, scratch, ACT, ACTIVE, n_sub)
+    _lanes(_balance_lanes, PP, II, XX, XC, scratch, ACT, ACTIVE, n_sub, *_stand_ins())
 
 
 def servo_lanes(PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,
@@ -218,7 +237,7 @@ def servo_lanes(PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,
     """Every lane ``e`` with ``ACTIVE[e]``: the command ``ACT[e]`` into the servo memory,
     then :func:`advance` with :func:`agent_servo`; every lane: :func:`peek_frame`."""
     _lanes(_servo_lanes, PP, II, XX, XC, scratch, ACT, ACTIVE, n_sub,
-           _agent_servo_jit.dispatcher)
+           _agent_servo_jit.dispatcher, *_stand_ins())
 
 
 def peek_lanes(kind: str, PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,

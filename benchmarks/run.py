@@ -76,12 +76,7 @@ def _best(fn: Any, repeat: int) -> float:
     return best
 
 
-def _row(rows: list[dict[str, Any]], name: str, seconds: float, steps: float,
-         **extra: Any) -> None:
-    rows.append({"name": name, "ns_per_step": 1e9 * seconds / steps,
-                 "steps_per_s": steps / seconds, "steps": steps, **extra})
-    print(f"  {name:<62s} {1e9 * seconds / steps:12.1f} ns/step "
-          f"{steps / seconds:12.3e} steps/s", flush=True)
+from _rows import row as _row  # noqa: E402 - the benchmarks' folder is on sys.path
 
 
 def _annulus(ctrl: Any, plant: Any = None, noise: Any = None) -> tuple[Any, Any, Any]:

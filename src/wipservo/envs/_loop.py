@@ -7,7 +7,6 @@ compiled: the same functions, the same bits (``tests/test_envs.py`` compares the
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -135,14 +134,9 @@ class EnvLoop:
         return float(self.I[lay.I_N_STEPS] * self.P[lay.P_DT])
 
     def _plant_overflow(self) -> int:
-        X = self.X
-        X[lay.X_S_PRE:lay.X_S_PRE + 9] = X[lay.X_S:lay.X_S + 9]
-        X[lay.X_S:lay.X_S + 9] = math.nan
-        X[lay.X_K] += 1.0
-        X[lay.X_CAUSE] = lay.CAUSE_OVERFLOW
-        X[lay.X_DINDEX] = 0.0
-        X[lay.X_STATUS] = lay.ST_DIVERGED
-        return lay.ST_DIVERGED
+        from ..sim.simulator import mark_plant_overflow
+
+        return mark_plant_overflow(self.X)
 
     def end(self, status: str, message: str) -> str:
         """End the run now (the environment's own rule), recording the current state."""

@@ -29,7 +29,14 @@ from .annulus_metrics import annulus_metrics, annulus_violation, dots_in_image
 from .controllers import make_controller
 from .run_parts import run_assembled
 from .task import AnnulusTask, start_state
-from .world import check_kinematic, default_world, make_world_plant, sensors_of, world_objects
+from .world import (
+    check_kinematic,
+    default_world,
+    make_world_plant,
+    sensors_of,
+    start_of,
+    world_objects,
+)
 
 __all__ = ["AnnulusTask", "PLANTS", "run_annulus", "annulus_parts", "annulus_violation",
            "dots_in_image",
@@ -81,7 +88,7 @@ def annulus_parts(plant: str, robot: WIPParams, camera: CameraParams, task: Annu
     else:
         plant_obj = make_world_plant(robot, w)
         sensors = sensors_of(robot, w)
-    state0 = w["start"].apply(start_state(task).to_array())
+    state0 = start_of(w["start"], start_state(task).to_array())
     meta = {"scenario": "annulus", "plant_kind": plant, "task": task.to_dict(),
             "camera": camera.to_dict(), "robot": robot.to_dict(),
             "controller_options": _jsonable(controller_options)}

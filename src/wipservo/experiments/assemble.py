@@ -30,7 +30,7 @@ from .controllers import controller_options
 from .run_parts import run_assembled
 from .schema import SCENARIO_TABLES, check_physics, split_key
 from .task import AnnulusTask
-from .world import make_world_plant, sensors_of, world_objects
+from .world import make_world_plant, sensors_of, start_of, world_objects
 
 __all__ = ["assemble", "build_annulus", "ScenarioSpec", "run_assembled", "values_to_tables",
            "merge_tables", "LEGACY_KEYS", "ASSEMBLED_SCENARIOS", "SCENARIO_PLANTS"]
@@ -197,7 +197,7 @@ def _assemble_balance(scenario: str, plant: str, tables: dict[str, dict[str, Any
                        fall_limit=o["fall_limit"], seed=0 if seed is None else seed)
     plant_obj = make_world_plant(nominal_plant, w)
     sensors = sensors_of(ctrl_p, w)
-    state0 = w["start"].apply(WIPState(rho=float(o["rho0"])).to_array())
+    state0 = start_of(w["start"], WIPState(rho=float(o["rho0"])).to_array())
     meta = {"scenario": scenario, "controller": repr(ctrl),
             "options": jsonable({k: v for k, v in o.items() if k != "params"})}
     return {"scenario": scenario, "plant": plant_obj, "controller": ctrl,

@@ -157,7 +157,7 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         ``ValueError``.
     """
     from .physics import describe_plant
-    from .world import make_world_plant, sensors_of, world_objects
+    from .world import make_world_plant, sensors_of, start_of, world_objects
 
     o = scenario_options(scenario, friction, overrides)
     plant_p, ctrl_p = scenario_params(o)
@@ -174,7 +174,7 @@ def simulate_scenario(scenario: str, plant: str = "both", *, friction: bool = Fa
         w = world_objects(world)
         plant_obj = make_world_plant(plant_p, w)
         sensors = sensors_of(ctrl_p, w)
-        out[kind] = simulate(plant_obj, ctrl, w["start"].apply(
+        out[kind] = simulate(plant_obj, ctrl, start_of(w["start"],
             WIPState(rho=float(o["rho0"])).to_array()), reference=(o["v_d"], o["omega_d"]),
             config=cfg, meta=meta, engine=default_engine(),
             **({} if sensors is None else {"sensors": sensors}))

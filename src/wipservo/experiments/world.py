@@ -10,6 +10,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
+from ..dynamics.state import S_PSI, S_RHO, S_RHODOT, S_X, S_Y
 from ..errors import InputError
 from ..params import WIPParams
 from ..params.world import (
@@ -23,7 +26,29 @@ from ..sim.sensors import NoisySensors, SensorNoise
 from .schema import WORLD_TABLES
 
 __all__ = ["world_objects", "make_world_plant", "sensors_of", "check_kinematic",
-           "default_world"]
+           "default_world", "pushes_of", "start_of"]
+
+
+def pushes_of(d: DisturbanceParams) -> tuple[Any, ...]:
+    """The pushes along the heading of ``[disturbance]``
+    (:class:`~wipservo.sim.actuators.Push`)."""
+    from ..sim.actuators import Push
+
+    if d.push_force == 0.0 or d.push_direction != "heading":
+        return ()
+    return (Push(t=d.push_time, force=d.push_force, duration=d.push_duration,
+                 height=d.push_height),)
+
+
+def start_of(offsets: StartOffsets, s0: Any) -> np.ndarray:
+    """The start state array ``s0`` with the ``[start]`` offsets added."""
+    s = np.array(s0, dtype=float)
+    for name, idx in (("x0_offset", S_X), ("y0_offset", S_Y), ("psi0_offset", S_PSI),
+                      ("rho0_offset", S_RHO), ("rhodot0_offset", S_RHODOT)):
+        v = getattr(offsets, name)
+        if v != 0.0:
+            s[idx] += v
+    return s
 
 
 def default_world() -> dict[str, Any]:
@@ -83,7 +108,7 @@ def make_world_plant(nominal: WIPParams, w: Mapping[str, Any], *, landmark: Any 
     if act.torque_limit is not None:
         p = p.replace(torque_limit=act.torque_limit)
     d: DisturbanceParams = w["disturbance"]
-    return make_plant(p, _physics_table(w), pushes=d.pushes(), slope=d.slope,
+    return make_plant(p, _physics_table(w), pushes=pushes_of(d), slope=d.slope,
                       slope_heading=d.slope_heading, motor_tau=act.motor_tau,
                       landmark=landmark, camera=camera)
 

@@ -80,15 +80,6 @@ class DisturbanceParams(_Table):
     def __post_init__(self) -> None:
         validate(self)
 
-    def pushes(self) -> tuple[Any, ...]:
-        """The pushes along the heading (:class:`~wipservo.sim.actuators.Push`)."""
-        from ..sim.actuators import Push
-
-        if self.push_force == 0.0 or self.push_direction != "heading":
-            return ()
-        return (Push(t=self.push_time, force=self.push_force, duration=self.push_duration,
-                     height=self.push_height),)
-
 
 #: Mismatch factor -> the WIPParams field it scales.
 MISMATCH_FIELDS = {f"{f}_factor": f for f in (
@@ -145,20 +136,6 @@ class StartOffsets(_Table):
 
     def __post_init__(self) -> None:
         validate(self)
-
-    def apply(self, s0: Any) -> Any:
-        """The start state array with the offsets added."""
-        import numpy as np
-
-        from ..dynamics.state import S_PSI, S_RHO, S_RHODOT, S_X, S_Y
-
-        s = np.array(s0, dtype=float)
-        for name, idx in (("x0_offset", S_X), ("y0_offset", S_Y), ("psi0_offset", S_PSI),
-                          ("rho0_offset", S_RHO), ("rhodot0_offset", S_RHODOT)):
-            v = getattr(self, name)
-            if v != 0.0:
-                s[idx] += v
-        return s
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,18 @@ __all__ = ["Simulator", "ReferenceSource", "ReferenceUpdate", "ConstantReference
 _log = logging.getLogger("wipservo")
 
 
+def mark_plant_overflow(X: np.ndarray) -> int:
+    """End the episode ``X`` as ``diverged`` by an overflow in a Python plant step (the
+    state before the step kept as the last finite one); the status code."""
+    X[lay.X_S_PRE:lay.X_S_PRE + 9] = X[lay.X_S:lay.X_S + 9]
+    X[lay.X_S:lay.X_S + 9] = math.nan
+    X[lay.X_K] += 1.0
+    X[lay.X_CAUSE] = lay.CAUSE_OVERFLOW
+    X[lay.X_DINDEX] = 0.0
+    X[lay.X_STATUS] = lay.ST_DIVERGED
+    return lay.ST_DIVERGED
+
+
 class Simulator:
     """Steppable multi-rate closed loop (the interpreted driver of the one tick).
 
@@ -173,14 +185,7 @@ class Simulator:
         return self._finish(code)
 
     def _plant_overflow(self) -> int:
-        X = self._X
-        X[lay.X_S_PRE:lay.X_S_PRE + 9] = X[lay.X_S:lay.X_S + 9]
-        X[lay.X_S:lay.X_S + 9] = math.nan
-        X[lay.X_K] += 1.0
-        X[lay.X_CAUSE] = lay.CAUSE_OVERFLOW
-        X[lay.X_DINDEX] = 0.0
-        X[lay.X_STATUS] = lay.ST_DIVERGED
-        return lay.ST_DIVERGED
+        return mark_plant_overflow(self._X)
 
     def _hook_frame(self, i: int) -> None:
         """Frame columns a Python reference source or servo reported (by key)."""

@@ -267,7 +267,9 @@ def test_inline_set_is_accepted(snippet, tmp_path):
     scenario = "balance" if "options" in tables else "annulus"
     dur = "options.duration=0.2" if scenario == "balance" else "task.duration=0.2"
     # the MuJoCo plant and camera need a balancing robot
-    plant = "lqr" if scenario == "balance" or "plant." in snippet.code else "kinematic"
+    plant = "lqr" if scenario == "balance" or any(
+        f"{t}." in snippet.code for t in ("plant", "sensors", "actuators", "disturbance",
+                                          "mismatch")) else "kinematic"
     if "mujoco" in snippet.code:
         pytest.importorskip("mujoco")
     args = ["run", "--scenario", scenario, "--plant", plant,

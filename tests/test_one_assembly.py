@@ -36,6 +36,14 @@ def test_run_study_and_sweep_agree_on_the_predictive_guard(tmp_path):
     assert row["t_end"] == pytest.approx(ran.t_end, abs=0.0)
     summary = json.loads(r.output)
     assert summary["status"] == ran.status
+    # the same point of a sweep (a grid of one value: servo.v0 at its default)
+    from wipservo.experiments.sweep import run_sweep
+
+    sw = run_sweep("annulus", "pfl", {"servo.v0": [0.4]}, base=base, seed=3, figure=False)
+    (srow,) = sw.runs
+    assert srow["status"] == ran.status
+    for k in ("t_end", "max_abs_rho", "rms_rho", "final_e_r", "final_e_theta"):
+        assert srow[k] == row[k], k  # the same bits as the study's run
 
 
 @pytest.mark.parametrize("plant", ["kinematic", "lqr", "pfl"])

@@ -99,7 +99,8 @@ def camera_from_toml(path: str | Path, width: int, height: int,
     ``threshold``, ``min_area``, validated by :meth:`ImageParams.from_dict`). Other tables
     are ignored, so a scenario file serves too. ``focal_px`` overrides the file's.
     """
-    from ..experiments.scenarios import _angle_fields, read_toml
+    from ..experiments.assemble import _angle_fields
+    from ..experiments.scenarios import read_toml
     from ..experiments.schema import check_tables
     from ..params import CameraParams, ImageParams, LandmarkParams
 

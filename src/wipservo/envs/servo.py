@@ -10,14 +10,12 @@ from typing import Any, SupportsFloat
 import numpy as np
 from gymnasium import spaces
 
-from ..control.lqr import LQRController
-from ..control.pfl import PFLController
 from ..control.servo import ServoMeasurement, SwitchedServoController
 from ..dynamics.state import S_OMEGA, S_V
 from ..errors import InputError
-from ..experiments.annulus import AnnulusTask, goal_image, start_state
+from ..experiments.annulus import AnnulusTask, annulus_parts, goal_image, start_state
 from ..params import CameraParams, WIPParams
-from ..sim import SimConfig, UnicyclePlant, VisualServoSource, WIPPlant
+from ..sim import SimConfig, VisualServoSource
 from ..sim import layout as lay
 from . import _loop
 from ._base import END_FAIL, SimEnv, check_multiple, check_positive, check_steps
@@ -187,20 +185,17 @@ class WIPServoEnv(SimEnv):
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32),
                                             dtype=np.float32)
 
-        self.config = SimConfig(dt=dt, control_dt=control_dt, frame_dt=self.action_dt,
-                                duration=(self.max_episode_steps + 1) * self.action_dt,
-                                record_every=max(1, int(round(self.action_dt / dt)) // 2))
+        # the plant and the balance controller of the one assembly (as ``wipservo run``
+        # builds them, annulus.annulus_parts); the agent takes the servo's place
+        parts = annulus_parts(plant, self.robot, self.camera, self.task,
+                              SimConfig(dt=dt, control_dt=control_dt,
+                                        frame_dt=self.action_dt))
+        self.config = parts["config"].replace(
+            duration=(self.max_episode_steps + 1) * self.action_dt,
+            record_every=max(1, int(round(self.action_dt / dt)) // 2))
         self._n_sub = self.config.frame_every
-        if plant == "kinematic":
-            plant_obj: Any = UnicyclePlant(self.robot.wheel_radius, self.robot.track_width)
-            ctrl = None
-        elif plant == "pfl":
-            plant_obj, ctrl = WIPPlant(self.robot), PFLController(self.robot)
-        else:
-            plant_obj = WIPPlant(self.robot)
-            ctrl = LQRController(self.robot, dt=self.config.control_dt)
-        self._plant = plant_obj
-        self._ctrl = ctrl
+        self._plant = parts["plant"]
+        self._ctrl = parts["controller"]
         self._engine_choice = engine
         self._task_now = self.task
         self._loop = self._make_loop(self.task)

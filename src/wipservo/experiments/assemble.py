@@ -58,6 +58,7 @@ LEGACY_KEYS = {
     **{k: f"mismatch.{k}" for k in MISMATCH_FIELDS},
     **{k: f"start.{k}" for k in ("x0_offset", "y0_offset", "psi0_offset", "rho0_offset",
                                  "rhodot0_offset")},
+    "start.rhodot0": "start.rhodot0_offset",  # the sweep axis of earlier versions
 }
 def merge_tables(tables: Mapping[str, Mapping[str, Any]],
                  over: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:

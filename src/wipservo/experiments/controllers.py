@@ -50,12 +50,12 @@ class LQROptions:
 
 @dataclass(frozen=True)
 class PFLOptions:
-    """The PFL's options (``[controller.pfl]``; equations.md 4.4), declared once."""
+    """The PFL's options (``[controller.pfl]``), declared once."""
 
     K1: float = param(10.0, "inner pitch-loop gain on rho", "1/s^2", perturb=True)
     K2: float = param(25.0, "inner pitch-loop gain on rho_dot", "1/s", perturb=True)
     k_rho: float = param(0.114, "outer velocity-loop gain: rho_d per m/s of speed error "
-                         "(equations.md 4.4)", "rad s/m", perturb=True)
+                         "", "rad s/m", perturb=True)
     rho_max: float = param(0.3, "limit of the commanded pitch", "rad", low=0.0,
                            high=math.pi / 2, high_open=True, perturb=True)
     k_omega: float = param(3.0, "yaw-rate loop gain", "1/s", low=0.0, high=1e9,

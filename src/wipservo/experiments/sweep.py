@@ -11,7 +11,7 @@ study. Each run row's ``values`` holds its grid values by ``TABLE.KEY``.
 
 The ``[plant]`` table (``--set plant.model=mujoco``, a scenario file's table, or grid
 axes such as ``plant.friction=0.05:1:4`` and ``plant.bump_height=0:0.08:5``) reaches
-every run through the study's one path (``study._build`` -> ``physics.make_plant``);
+every run through the one assembly (``experiments.assemble.assemble``);
 runs on MuJoCo add the columns ``max_slip_m_s``, ``slipped``, ``max_abs_roll_rad``,
 ``tipped``, ``lifted``, ``lift_time_s``, ``lift_wheel`` and ``max_lift_m``
 (:func:`wipservo.experiments.physics.plant_row`), analytic runs leave them

@@ -36,8 +36,8 @@ class CameraParams:
                              "centre); inside the image", "px", kind="real", low=0.0,
                              high=100_000.0, optional=True, perturb=True)
     mount_height: float = param(0.45, "camera centre above the axle along the body axis "
-                                "(default 3/4 of the robot's body_height)", "m", low=1e-4,
-                                high=100.0, perturb=True)
+                                "(default 3/4 of the robot's body_height)", "m", low=0.0,
+                                high=100.0, low_open=True, perturb=True)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -75,9 +75,9 @@ class WIPParams:
                                   "N m s/rad", low=0.0, high=1e6, perturb=True)
     motor_damping: float = param(0.0, "b_m, viscous motor friction per wheel",
                                  "N m s/rad", low=0.0, high=1e6, perturb=True)
-    torque_limit: float = param(100.0, "saturation of each commanded wheel torque (inf: "
-                                "none)", "N m", low=0.0, high=1e12, low_open=True,
-                                inf_ok=True, perturb=True)
+    torque_limit: float = param(100.0, "saturation of each commanded wheel torque (a huge "
+                                "value: none; an overflow ends the run diverged)", "N m",
+                                low=0.0, high=1e308, low_open=True, perturb=True)
     body_height: float = param(0.6, "body height along its axis above the axle (above "
                                "com_height)", "m", low=1e-4, high=100.0, perturb=True)
     _array: np.ndarray = field(init=False, repr=False, compare=False)

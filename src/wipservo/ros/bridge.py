@@ -36,7 +36,7 @@ COMMAND_TOPICS = ("/cmd_vel", "/servo/status")
 WHEEL_JOINTS = ("left_wheel_joint", "right_wheel_joint")
 
 
-class BridgeError(ValueError):
+class BridgeError(InputError):
     """A run that the bridge cannot split (named option and why)."""
 
 

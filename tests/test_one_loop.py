@@ -225,14 +225,14 @@ def test_same_seed_same_bits_across_processes():
         src = VisualServoSource(SwitchedServoController(), CameraParams.for_robot(p),
                                 LandmarkParams(), p, noise=VisionNoise(pixel_std=1.0))
         r = simulate(WIPPlant(p), PFLController(p), ANNULUS_START, src,
-                     SimConfig(duration=3.0, seed=2**64 + 9), engine="python")
+                     SimConfig(duration=3.0, seed=2**64 - 9), engine="python")
         print(repr(r.states[-1].tolist()))
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
     src = _source(VisionNoise(pixel_std=1.0))
     here = simulate(WIPPlant(P), PFLController(P), ANNULUS_START, src,
-                    SimConfig(duration=3.0, seed=2 ** 64 + 9), engine="compiled")
+                    SimConfig(duration=3.0, seed=2 ** 64 - 9), engine="compiled")
     assert eval(out.stdout.strip()) == here.states[-1].tolist()  # noqa: S307 - our repr
 
 

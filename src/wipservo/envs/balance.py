@@ -12,8 +12,9 @@ from gymnasium import spaces
 from ..control.pfl import PFLController
 from ..dynamics.state import N_STATE, S_OMEGA, S_RHO, S_RHODOT, S_V
 from ..errors import InputError
+from ..experiments.world import default_world, make_world_plant, sensors_of, world_objects
 from ..params import WIPParams
-from ..sim import ConstantReference, NoisySensors, SensorNoise, SimConfig, SimResult, WIPPlant
+from ..sim import ConstantReference, SensorNoise, SimConfig, SimResult
 from . import _loop
 from ._base import SimEnv, check_multiple, check_positive, check_steps
 
@@ -66,8 +67,8 @@ def balance_sensors(params: WIPParams, sensors: Any) -> Any:
     """The sensor model of a balance environment: ``None`` (ideal), a
     :class:`~wipservo.sim.SensorNoise` (the robot's :class:`~wipservo.sim.NoisySensors`)
     or a sensor object."""
-    if isinstance(sensors, SensorNoise):
-        return NoisySensors.for_robot(params, sensors)
+    if isinstance(sensors, SensorNoise):  # the [sensors] table's objects (one assembly)
+        return sensors_of(params, world_objects({"sensors": sensors.to_dict()}))
     return sensors
 
 
@@ -232,7 +233,8 @@ class WIPBalanceEnv(SimEnv):
         self.sensors = balance_sensors(self.params, sensors)
         # the agent's torques pass through the loop in place of a controller (the PFL
         # only gives the packer a valid component; lockstep.py explains the path)
-        self._loop = _loop.build(WIPPlant(self.params), PFLController(self.params),
+        self._loop = _loop.build(make_world_plant(self.params, default_world()),
+                                 PFLController(self.params),
                                  ConstantReference(), self.config, self.sensors, "balance",
                                  engine)
         self.v_d = self.omega_d = 0.0

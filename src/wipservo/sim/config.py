@@ -34,8 +34,8 @@ class SimConfig:
                               "rad", low=0.0, high=math.pi, low_open=True)
     record_every: int = param(1, "keep every k-th plant step in the result", "steps",
                               low=1, high=10**9)
-    seed: int = param(0, "seed of the run's generator streams (sensors, camera noise; any "
-                      "size, through a SeedSequence)", low=0, high=None)
+    seed: int = param(0, "seed of the run's generator streams (sensors, camera noise; a "
+                      "full 64-bit seed, through a SeedSequence)", low=0, high=2**64 - 1)
 
     def __post_init__(self) -> None:
         validate(self)

@@ -209,3 +209,21 @@ def test_field_lands_in_the_packed_run(table, key, p):
 
 def _arrays(ep):
     return [ep.P, ep.I] + [getattr(ep, n) for n in ("X0", "X") if hasattr(ep, n)]
+
+
+@pytest.mark.parametrize("table", ["sensors", "actuators", "disturbance", "mismatch", "start"])
+def test_world_tables_reach_study_and_sweep_bases(table):
+    """A study's or sweep's base takes every table a scenario file takes (their allowed
+    tables were a hand-kept list without the world tables)."""
+    from wipservo.experiments.study import run_study
+    from wipservo.experiments.sweep import run_sweep
+
+    key, p = next(iter(declared(DECLARING[table]).items()))
+    value = 1.1 if table == "mismatch" else _inside(p, getattr(DECLARING[table](), key))
+    base = {"options": {"duration": 0.05}, table: {key: value}}
+    st = run_study("balance", "lqr", n_runs=1, seed=1, base=base, figure=False,
+                   engine="python")
+    assert st.runs[0]["status"] == "completed"
+    sw = run_sweep("balance", "lqr", {f"{table}.{key}": [value]},
+                   base={"options": {"duration": 0.05}}, figure=False, engine="python")
+    assert sw.runs[0]["status"] == "completed"

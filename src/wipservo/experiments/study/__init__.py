@@ -74,7 +74,6 @@ from .results import (  # noqa: F401
 )
 from .scoring import (  # noqa: F401
            _BASE_TABLES,
-           _CTRL_TABLES,
            _INF,
            _PLANTS,
            _ROW_METRICS,

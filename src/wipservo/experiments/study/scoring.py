@@ -14,16 +14,14 @@ from ...params._validate import check_int, check_real
 from ...sim import SimResult
 from ..assemble import assemble, merge_tables, run_assembled, values_to_tables
 from ..claims import jsonable
+from ..schema import SCENARIO_TABLES
 
 STUDY_SCENARIOS = ("annulus", "balance", "constant_velocity")
 SUCCESS_STATUS = {"annulus": "done", "balance": "completed", "constant_velocity": "completed"}
 _PLANTS = {"annulus": ("kinematic", "lqr", "pfl"), "balance": ("lqr", "pfl"),
            "constant_velocity": ("lqr", "pfl")}
-_CTRL_TABLES = {"controller", "controller.lqr", "controller.pfl"}
-_BASE_TABLES = {"annulus": {"robot", "camera", "camera.image", "landmark", "task", "servo",
-                            "noise", "sim", "plant"} | _CTRL_TABLES,
-                "balance": {"robot", "options", "plant"} | _CTRL_TABLES,
-                "constant_velocity": {"robot", "options", "plant"} | _CTRL_TABLES}
+#: The tables a study's or sweep's base may hold: the scenario's own (the one list).
+_BASE_TABLES = {s: set(SCENARIO_TABLES[s]) for s in STUDY_SCENARIOS}
 ENGINES = ("python", "compiled", "auto")
 _INF = math.inf
 

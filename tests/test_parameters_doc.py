@@ -67,3 +67,13 @@ def test_reference_follows_its_sources():
 
     out = gen.render({**src, "dataclasses": {**src["dataclasses"], "servo": Fake}})
     assert "| 0.123 | A documented speed [m/s]. |" in out and out != base
+
+
+def test_no_text_reads_as_a_reference_link():
+    """'[a, b] [m]' is a Markdown reference link to 'm' for mkdocs-autorefs, and the
+    strict docs build of .ci/run fails on its missing target; meanings avoid it."""
+    import re
+
+    text = (ROOT / "docs" / "parameters.md").read_text(encoding="utf-8")
+    hits = [line for line in text.splitlines() if re.search(r"\][ ]?\[[^\]]*\]", line)]
+    assert not hits, hits[:3]

@@ -82,7 +82,7 @@ class ServoParams:
                          perturb=True)
     r_max: float = param(4.5, "outer annulus radius (above r_min)", "m", low=0.0, high=1e4,
                          low_open=True, perturb=True)
-    r_star: float = param(2.5, "goal distance from the landmark, in [r_min, r_max]", "m",
+    r_star: float = param(2.5, "goal distance from the landmark, between r_min and r_max", "m",
                           low=0.0, high=1e4, low_open=True, perturb=True)
     v0: float = param(0.4, "spiral speed", "m/s", low=0.0, high=1e3, low_open=True,
                       perturb=True)

@@ -50,6 +50,7 @@ def run(scenario_arg: str | None, scenario_opt: str | None, plant: str | None,
     from ..experiments._engine import use_engine
     from ..experiments.scenarios import SCENARIO_NAMES, ScenarioSpec, load_scenario, run_scenario
     from ..experiments.schema import merge_sets
+    from ..sim.tiering import first_run
     from ._options import parse_set
     from ._progress import Stages, fmt_metric
     from .mcap_cmd import mcap_run_dir, write_summary_mcap
@@ -62,7 +63,8 @@ def run(scenario_arg: str | None, scenario_opt: str | None, plant: str | None,
     what = f"running {spec.scenario}" + (f" [{plant}]" if plant else "") + (
         f", writing {out_dir}/" if out_dir else "")
     mcap_dir = mcap_run_dir(mcap_path, out_dir, mcap_images, spec.scenario)
-    with mcap_dir as run_dir, use_engine(engine), Stages(quiet=as_json or no_progress) as st:
+    with (mcap_dir as run_dir, use_engine(engine), first_run(),
+          Stages(quiet=as_json or no_progress) as st):
         st(what)
         summary = run_scenario(spec, plant=plant, out_dir=run_dir)
         if mcap_path is not None:

@@ -160,7 +160,8 @@ def run_scenario(spec: ScenarioSpec, *, plant: str | None = None,
         res = run_assembled(assemble("annulus", plant, t))
         summary = {"scenario": name, "plant": plant, "status": res.status,
                    "message": res.message, "metrics": res.meta["metrics"],
-                   "physics": res.meta["physics"]}
+                   "physics": res.meta["physics"],
+                   "engine": res.meta.get("engine", "python")}  # which tick ran it
         if out is not None:
             from ..viz.annulus_plots import plot_annulus_run
 

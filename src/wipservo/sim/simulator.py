@@ -312,6 +312,11 @@ def simulate(plant: Any, controller: Any = None, state0: WIPState | np.ndarray |
     """
     if engine not in ENGINES:
         raise InputError(f"engine = {engine!r}: allowed {', '.join(ENGINES)}")
+    if engine == "auto":
+        from .tiering import interpret_cold_run
+
+        if interpret_cold_run(config, reference):  # a cold first run (sim/tiering.py)
+            return Simulator(plant, controller, reference, config, **kwargs).run(state0)
     if engine != "python":
         from .compiled import run_compiled
 

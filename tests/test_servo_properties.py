@@ -1,9 +1,12 @@
-"""Property tests of the switched servo over thousands of seeded starts (issue 10).
+"""Property tests of the switched servo over hundreds of seeded starts (issue 10).
 
 Every ``done`` must be at the goal, checked on the *true* final plant state (not on the
 controller's own measurements): |r - r*|, |theta - theta*| and |beta| within the stated
 DONE tolerances. The starts put extra density within 1 deg of the point opposite the goal,
 where theta_tilde crosses +-pi. The compiled batch engine runs them (a run stops at DONE).
+``python tools/verify_guard.py 2000`` runs the same start generator on 2,000 starts per
+plant (minutes; its result is ``benchmarks/verify_guard_2000.json``); here 500 keep CI
+short and still put more than a quarter of them near the crossing.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from wipservo.sim.compiled import pack_episode, run_batch_packed
 
 P = WIPParams.segway_rmp200()
 CAM = CameraParams.for_robot(P)
-N_STARTS = 2000
+N_STARTS = 500
 
 
 def random_starts(task: AnnulusTask, n: int, seed: int = 10) -> tuple[np.ndarray, ...]:

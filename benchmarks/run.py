@@ -7,9 +7,9 @@ Run ``python benchmarks/run.py [--quick] [--json out.json]`` (MuJoCo rows need
 a. compiled closed loop (the one tick, numba): balance with PFL / LQR, and the full
    annulus task (plant + PFL or LQR at 1 kHz + camera, pitch correction and switched
    servo at 50 Hz); unrecorded kernel and the recorded ``run_compiled``; the annulus
-   task with every realistic option on (gyro noise and bias, integrated and filtered
-   pitch, encoders, odometry noise, motor lag, torque limit, a push, a slope, pixel /
-   range / pitch noise, dropout, one frame latency, 10 % mass mismatch);
+   task with every realistic option on, at levels with which it completes (gyro noise,
+   integrated and filtered pitch, encoders, odometry noise, motor lag, torque limit, a
+   push, a slope, pixel / range / pitch noise, dropout, one frame latency, 10 % mass mismatch);
 b. the same tick interpreted (``Simulator``), ideal and realistic;
 c. ``scipy.integrate.solve_ivp`` (RK45) called once per control period on the same model;
 d. MuJoCo: an MJCF of the same robot (body + two wheel bodies on hinge joints, cylinder
@@ -79,25 +79,32 @@ def _best(fn: Any, repeat: int) -> float:
 from _rows import row as _row  # noqa: E402 - the benchmarks' folder is on sys.path
 
 
-def _annulus(ctrl: Any, plant: Any = None, noise: Any = None) -> tuple[Any, Any, Any]:
+def _annulus(ctrl: Any, plant: Any = None, noise: Any = None,
+             lost_timeout: float = 0.0) -> tuple[Any, Any, Any]:
     src = VisualServoSource(SwitchedServoController(), CameraParams.for_robot(P),
-                            LandmarkParams(), P, noise=noise)
+                            LandmarkParams(), P, noise=noise, lost_timeout=lost_timeout)
     return plant or WIPPlant(P), ctrl, src
 
 
-#: Every realistic option of the loop at once (the benchmark's "realistic" rows).
-REAL_SENSORS = SensorNoise(gyro_std=0.01, gyro_bias=0.005, pitch_std=0.002,
+#: Every realistic option of the loop at once (the benchmark's "realistic" rows), at levels
+#: with which the task completes (issue 20: the cost of a realistic *task*, not of a
+#: failure): a range noise above the servo's 0.01 m DONE tolerance (0.02 m) keeps both
+#: controllers from DONE, a gyro bias (0.001 rad/s here) the PFL (timeout or
+#: lost_landmark); with dropout the landmark may be missing for 0.2 s. The bias is still
+#: added (0), so the row pays for it.
+REAL_SENSORS = SensorNoise(gyro_std=0.01, gyro_bias=0.0, pitch_std=0.002,
                            pitch_from_gyro=True, tilt_filter_tau=0.5,
                            encoder_counts_per_rev=4096, odometry_std=0.02)
-REAL_VISION = VisionNoise(pixel_std=0.5, range_std=0.02, pitch_std=0.002, dropout=0.01,
+REAL_VISION = VisionNoise(pixel_std=0.5, range_std=0.002, pitch_std=0.002, dropout=0.01,
                           latency_frames=1)
+REAL_LOST_TIMEOUT = 0.2
 
 
 def _realistic_annulus(ctrl: Any) -> tuple[Any, Any, Any, Any]:
     plant = ActuatedWIPPlant(P.replace(body_mass=1.1 * P.body_mass),
                              motor=MotorLag(tau=0.02, torque_limit=80.0),
                              pushes=[Push(t=5.0, force=30.0, duration=0.2)], slope=0.01)
-    _, c, src = _annulus(ctrl, plant, REAL_VISION)
+    _, c, src = _annulus(ctrl, plant, REAL_VISION, REAL_LOST_TIMEOUT)
     return plant, c, src, NoisySensors.for_robot(P, REAL_SENSORS)
 
 

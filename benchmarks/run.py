@@ -21,7 +21,9 @@ h. time to first result: a fresh install's first ``wipservo run --scenario annul
    kernel cache), the same run warm, and a jitted user controller's first use
    (``--only first-result``); ``--only loop`` runs the compiled rows of (a) alone.
 i. the Gymnasium environments (``envs_bench.py``): CartPole-v1, WIPBalance-v0 and
-   WIPServo-v0 on the interpreted and the compiled tick, the native vector environments.
+   WIPServo-v0 on the interpreted and the compiled tick, the native vector environments;
+j. where the compiled loop's time goes (``tick_profile.py``): the RK4 plant alone, plus
+   the LQR law in a bare loop, the tick on the balance task and on the annulus task.
 """
 
 from __future__ import annotations
@@ -459,6 +461,8 @@ def first_result_times(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
     exe = [sys.executable, "-c", "from wipservo.cli.main import main; main()"]
     out: dict[str, Any] = {"kernels": sorted(_jit.KERNELS)}
+    wait = ("from wipservo.sim.tiering import wait_for_background_compile as w; "
+            "import sys; sys.exit(0 if w(900.0) else 1)")
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, "cache"))
         for label in ("cold", "warm"):
@@ -467,10 +471,16 @@ def first_result_times(rows: list[dict[str, Any]]) -> dict[str, Any]:
                             os.path.join(tmp, label)], env=env, capture_output=True,
                            text=True, check=False)
             out[f"run_annulus_{label}_s"] = time.perf_counter() - t0
+            if label == "cold":
+                # the cold run took the interpreted tick and started the compile in the
+                # background; the warm run is the one after it has finished
+                subprocess.run([sys.executable, "-c", wait], env=env, check=True)
+                out["background_compile_done_after_s"] = time.perf_counter() - t0
         res = subprocess.run([sys.executable, "-c", _USER_HOOK], env=env,
                              capture_output=True, text=True, check=True)
         out.update(json.loads(res.stdout.strip().splitlines()[-1]))
-    for key in ("run_annulus_cold_s", "run_annulus_warm_s", "user_controller_first_use_s"):
+    for key in ("run_annulus_cold_s", "background_compile_done_after_s",
+                "run_annulus_warm_s", "user_controller_first_use_s"):
         rows.append({"name": f"(h) time to first result: {key[:-2]}", "seconds": out[key],
                      "group": "h", "ns_per_step": math.nan, "steps_per_s": math.nan})
         print(f"  (h) {key}: {out[key]:.1f} s", flush=True)
@@ -489,7 +499,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.only == "first-result":
         rows_h: list[dict[str, Any]] = []
-        print(json.dumps(first_result_times(rows_h), indent=2))
+        fr = first_result_times(rows_h)
+        print(json.dumps(fr, indent=2))
+        if os.path.exists(args.json):  # refresh the (h) rows of the saved results
+            with open(args.json) as fh:
+                saved = json.load(fh)
+            saved["info"]["first_result"] = fr
+            saved["rows"] = [r for r in saved["rows"] if r.get("group") != "h"] + rows_h
+            with open(args.json, "w") as fh:
+                json.dump(saved, fh, indent=2, default=str)
         return 0
     if args.only == "loop":
         warmup()
@@ -525,6 +543,10 @@ def main(argv: list[str] | None = None) -> int:
     from envs_bench import bench_envs
 
     info.update(bench_envs(rows, args.quick, _row))
+    from tick_profile import profile
+
+    print("where the loop's time goes (j):")
+    rows.extend(profile())
     info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     by = {r["name"]: r for r in rows}
     ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)

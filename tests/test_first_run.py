@@ -76,6 +76,19 @@ def test_the_lock_keeps_one_background_compile(tmp_path: Path,
     assert spawned == [[sys.executable, "-m", "wipservo.sim.tiering", str(lock)]]
 
 
+def test_waiting_for_the_background_compile(tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    fcntl = pytest.importorskip("fcntl")
+    lock = tmp_path / "x.lock"
+    monkeypatch.setattr(tiering, "lock_path", lambda: lock)
+    with open(lock, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)  # a compile at work: the wait runs out
+        t0 = time.monotonic()
+        assert tiering.wait_for_background_compile(timeout=0.3, poll=0.05) is False
+        assert time.monotonic() - t0 >= 0.3
+    assert tiering.wait_for_background_compile(timeout=0.3, poll=0.05) is True
+
+
 def _wipservo(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "wipservo", *args], capture_output=True,
                           text=True, env=env, timeout=1800)

@@ -89,6 +89,21 @@ def _compile_running(path: Path) -> bool:
     return False
 
 
+def wait_for_background_compile(timeout: float = 600.0, poll: float = 0.1) -> bool:
+    """Wait until no background compile holds this cache's lock (True) or ``timeout``
+    seconds pass (False): for benchmarks and scripts that time the compiled run after a
+    first interpreted one."""
+    import time
+
+    path = lock_path()
+    deadline = time.monotonic() + timeout
+    while _compile_running(path):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(poll)
+    return True
+
+
 def start_background_compile() -> int | None:
     """Start the detached compile of the loop kernels unless one runs; its pid or None.
 

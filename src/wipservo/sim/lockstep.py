@@ -29,12 +29,13 @@ the agent sees what the loop's controller or servo sees, and the run is left unc
 
 from __future__ import annotations
 
+import functools
 import os
 from typing import Any
 
 import numpy as np
 from numba import prange, types
-from numba.extending import register_jitable
+from numba.extending import register_jitable, typeof_impl
 
 from ..control.servo import M_SUM_V, M_SUM_W
 from . import _cache
@@ -181,10 +182,48 @@ _servo_lanes = _jitmod._Lazy(  # noqa: SLF001
                                 SERVO_TYPE, _CTRL, _CAM), parallel=True, **_OPTS)
 
 
+class HookAddress(types.WrapperAddressProtocol):
+    """A compiled hook passed to a kernel by its address, resolved once.
+
+    A dispatcher passed as a typed-function argument is resolved by numba at *every*
+    call (its compile result looked up and its signature hashed, twice): about 27 us of
+    an environment step that is otherwise 25 us. This object answers numba's wrapper
+    address protocol with the address found once, and its numba type is fixed
+    (:func:`_typeof_hook_address`); the kernel then calls the hook's C wrapper, the same
+    compiled code (tests/test_envs.py compares the bits with the interpreted tick).
+    """
+
+    def __init__(self, lazy: Any, ftype: Any) -> None:
+        cres = lazy.dispatcher.get_compile_result(ftype.signature)
+        self._cres, self.ftype = cres, ftype
+        self._addr = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+
+    def __wrapper_address__(self) -> int:
+        return self._addr
+
+    def signature(self) -> Any:
+        return self.ftype.signature
+
+    def __call__(self, *args: Any) -> Any:  # object mode / plain Python
+        return self._cres.entry_point(*args)
+
+
+@typeof_impl.register(HookAddress)
+def _typeof_hook_address(val: HookAddress, c: Any) -> Any:
+    return val.ftype
+
+
+@functools.cache
 def _stand_ins() -> tuple[Any, Any]:
     """The kernels' controller and camera hooks: the stand-ins (the environments run the
-    built-in controllers and the point camera)."""
-    return _jitmod.no_controller_jit.dispatcher, _jitmod.no_camera_jit.dispatcher
+    built-in controllers and the point camera), by address."""
+    return (HookAddress(_jitmod.no_controller_jit, _CTRL),
+            HookAddress(_jitmod.no_camera_jit, _CAM))
+
+
+@functools.cache
+def _agent_servo() -> HookAddress:
+    return HookAddress(_agent_servo_jit, SERVO_TYPE)
 
 
 _WARM: set[int] = set()
@@ -213,7 +252,7 @@ def servo_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, rec: np.ndarray,
     """Compiled: :func:`advance` with :func:`agent_servo` (the command already in ``X``),
     then :func:`peek_frame` into ``Xc``; the status code."""
     return _call(_servo_step, P, I, X, rec, frames, record, n_sub, Xc,
-                 _agent_servo_jit.dispatcher, *_stand_ins())
+                 _agent_servo(), *_stand_ins())
 
 
 def _lanes(kernel: Any, PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,
@@ -237,7 +276,7 @@ def servo_lanes(PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,
     """Every lane ``e`` with ``ACTIVE[e]``: the command ``ACT[e]`` into the servo memory,
     then :func:`advance` with :func:`agent_servo`; every lane: :func:`peek_frame`."""
     _lanes(_servo_lanes, PP, II, XX, XC, scratch, ACT, ACTIVE, n_sub,
-           _agent_servo_jit.dispatcher, *_stand_ins())
+           _agent_servo(), *_stand_ins())
 
 
 def peek_lanes(kind: str, PP: np.ndarray, II: np.ndarray, XX: np.ndarray, XC: np.ndarray,

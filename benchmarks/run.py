@@ -535,6 +535,11 @@ def main(argv: list[str] | None = None) -> int:
     warmup()
     print("per-step timings (best of several runs):")
     bench_compiled_and_python(rows, args.quick)
+    # (j) beside (a), before any parallel kernel has started its thread pool
+    from tick_profile import profile
+
+    print("where the loop's time goes (j):")
+    rows.extend(profile())
     bench_solve_ivp(rows, args.quick)
     info.update(bench_mujoco(rows, args.quick))
     bench_batch(rows, args.quick)
@@ -543,10 +548,6 @@ def main(argv: list[str] | None = None) -> int:
     from envs_bench import bench_envs
 
     info.update(bench_envs(rows, args.quick, _row))
-    from tick_profile import profile
-
-    print("where the loop's time goes (j):")
-    rows.extend(profile())
     info["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     by = {r["name"]: r for r in rows}
     ref = next((r for n, r in by.items() if n.startswith("(d) MuJoCo mj_step + Python")), None)

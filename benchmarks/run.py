@@ -40,14 +40,14 @@ import time
 from typing import Any
 
 import numpy as np
+from _rows import row as _row  # noqa: E402 - the benchmarks' folder is on sys.path
+from _setup import S_ANN, S_BAL, P, _annulus, _best, _kernel_call  # noqa: E402
 
 from wipservo import WIPParams
 from wipservo.control.lqr import LQRController, lqr_law
 from wipservo.control.pfl import PFLController
 from wipservo.control.servo import SwitchedServoController
 from wipservo.dynamics.integrate import wip_deriv
-from wipservo.params import CameraParams
-from wipservo.params.landmark import LandmarkParams
 from wipservo.sim import (
     ActuatedWIPPlant,
     MotorLag,
@@ -56,37 +56,10 @@ from wipservo.sim import (
     SensorNoise,
     SimConfig,
     VisionNoise,
-    VisualServoSource,
     WIPPlant,
-    WIPState,
 )
 from wipservo.sim import simulate as py_simulate
 from wipservo.sim.compiled import pack_episode, run_batch_packed, run_compiled, warmup
-
-P = WIPParams.segway_rmp200()
-S_BAL = WIPState(rho=0.05)
-S_ANN = WIPState(x=4 * math.cos(-math.pi / 4), y=4 * math.sin(-math.pi / 4),
-                 psi=-math.pi / 4 + math.pi)
-
-
-def _best(fn: Any, repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-from _rows import row as _row  # noqa: E402 - the benchmarks' folder is on sys.path
-
-
-def _annulus(ctrl: Any, plant: Any = None, noise: Any = None,
-             lost_timeout: float = 0.0) -> tuple[Any, Any, Any]:
-    src = VisualServoSource(SwitchedServoController(), CameraParams.for_robot(P),
-                            LandmarkParams(), P, noise=noise, lost_timeout=lost_timeout)
-    return plant or WIPPlant(P), ctrl, src
-
 
 #: Every realistic option of the loop at once (the benchmark's "realistic" rows), at levels
 #: with which the task completes (issue 20: the cost of a realistic *task*, not of a
@@ -111,19 +84,6 @@ def _realistic_annulus(ctrl: Any) -> tuple[Any, Any, Any, Any]:
 
 
 # --------------------------------------------------------------------------- (a), (b)
-def _kernel_call(ep: Any, s0: WIPState, seed: int = 0) -> Any:
-    """One unrecorded episode through the serial batch kernel, without the wrapper."""
-    from wipservo.sim import _jit
-    from wipservo.sim.episode import init_state
-
-    X0 = init_state(ep.P, ep.I, s0.to_array(), seed)
-
-    def call() -> None:
-        _jit.run_batch_serial(ep.P[None], ep.I[None], X0[None].copy())
-
-    return call
-
-
 def bench_compiled_and_python(rows: list[dict[str, Any]], quick: bool,
                               python_rows: bool = True) -> None:
     cfg10 = SimConfig(duration=10.0)

@@ -34,7 +34,7 @@ from numba import njit
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _rows import row  # noqa: E402
-from run import S_ANN, S_BAL, P, _annulus, _best, _kernel_call  # noqa: E402
+from _setup import S_ANN, S_BAL, P, _annulus, _best, _kernel_call  # noqa: E402
 
 from wipservo.control.lqr import LQRController, lqr_law  # noqa: E402
 from wipservo.control.pfl import PFLController  # noqa: E402

@@ -43,6 +43,7 @@ from wipservo.sim.rng import (  # noqa: E402
     M1,
     M2,
     N_RNG,
+    mod_exact,
     mrg32k3a_next,
     rng_normal,
     seed_state,
@@ -182,6 +183,20 @@ def test_generator_matches_exact_integer_recurrence():
         ours = [mrg32k3a_next(X, 0) for _ in range(2000)]
         ref = _mrg32k3a_integer(st, 2000)
         np.testing.assert_allclose(ours, ref, rtol=0, atol=2 ** -52)
+
+
+@pytest.mark.parametrize("m", [M1, M2])
+def test_exact_remainder_next_to_every_multiple(m):
+    """The generator's remainder (a product by 1/m instead of a division) against
+    Python's integer ``%`` where the quotient estimate can be one off: q within a few
+    units of a multiple of m, over the range of the recurrence's products (|q| < 2^53)."""
+    rng = np.random.default_rng(7)
+    ks = [0, 1, 2, *rng.integers(3, 2 ** 53 // int(m) - 1, 3000).tolist()]
+    for k in ks:
+        for sign in (1, -1):
+            for d in range(-3, 4):
+                q = sign * (int(k) * int(m)) + d
+                assert mod_exact(float(q), m, 1.0 / m) == float(q % int(m)), (q, m)
 
 
 def test_normals_moments_and_independent_streams():

@@ -199,27 +199,36 @@ def test_push_delivers_its_impulse_and_its_work():
     assert s[S_RHO] > 0.0  # pushed forward at the CoM: leans forward
 
 
-def test_slope_conserves_the_inclined_potential_energy():
-    g = 0.1
-    plant = ActuatedWIPPlant(P, slope=g)
+@pytest.mark.parametrize("heading,psi0", [(0.0, 0.0), (0.7, 0.2), (2.0, -0.5), (-2.9, 3.0)])
+def test_slope_conserves_the_inclined_potential_energy(heading, psi0):
+    """Driving straight along psi on a plane rising by ``slope`` towards ``heading``, the
+    robot climbs the incline gamma_e, tan(gamma_e) = tan(slope) cos(psi - heading) (the
+    closed form, written here with math.cos of the difference), so the flat energy plus
+    the potential along the path d = x cos(psi) + y sin(psi) is conserved."""
+    slope = 0.1
+    plant = ActuatedWIPPlant(P, slope=slope, slope_heading=heading)
     pa = P.as_array()
     m_tot = P.body_mass + 2 * P.wheel_mass
+    g = math.atan(math.tan(slope) * math.cos(psi0 - heading))
 
     def e(s):
         rho = s[3]
+        d = s[0] * math.cos(psi0) + s[1] * math.sin(psi0)
         flat = energy(pa, rho, s[4], s[5], s[6]) - P.body_mass * P.gravity * P.com_height * \
             math.cos(rho)
-        return flat + P.gravity * (m_tot * math.sin(g) * s[0] + P.body_mass * (
+        return flat + P.gravity * (m_tot * math.sin(g) * d + P.body_mass * (
             math.sin(g) * P.com_height * math.sin(rho) + math.cos(g) * P.com_height
             * math.cos(rho)))
 
     s = np.zeros(9)
-    s[3], s[4] = 0.05, 0.3
+    s[2], s[3], s[4] = psi0, 0.05, 0.3
+    flat, flat_plant = s.copy(), ActuatedWIPPlant(P)
     e0 = e(s)
     for _ in range(300):
         plant.step(s, np.zeros(2), 1e-3)
+        flat_plant.step(flat, np.zeros(2), 1e-3)
     assert abs(e(s) - e0) < 1e-6 * max(1.0, abs(e0))
-    assert s[4] < 0.3  # rolling uphill slows down
+    assert (s[4] < flat[4]) == (g > 0)  # uphill slower than on flat ground, downhill faster
 
 
 def test_pfl_rides_out_a_push_and_balances_on_a_slope():

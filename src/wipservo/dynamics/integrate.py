@@ -21,7 +21,7 @@ from .wip import xi_accel_sc
 
 __all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace", "wip_deriv_scalar",
            "wip_rk4_scalar", "wip_rk4_dist_scalar", "wip_deriv_dist_scalar",
-           "disturbance_forces", "slope_push_forces"]
+           "disturbance_forces", "slope_push_forces", "slope_gradient"]
 
 
 @jitable(inline=True)
@@ -46,17 +46,29 @@ def wip_deriv(pa: np.ndarray, s: np.ndarray, tau_l: float, tau_r: float, out: np
         out[i] = d[i]
 
 
+@jitable
+def slope_gradient(slope: float, slope_heading: float) -> tuple[float, float]:
+    """The ground's gradient in the world frame, ``tan(slope) (cos, sin)(slope_heading)``
+    (computed once per run): a plane rising by ``slope`` [rad] towards the azimuth
+    ``slope_heading`` [rad]. Along the heading ``psi`` its incline is then
+    ``tan(gamma_e) = g_x cos(psi) + g_y sin(psi)`` (= ``tan(slope) cos(psi -
+    slope_heading)``), from the ``sincos(psi)`` the derivative has already."""
+    sh, ch = sincos(slope_heading)
+    t = math.tan(slope)
+    return t * ch, t * sh
+
+
 @jitable(inline=True)
-def slope_push_forces(pa: np.ndarray, s: float, c: float, psi: float, push_force: float,
-                      push_height: float, tan_slope: float, slope_heading: float
+def slope_push_forces(pa: np.ndarray, s: float, c: float, sp: float, cp: float,
+                      push_force: float, push_height: float, g_x: float, g_y: float
                       ) -> tuple[float, float]:
-    """:func:`disturbance_forces` in the plant step's form: ``s, c = sin, cos(rho)``
-    given, the slope by its tangent (computed once per run; ``sin``/``cos`` of the
-    incline along the heading follow from ``tan(gamma_e)`` without an arctangent)."""
+    """:func:`disturbance_forces` in the plant step's form: ``s, c = sin, cos(rho)`` and
+    ``sp, cp = sin, cos(psi)`` given, the slope by its gradient (:func:`slope_gradient`),
+    so the incline along the heading costs two products, no ``sincos`` or arctangent."""
     q_v = push_force
     q_rho = push_force * push_height * c
-    if tan_slope != 0.0:
-        te = tan_slope * sincos(psi - slope_heading)[1]  # tan(gamma_e)
+    if g_x != 0.0 or g_y != 0.0:
+        te = g_x * cp + g_y * sp  # tan(gamma_e)
         cg = 1.0 / math.sqrt(1.0 + te * te)
         sg = te * cg
         g = pa[P_G]
@@ -80,29 +92,29 @@ def disturbance_forces(pa: np.ndarray, rho: float, psi: float, push_force: float
     - sin(gamma_e) cos(rho)]`` (a small-slope model: the camera still sees flat ground).
     """
     s, c = sincos(rho)
-    return slope_push_forces(pa, s, c, psi, push_force, push_height, math.tan(slope),
-                             slope_heading)
+    sp, cp = sincos(psi)
+    g_x, g_y = slope_gradient(slope, slope_heading)
+    return slope_push_forces(pa, s, c, sp, cp, push_force, push_height, g_x, g_y)
 
 
 @jitable(inline=True)
 def wip_deriv_dist_scalar(
     pa: np.ndarray, psi: float, rho: float, v: float, omega: float, rhodot: float,
-    tau_l: float, tau_r: float, push_force: float, push_height: float, tan_slope: float,
-    slope_heading: float,
+    tau_l: float, tau_r: float, push_force: float, push_height: float, g_x: float,
+    g_y: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
     """:func:`wip_deriv_scalar` plus the accelerations of :func:`disturbance_forces`
-    (the slope given by its tangent ``tan_slope``).
+    (the slope given by its gradient ``g_x, g_y``, :func:`slope_gradient`).
 
     With no push and no slope this is :func:`wip_deriv_scalar` bit for bit.
     """
-    if push_force == 0.0 and tan_slope == 0.0:
+    if push_force == 0.0 and g_x == 0.0 and g_y == 0.0:
         return wip_deriv_scalar(pa, psi, rho, v, omega, rhodot, tau_l, tau_r)
     sr, cr = sincos(rho)
     vdot, wdot, rhoddot = xi_accel_sc(pa, sr, cr, v, omega, rhodot, tau_l, tau_r)
     sp, cp = sincos(psi)
     inv_r, W = 1.0 / pa[P_R], pa[P_W]
-    q_v, q_rho = slope_push_forces(pa, sr, cr, psi, push_force, push_height, tan_slope,
-                                   slope_heading)
+    q_v, q_rho = slope_push_forces(pa, sr, cr, sp, cp, push_force, push_height, g_x, g_y)
     # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
     m12 = pa[P_MB] * pa[P_L] * cr
     mx, ip = pa[P_MX], pa[P_IP]
@@ -116,15 +128,15 @@ def wip_deriv_dist_scalar(
 def wip_rk4_dist_scalar(
     pa: np.ndarray, x: float, y: float, psi: float, rho: float, v: float, omega: float,
     rhodot: float, th_l: float, th_r: float, tau_l: float, tau_r: float, dt: float,
-    push_force: float, push_height: float, tan_slope: float, slope_heading: float,
+    push_force: float, push_height: float, g_x: float, g_y: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
     """One classical RK4 step of ``dt`` with torques and disturbances held; the new state
-    (the slope given by its tangent, see :func:`wip_deriv_dist_scalar`).
+    (the slope given by its gradient, see :func:`wip_deriv_dist_scalar`).
 
     The plant's one RK4: :func:`wip_rk4_scalar` is this with the disturbances off.
     """
     h = 0.5 * dt
-    f, hp, sl, sh = push_force, push_height, tan_slope, slope_heading
+    f, hp, sl, sh = push_force, push_height, g_x, g_y
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = wip_deriv_dist_scalar(
         pa, psi, rho, v, omega, rhodot, tau_l, tau_r, f, hp, sl, sh)
     b0, b1, b2, b3, b4, b5, b6, b7, b8 = wip_deriv_dist_scalar(

@@ -232,8 +232,10 @@ P_S_R = P_BLOCK.add("sensor_wheel_radius", unit="m")
 P_S_W = P_BLOCK.add("sensor_track_width", unit="m")
 P_LAG_A = P_BLOCK.add("lag_decay", doc="exp(-dt / tau_m)")
 P_LAG_FRAC = P_BLOCK.add("lag_mean", doc="tau_m / dt (1 - exp(-dt / tau_m))")
-P_TAN_SLOPE = P_BLOCK.add("tan_slope", doc="tan of the ground slope (computed once)")
-P_SLOPE_HEADING = P_BLOCK.add("slope_heading", unit="rad")
+P_SLOPE_G = P_BLOCK.add("slope_gradient", 2, doc="tan(slope) (cos, sin)(slope_heading): the "
+                        "ground's gradient in the world frame (computed once)",
+                        members=("x", "y"), prefix="P_SLOPE_G")
+P_SLOPE_G_X, P_SLOPE_G_Y = P_BLOCK.offsets("slope_gradient")
 P_PUSH_H0 = P_BLOCK.add("push_default_height", unit="m", doc="com_height")
 P_MU = P_BLOCK.add("ground_friction", doc="friction coefficient of the no-slip check "
                    "(inf: the wheel-lift check only)")

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..control.lqr import REFERENCE_VARIANTS
 from ..control.servo import N_GAINS
+from ..dynamics.integrate import slope_gradient
 from . import layout as lay
 
 __all__ = ["BUILTIN", "packs", "pack_context", "pack_wip", "pack_actuated", "pack_unicycle",
@@ -76,7 +77,7 @@ def pack_actuated(plant: Any, P: np.ndarray, I: np.ndarray, ctx: PackContext) ->
         P[lay.P_LAG_A] = a
         P[lay.P_LAG_FRAC] = tau_m / dt * (1.0 - a)  # mean of exp(-t / tau_m) over a step
     I[lay.I_SLOPE] = int(plant.slope != 0.0)
-    P[lay.P_TAN_SLOPE], P[lay.P_SLOPE_HEADING] = math.tan(plant.slope), plant.slope_heading
+    P[lay.P_SLOPE_G_X], P[lay.P_SLOPE_G_Y] = slope_gradient(plant.slope, plant.slope_heading)
     for i, p in enumerate(plant.pushes):  # the P tail (sized by build_episode)
         o = lay.P_PUSHES + lay.N_PUSH_FIELDS * i
         P[o:o + 4] = (p.t, p.force, p.duration,

@@ -33,7 +33,8 @@ import numpy as np
 from .._jitable import jitable
 from ..dynamics.trig import sincos
 
-__all__ = ["M1", "M2", "N_RNG", "mrg32k3a_next", "rng_uniform", "rng_normal", "seed_state"]
+__all__ = ["M1", "M2", "N_RNG", "mod_exact", "mrg32k3a_next", "rng_uniform", "rng_normal",
+           "seed_state"]
 
 M1 = 4294967087.0
 M2 = 4294944443.0
@@ -42,9 +43,26 @@ _A13N = 810728.0
 _A21 = 527612.0
 _A23N = 1370589.0
 _NORM = 2.328306549295727688e-10  # 1 / (m1 + 1)
+_INV_M1 = 1.0 / M1
+_INV_M2 = 1.0 / M2
 _TWO_PI = 2.0 * math.pi
 #: Floats of state per stream: the six of MRG32k3a, the spare normal and its flag.
 N_RNG = 8
+
+
+@jitable
+def mod_exact(q: float, m: float, inv_m: float) -> float:
+    """``q mod m`` in [0, m), exactly, for integers ``|q| < 2^53`` held in floats.
+
+    The quotient is estimated with a product by ``inv_m = 1 / m`` instead of a division
+    (a division costs several products); the estimate may be one off where ``q`` is
+    within an ulp of a multiple of ``m``, and the two selects bring the remainder back:
+    every product is an integer below 2^53, so the result is the exact remainder (the
+    reference algorithm's, bit for bit).
+    """
+    r = q - math.floor(q * inv_m) * m
+    r = r + m if r < 0.0 else r
+    return r - m if r >= m else r
 
 
 @jitable
@@ -55,14 +73,10 @@ def mrg32k3a_next(X: np.ndarray, o: int) -> float:
     """
     s10, s11, s12 = float(X[o]), float(X[o + 1]), float(X[o + 2])
     s20, s21, s22 = float(X[o + 3]), float(X[o + 4]), float(X[o + 5])
-    # component 1
     q1 = _A12 * s11 - _A13N * s10
-    q1 = q1 - math.floor(q1 / M1) * M1
-    p1 = q1 + M1 if q1 < 0.0 else q1
-    # component 2
+    p1 = mod_exact(q1, M1, _INV_M1)
     q2 = _A21 * s22 - _A23N * s20
-    q2 = q2 - math.floor(q2 / M2) * M2
-    p2 = q2 + M2 if q2 < 0.0 else q2
+    p2 = mod_exact(q2, M2, _INV_M2)
     X[o], X[o + 1], X[o + 2] = s11, s12, p1
     X[o + 3], X[o + 4], X[o + 5] = s21, s22, p2
     return (p1 - p2 + M1) * _NORM if p1 <= p2 else (p1 - p2) * _NORM

@@ -167,8 +167,8 @@ from .layout import (
     P_S_TILT_TAU,
     P_S_W,
     P_SIZE,
-    P_SLOPE_HEADING,
-    P_TAN_SLOPE,
+    P_SLOPE_G_X,
+    P_SLOPE_G_Y,
     P_TAU_CTRL,
     P_TAU_PLANT,
     P_TRACKER_GATE,
@@ -971,12 +971,13 @@ def plant_step(P: np.ndarray, I: np.ndarray, X: np.ndarray, dt: float) -> None:
                 if f != 0.0:
                     f_push += f
                     h_push = P[o + PUSH_HEIGHT]
-        tan_slope = P[P_TAN_SLOPE] if I[I_SLOPE] != 0 else 0.0
+        slope_on = I[I_SLOPE] != 0
+        g_x = P[P_SLOPE_G_X] if slope_on else 0.0
+        g_y = P[P_SLOPE_G_Y] if slope_on else 0.0
         n = wip_rk4_dist_scalar(P, X[X_S_X], X[X_S_Y], X[X_S_PSI], X[X_S_RHO], X[X_S_V],
                                 X[X_S_OMEGA], X[X_S_RHODOT], X[X_S_THETA_LW],
-                                X[X_S_THETA_RW], u0, u1, dt, f_push, h_push, tan_slope,
-                                P[P_SLOPE_HEADING])
-        if f_push == 0.0 and tan_slope == 0.0:
+                                X[X_S_THETA_RW], u0, u1, dt, f_push, h_push, g_x, g_y)
+        if f_push == 0.0 and g_x == 0.0 and g_y == 0.0:
             # does the rigid model still hold? each wheel's normal force and the friction
             # its no-slip constraint needs, with the step's mean acceleration (flat
             # ground, no push: the contact model's assumptions)

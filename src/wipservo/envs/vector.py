@@ -38,7 +38,18 @@ _RUNNING = float(lay.ST_RUNNING)
 
 
 def _codes(names: tuple[str, ...]) -> np.ndarray:
-    return np.array([lay.STATUS_CODES[s] for s in names], dtype=float)
+    """A lookup table over the loop's status codes (-1 running, then 0, 1, ...):
+    ``table[code + 1]`` is True for the statuses ``names`` (a gather, where ``np.isin``
+    sorts on every step)."""
+    codes = [int(lay.STATUS_CODES[s]) for s in names]
+    table = np.zeros(max(int(c) for c in lay.STATUS_CODES.values()) + 2, dtype=np.bool_)
+    table[np.array(codes) + 1] = True
+    return table
+
+
+def _in(table: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """Per lane: is its status code (``X_STATUS``, a float) among ``table``'s."""
+    return table[status.astype(np.intp) + 1]
 
 
 class _LaneVectorEnv(VectorEnv):  # type: ignore[misc]
@@ -217,6 +228,7 @@ class WIPBalanceVectorEnv(_LaneVectorEnv):
         self._cmd = np.zeros((self.num_envs, 2))
         self._tt = np.zeros(self.num_envs)
         self._fail = _codes(BALANCE_FAIL)
+        self._raw = np.empty((self.num_envs, 6))
         self._meas = not env.observe_true_state
 
     def _reset_lane(self, i: int, rng: np.random.Generator, options: dict[str, Any] | None
@@ -237,17 +249,20 @@ class WIPBalanceVectorEnv(_LaneVectorEnv):
     def _observe(self) -> np.ndarray:
         S = self._XC[:, lay.X_MEAS:lay.X_MEAS + 9] if self._meas else \
             self._XX[:, lay.X_S:lay.X_S + 9]
-        v, w = S[:, 4], S[:, 5]
-        raw = np.stack([S[:, 3], S[:, 6], v, w, self._cmd[:, 0] - v, self._cmd[:, 1] - w],
-                       axis=1)
-        raw = np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(raw, -BALANCE_OBS_HIGH, BALANCE_OBS_HIGH).astype(self._env.obs_dtype)
+        raw = self._raw  # filled in place: six columns, no temporaries
+        raw[:, 0], raw[:, 1], raw[:, 2], raw[:, 3] = S[:, 3], S[:, 6], S[:, 4], S[:, 5]
+        np.subtract(self._cmd[:, 0], S[:, 4], out=raw[:, 4])
+        np.subtract(self._cmd[:, 1], S[:, 5], out=raw[:, 5])
+        if not np.isfinite(raw).all():  # only after a divergence
+            np.nan_to_num(raw, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        np.clip(raw, -BALANCE_OBS_HIGH, BALANCE_OBS_HIGH, out=raw)
+        return raw.astype(self._env.obs_dtype)
 
     def _outcome(self, obs: np.ndarray, active: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         env = self._env
         st = self._XX[:, lay.X_STATUS]
-        term = np.isin(st, self._fail)
+        term = _in(self._fail, st)
         trunc = ~term & ((self._steps >= env.max_episode_steps) | (st != _RUNNING))
         w_rho, w_v, w_w, w_tau = env.reward_weights
         o = obs.astype(np.float64)
@@ -324,7 +339,7 @@ class WIPServoVectorEnv(_LaneVectorEnv):
                     & (np.abs(beta) < tb) & (np.abs(v) < env.rest_tolerance[0])
                     & (np.abs(w) < env.rest_tolerance[1]))
         XX[done, lay.X_STATUS] = float(lay.ST_DONE)
-        fail = np.isin(st, self._fail)
+        fail = _in(self._fail, st)
         term = done | fail
         trunc = ~term & ((self._steps >= env.max_episode_steps) | (st != _RUNNING))
         w_r, w_t, w_b = env.reward_weights

@@ -163,6 +163,29 @@ def test_friction_ratio_and_check_codes() -> None:
     assert code == contact.CONTACT_LIFT_RIGHT
 
 
+@pytest.mark.parametrize("mu", [0.0, math.inf])
+def test_lift_only_check_decides_as_the_full_forces(mu) -> None:
+    """Without a slip check the normal forces alone are computed: over states that keep
+    both wheels down and that lift either one, the code and the normal forces are those of
+    :func:`contact_forces` (bit for bit), the ratios NaN only while both wheels press."""
+    pa = WIPParams().as_array()
+    rng = np.random.default_rng(3)
+    seen = set()
+    for _ in range(400):
+        rho, rhodot, tl, tr = rng.uniform(-0.3, 0.3), rng.normal(0, 1), *rng.normal(0, 10, 2)
+        v, omega = rng.uniform(-3, 3), rng.uniform(-4, 4)
+        xd = tuple(rng.normal(0, 3, 3))
+        n_l, n_r, *_ = contact.contact_forces(pa, rho, v, omega, rhodot, tl, tr, *xd)
+        code, got_l, got_r, q_l, q_r = contact.contact_check(pa, rho, v, omega, rhodot, tl,
+                                                            tr, *xd, mu)
+        want = (contact.CONTACT_LIFT_LEFT if n_l < 0.0 else
+                contact.CONTACT_LIFT_RIGHT if n_r < 0.0 else contact.CONTACT_OK)
+        assert (code, got_l, got_r) == (want, n_l, n_r)
+        assert math.isnan(q_l) == (code == contact.CONTACT_OK)
+        seen.add(code)
+    assert seen == {contact.CONTACT_OK, contact.CONTACT_LIFT_LEFT, contact.CONTACT_LIFT_RIGHT}
+
+
 def test_numba_compiles_the_same_bits() -> None:
     numba = pytest.importorskip("numba")
     from numba.extending import register_jitable

@@ -52,6 +52,28 @@ CONTACT_OK, CONTACT_LIFT_LEFT, CONTACT_LIFT_RIGHT, CONTACT_SLIP_LEFT, CONTACT_SL
     0, 1, 2, 3, 4)
 
 
+@jitable(inline=True)
+def _normal_forces(pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float,
+                   omegadot: float, rhoddot: float) -> tuple[float, float, float, float]:
+    """(N_l, N_r, N_l + N_r, F_y) [N] of :func:`contact_forces` (C1-C4): all the
+    wheel-lift check needs."""
+    mb, mw, L, R, W = pa[P_MB], pa[P_MW], pa[P_L], pa[P_R], pa[P_W]
+    jw, g = pa[P_JW], pa[P_G]
+    s, c = sincos(rho)
+    # (C1)
+    a2 = v * omega + 2.0 * L * c * rhodot * omega + L * s * omegadot
+    a3 = -L * (s * rhoddot + c * rhodot * rhodot)
+    # (C2), (C3)
+    n_sum = (mb + 2.0 * mw) * g + mb * a3
+    f_y = mb * a2 + 2.0 * mw * v * omega
+    # (C4)
+    moment = ((pa[P_IZ] - pa[P_IX]) * ((c * c - s * s) * rhodot * omega + s * c * omegadot)
+              - pa[P_IRHO] * rhodot * omega - mb * L * c * a2 - 2.0 * jw * v * omega / R
+              - R * f_y)
+    n_diff = 2.0 * moment / W
+    return 0.5 * (n_sum + n_diff), 0.5 * (n_sum - n_diff), n_sum, f_y
+
+
 @jitable
 def contact_forces(
     pa: np.ndarray, rho: float, v: float, omega: float, rhodot: float,
@@ -109,22 +131,8 @@ def contact_forces(
         Normal forces (up > 0) and the longitudinal (forward > 0) and lateral (left > 0)
         friction forces the ground applies to the left and right wheel [N].
     """
-    mb, mw, L, R, W = pa[P_MB], pa[P_MW], pa[P_L], pa[P_R], pa[P_W]
-    jw, g = pa[P_JW], pa[P_G]
-    s, c = sincos(rho)
-    # (C1)
-    a2 = v * omega + 2.0 * L * c * rhodot * omega + L * s * omegadot
-    a3 = -L * (s * rhoddot + c * rhodot * rhodot)
-    # (C2), (C3)
-    n_sum = (mb + 2.0 * mw) * g + mb * a3
-    f_y = mb * a2 + 2.0 * mw * v * omega
-    # (C4)
-    moment = ((pa[P_IZ] - pa[P_IX]) * ((c * c - s * s) * rhodot * omega + s * c * omegadot)
-              - pa[P_IRHO] * rhodot * omega - mb * L * c * a2 - 2.0 * jw * v * omega / R
-              - R * f_y)
-    n_diff = 2.0 * moment / W
-    n_l = 0.5 * (n_sum + n_diff)
-    n_r = 0.5 * (n_sum - n_diff)
+    n_l, n_r, n_sum, f_y = _normal_forces(pa, rho, v, omega, rhodot, omegadot, rhoddot)
+    R, W, jw = pa[P_R], pa[P_W], pa[P_JW]
     # (C5)
     inv_r = 1.0 / R
     dl = (v - 0.5 * W * omega) * inv_r
@@ -173,8 +181,13 @@ def contact_check(
     ``code`` is :data:`CONTACT_OK`, :data:`CONTACT_LIFT_LEFT` / ``_RIGHT`` (that wheel's
     N < 0: it would lift; the left one is reported first) or :data:`CONTACT_SLIP_LEFT` /
     ``_RIGHT`` (its friction ratio exceeds ``mu``). ``mu <= 0`` or ``inf`` checks lift
-    only (no slip check).
+    only (no slip check); the friction ratios are then NaN while both wheels press on
+    the ground (the normal forces alone decide, and the friction part is not computed).
     """
+    if not 0.0 < mu < math.inf:  # the lift check alone: the normal forces suffice
+        n_l, n_r, _, _ = _normal_forces(pa, rho, v, omega, rhodot, omegadot, rhoddot)
+        if n_l >= 0.0 and n_r >= 0.0:
+            return CONTACT_OK, n_l, n_r, math.nan, math.nan
     n_l, n_r, fx_l, fx_r, fy_l, fy_r = contact_forces(pa, rho, v, omega, rhodot, tau_l,
                                                       tau_r, vdot, omegadot, rhoddot)
     q_l, q_r = friction_ratios(n_l, n_r, fx_l, fx_r, fy_l, fy_r)

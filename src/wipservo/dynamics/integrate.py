@@ -14,10 +14,10 @@ import math
 import numpy as np
 
 from .._jitable import jitable
-from ..params.robot import P_G, P_IP, P_L, P_MB, P_MW, P_MX, P_R, P_W
+from ..params.robot import P_G, P_L, P_MB, P_MW, P_R, P_W
 from .state import N_STATE
 from .trig import sincos
-from .wip import xi_accel_sc
+from .wip import generalized_forces, xi_accel_sc, xi_bias_sc, xi_solve_sc
 
 __all__ = ["wip_deriv", "wip_rk4_step", "wip_rk4_inplace", "wip_deriv_scalar",
            "wip_rk4_scalar", "wip_rk4_dist_scalar", "wip_deriv_dist_scalar",
@@ -111,16 +111,15 @@ def wip_deriv_dist_scalar(
     if push_force == 0.0 and g_x == 0.0 and g_y == 0.0:
         return wip_deriv_scalar(pa, psi, rho, v, omega, rhodot, tau_l, tau_r)
     sr, cr = sincos(rho)
-    vdot, wdot, rhoddot = xi_accel_sc(pa, sr, cr, v, omega, rhodot, tau_l, tau_r)
     sp, cp = sincos(psi)
-    inv_r, W = 1.0 / pa[P_R], pa[P_W]
     q_v, q_rho = slope_push_forces(pa, sr, cr, sp, cp, push_force, push_height, g_x, g_y)
-    # add H_xi^-1 [q_v, 0, q_rho] (the (v, rho) block)
-    m12 = pa[P_MB] * pa[P_L] * cr
-    mx, ip = pa[P_MX], pa[P_IP]
-    det = mx * ip - m12 * m12
-    return (v * cp, v * sp, omega, rhodot, vdot + (ip * q_v - m12 * q_rho) / det, wdot,
-            rhoddot + (mx * q_rho - m12 * q_v) / det,
+    # the disturbances join the right-hand side before the one solve
+    f_v, f_w, f_rho = generalized_forces(pa, v, omega, rhodot, tau_l, tau_r)
+    c_v, c_w, c_rho = xi_bias_sc(pa, sr, cr, v, omega, rhodot)
+    vdot, wdot, rhoddot = xi_solve_sc(pa, sr, cr, f_v - c_v + q_v, f_w - c_w,
+                                      f_rho - c_rho + q_rho)
+    inv_r, W = 1.0 / pa[P_R], pa[P_W]
+    return (v * cp, v * sp, omega, rhodot, vdot, wdot, rhoddot,
             (v - 0.5 * W * omega) * inv_r, (v + 0.5 * W * omega) * inv_r)
 
 

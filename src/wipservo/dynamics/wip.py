@@ -34,7 +34,7 @@ from .trig import sincos
 __all__ = [
     "wheel_rates", "body_rates", "generalized_forces", "xi_accel", "xi_mass_matrix",
     "xi_bias", "yaw_inertia", "energy", "applied_power", "dissipated_power", "torque_free_row",
-    "eom_q", "xi_jacobian", "xi_bias_sc", "xi_accel_sc", "torque_free_row_sc",
+    "eom_q", "xi_jacobian", "xi_bias_sc", "xi_accel_sc", "xi_solve_sc", "torque_free_row_sc",
 ]
 
 
@@ -137,14 +137,21 @@ def xi_accel_sc(
     """:func:`xi_accel` given (s, c) = sincos(rho)."""
     f_v, f_w, f_rho = generalized_forces(pa, v, omega, rhodot, tau_l, tau_r)
     c_v, c_w, c_rho = xi_bias_sc(pa, s, c, v, omega, rhodot)
+    return xi_solve_sc(pa, s, c, f_v - c_v, f_w - c_w, f_rho - c_rho)
+
+
+@jitable(inline=True)
+def xi_solve_sc(pa: np.ndarray, s: float, c: float, r1: float, r2: float, r3: float
+                ) -> tuple[float, float, float]:
+    """xi_dot = H_xi(rho)^-1 (r1, r2, r3) (equations.md 1.4; the right-hand side
+    ``Q_xi u - C_xi - G_xi`` plus any external generalized forces), (s, c) = sincos(rho):
+    the (v, rho) block with one division, the yaw row with another."""
     m12 = pa[P_MB] * pa[P_L] * c
     mx, ip = pa[P_MX], pa[P_IP]
-    r1 = f_v - c_v
-    r3 = f_rho - c_rho
     inv_det = 1.0 / (mx * ip - m12 * m12)  # one division for the 2x2 block
     vdot = (ip * r1 - m12 * r3) * inv_det
     rhoddot = (mx * r3 - m12 * r1) * inv_det
-    wdot = (f_w - c_w) / (pa[P_IPSI0] + pa[P_IA] * s * s)  # yaw_inertia(pa, rho)
+    wdot = r2 / (pa[P_IPSI0] + pa[P_IA] * s * s)  # yaw_inertia(pa, rho)
     return vdot, wdot, rhoddot
 
 

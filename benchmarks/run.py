@@ -44,6 +44,7 @@ from _rows import row as _row  # noqa: E402 - the benchmarks' folder is on sys.p
 from _setup import S_ANN, S_BAL, P, _annulus, _best, _kernel_call  # noqa: E402
 
 from wipservo import WIPParams
+from wipservo._atomic import write_json
 from wipservo.control.lqr import LQRController, lqr_law
 from wipservo.control.pfl import PFLController
 from wipservo.control.servo import SwitchedServoController
@@ -400,6 +401,7 @@ _USER_HOOK = """
 import json, time
 import numba
 from wipservo import WIPParams
+from wipservo._atomic import write_json
 from wipservo.sim import SimConfig, WIPPlant, WIPState
 from wipservo.sim.compiled import run_compiled
 p = WIPParams()
@@ -466,8 +468,7 @@ def main(argv: list[str] | None = None) -> int:
                 saved = json.load(fh)
             saved["info"]["first_result"] = fr
             saved["rows"] = [r for r in saved["rows"] if r.get("group") != "h"] + rows_h
-            with open(args.json, "w") as fh:
-                json.dump(saved, fh, indent=2, default=str)
+            write_json(args.json, saved, default=str)
         return 0
     if args.only == "loop":
         warmup()
@@ -519,8 +520,7 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows:
             if r["group"] == "e":
                 r["throughput_vs_mujoco_rollout"] = r["steps_per_s"] / rollout_row["steps_per_s"]
-    with open(args.json, "w") as fh:
-        json.dump({"info": info, "rows": rows}, fh, indent=2, default=str)
+    write_json(args.json, {"info": info, "rows": rows}, default=str)
     print(f"wrote {args.json}")
     print(markdown_table(rows))
     return 0

@@ -21,7 +21,6 @@ to a hand-written controller loop, (4) - (3) the camera and servo.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -36,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _rows import row  # noqa: E402
 from _setup import S_ANN, S_BAL, P, _annulus, _best, _kernel_call  # noqa: E402
 
+from wipservo._atomic import write_json  # noqa: E402
 from wipservo.control.lqr import LQRController, lqr_law  # noqa: E402
 from wipservo.control.pfl import PFLController  # noqa: E402
 from wipservo.dynamics.integrate import wip_rk4_scalar  # noqa: E402
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     rows = profile()
     if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+        write_json(args.json, {"rows": rows}, indent=1)
     print(f"  ({time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -135,18 +135,18 @@ def wip_rk4_dist_scalar(
     The plant's one RK4: :func:`wip_rk4_scalar` is this with the disturbances off.
     """
     h = 0.5 * dt
-    f, hp, sl, sh = push_force, push_height, g_x, g_y
+    f, hp, gx, gy = push_force, push_height, g_x, g_y
     a0, a1, a2, a3, a4, a5, a6, a7, a8 = wip_deriv_dist_scalar(
-        pa, psi, rho, v, omega, rhodot, tau_l, tau_r, f, hp, sl, sh)
+        pa, psi, rho, v, omega, rhodot, tau_l, tau_r, f, hp, gx, gy)
     b0, b1, b2, b3, b4, b5, b6, b7, b8 = wip_deriv_dist_scalar(
         pa, psi + h * a2, rho + h * a3, v + h * a4, omega + h * a5, rhodot + h * a6,
-        tau_l, tau_r, f, hp, sl, sh)
+        tau_l, tau_r, f, hp, gx, gy)
     c0, c1, c2, c3, c4, c5, c6, c7, c8 = wip_deriv_dist_scalar(
         pa, psi + h * b2, rho + h * b3, v + h * b4, omega + h * b5, rhodot + h * b6,
-        tau_l, tau_r, f, hp, sl, sh)
+        tau_l, tau_r, f, hp, gx, gy)
     d0, d1, d2, d3, d4, d5, d6, d7, d8 = wip_deriv_dist_scalar(
         pa, psi + dt * c2, rho + dt * c3, v + dt * c4, omega + dt * c5, rhodot + dt * c6,
-        tau_l, tau_r, f, hp, sl, sh)
+        tau_l, tau_r, f, hp, gx, gy)
     g = dt / 6.0
     return (x + g * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
             y + g * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
